@@ -1,0 +1,94 @@
+"""The flow-curve set: steady-state rheology points, ragged in stress and perturbation.
+
+One dimension, ``point``. Each point has a volume fraction, a stress (dimensionless ``sigma_star``
+or ``sigma`` in Pa), optionally a perturbation level (``sigma_a_star``, or a named
+``perturbation`` with its own units), a viscosity (``eta_r``, or ``eta`` in Pa s) and provenance.
+Meaningless-but-real values (jammed runs with negative or 1e15 viscosities) stay in the set with
+``valid = False`` and a ``flag`` saying why; fits leave them out by default.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from data_schema.errors import Problem
+from data_schema.spec import Attribute, DatasetSchema, Variable
+
+P = ("point",)
+
+_variables = (
+    Variable("phi", P, "float64", "1", "solid volume fraction", valid_min=0, valid_max=1, min_exclusive=True, max_exclusive=True),
+    Variable("phi_err", P, "float64", "1", "uncertainty of phi", required=False, valid_min=0, allow_nan=True),
+    Variable("sigma_star", P, "float64", "1", "dimensionless shear stress sigma a^2 / f_r", valid_min=0, min_exclusive=True, allow_inf=True, mask="valid"),
+    Variable("sigma", P, "float64", "Pa", "shear stress", valid_min=0, min_exclusive=True, mask="valid"),
+    Variable("sigma_a_star", P, "float64", "1", "dimensionless active stress f_a / (6 pi eta_f shear_rate a^2)", required=False, valid_min=0),
+    Variable("perturbation", P, "float64", None, "perturbation level (named in the attribute perturbation_name)", required=False, valid_min=0, units_free=True),
+    Variable("eta_r", P, "float64", "1", "relative viscosity", valid_min=0, min_exclusive=True, mask="valid"),
+    Variable("eta", P, "float64", "Pa s", "viscosity", valid_min=0, min_exclusive=True, mask="valid"),
+    Variable("eta_r_err", P, "float64", "1", "standard error of eta_r", required=False, valid_min=0, allow_nan=True),
+    Variable("eta_err", P, "float64", "Pa s", "standard error of eta", required=False, valid_min=0, allow_nan=True),
+    Variable("shear_rate", P, "float64", "1/s", "shear rate", required=False, valid_min=0, allow_nan=True, mask="valid"),
+    Variable("n_fc", P, "float64", "1", "frictional contacts per particle", required=False, valid_min=0, allow_nan=True),
+    Variable("n_fc_err", P, "float64", "1", "standard error of n_fc", required=False, valid_min=0, allow_nan=True),
+    Variable("replica", P, "int64", "1", "replica index (stochastic repeats are never merged)", required=False, valid_min=0),
+    Variable("valid", P, "bool", None, "point is physically meaningful and may be fitted"),
+    Variable("flag", P, "str", None, "why a point is not valid (empty if valid)", required=False),
+    Variable("source", P, "str", None, "file or run the point came from"),
+)
+
+_attributes = (
+    Attribute("origin", "str", description="simulator or instrument that made the data"),
+    Attribute("created", "str", description="ISO 8601 time the set was made"),
+    Attribute("perturbation_name", "str", required=False, description="what 'perturbation' measures (osp_rate, acoustic_voltage, ...)"),
+    Attribute("provenance", "str", required=False, description="free text or JSON: commands, files, settings"),
+)
+
+
+def _check_points(ds: xr.Dataset) -> list[Problem]:
+    problems = []
+    if "perturbation" in ds and "perturbation_name" not in ds.attrs:
+        problems.append(Problem("attribute 'perturbation_name'", "is missing while 'perturbation' is present", "a name such as 'osp_rate'"))
+    if ds.sizes.get("point", 0) == 0:
+        problems.append(Problem("point", "has no points", "at least one"))
+    valid = np.asarray(ds["valid"].values, dtype=bool)
+    for name in ("eta_r", "eta", "sigma_star", "sigma"):
+        if name in ds:
+            bad = valid & np.isnan(np.asarray(ds[name].values, dtype=float))
+            if bad.any():
+                problems.append(Problem(name, f"is NaN at {int(bad.sum())} valid point(s)", "numbers, or valid = False"))
+    return problems
+
+
+FLOW_CURVES = DatasetSchema(
+    name="flow_curves",
+    description=(
+        "Steady-state rheology points along one dimension `point` (ragged: each phi has its own "
+        "stresses). Fits read `eta_r` (or `eta`) against `sigma_star` (or `sigma`), `phi` and the "
+        "perturbation, only where `valid` is true."
+    ),
+    variables=_variables,
+    attributes=_attributes,
+    exactly_one_of=(("sigma_star", "sigma"), ("eta_r", "eta")),
+    at_most_one_of=(("sigma_a_star", "perturbation"),),
+    requires={"eta_r_err": "eta_r", "eta_err": "eta", "n_fc_err": "n_fc"},
+    checks=(_check_points,),
+)
+
+
+def stress_name(ds: xr.Dataset) -> str:
+    """Name of the stress variable of a flow-curve set (``sigma_star`` or ``sigma``)."""
+    return "sigma_star" if "sigma_star" in ds else "sigma"
+
+
+def viscosity_name(ds: xr.Dataset) -> str:
+    """Name of the viscosity variable of a flow-curve set (``eta_r`` or ``eta``)."""
+    return "eta_r" if "eta_r" in ds else "eta"
+
+
+def perturbation_name(ds: xr.Dataset) -> str | None:
+    """Name of the perturbation variable (``sigma_a_star``, ``perturbation``) or None."""
+    for name in ("sigma_a_star", "perturbation"):
+        if name in ds:
+            return name
+    return None

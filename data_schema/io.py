@@ -1,0 +1,102 @@
+"""netCDF input and output for the three dataset kinds, through h5netcdf, with atomic writes."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import xarray as xr
+
+from data_schema.collapse_result import COLLAPSE_RESULT
+from data_schema.flow_curves import FLOW_CURVES
+from data_schema.run import RUN
+from data_schema.spec import DatasetSchema
+
+ENGINE = "h5netcdf"
+SCHEMAS: dict[str, DatasetSchema] = {s.name: s for s in (RUN, FLOW_CURVES, COLLAPSE_RESULT)}
+
+
+def schema_of(ds: xr.Dataset) -> DatasetSchema:
+    """The schema a dataset says it follows (its ``schema`` attribute)."""
+    name = ds.attrs.get("schema")
+    if name not in SCHEMAS:
+        raise ValueError(f"dataset has schema attribute {name!r}; expected one of {sorted(SCHEMAS)}")
+    return SCHEMAS[name]
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename, so a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_dataset(ds: xr.Dataset, path: str | os.PathLike, *, validate: bool = True) -> Path:
+    """Validate ``ds`` against its schema and write it to netCDF atomically.
+
+    The file is written next to ``path`` under a temporary name, flushed to disk and renamed
+    over ``path``: readers see either the old file or the complete new one.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run, flow-curve set or collapse result (its ``schema`` attribute says which).
+    path : path-like
+        Destination (``.nc``).
+    validate : bool
+        Check the schema before writing (default True).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    if validate:
+        schema_of(ds).validate(ds)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_dataset(path: str | os.PathLike, kind: str | None = None, *, validate: bool = True) -> xr.Dataset:
+    """Read a dataset written by :func:`write_dataset` into memory and validate it.
+
+    Parameters
+    ----------
+    path : path-like
+        A netCDF file.
+    kind : {"run", "flow_curves", "collapse_result"}, optional
+        Expected kind; a file of another kind raises ValueError.
+    validate : bool
+        Check the schema after reading (default True).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    with xr.open_dataset(path, engine=ENGINE) as opened:
+        ds = opened.load()
+    if kind is not None and ds.attrs.get("schema") != kind:
+        raise ValueError(f"{path} holds a {ds.attrs.get('schema')!r} dataset, expected {kind!r}")
+    if validate:
+        schema_of(ds).validate(ds)
+    return ds

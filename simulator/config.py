@@ -1,0 +1,182 @@
+"""The state point and numerical settings of one simulation, in code units (PHYSICS.md).
+
+Code units: small radius a = 1, solvent viscosity eta_f = 1, shear rate shear_rate = 1 by default.
+The physical knobs are the repulsion f_r and the active force f_a; their dimensionless forms are
+``gamma_dot_star = 6 pi eta_f a^2 shear_rate / f_r`` (sigma* = eta_r gamma_dot_star / (6 pi)) and
+``sigma_a_star = f_a / (6 pi eta_f shear_rate a^2)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from typing import Any
+
+INTEGRATORS = ("inertial", "overdamped")
+
+
+class ConfigError(ValueError):
+    """A simulation configuration is invalid; the message lists every bad field."""
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Everything that defines one run. Frozen and hashable: its content names its state point.
+
+    Parameters
+    ----------
+    phi : float
+        Volume fraction, 0 < phi <= 0.64.
+    N : int
+        Number of particles (half radius a, half radius_ratio * a).
+    f_r : float
+        Repulsion amplitude (code force). 0 means no repulsion: sigma* = inf.
+    f_a : float
+        Active force amplitude (code force). 0 means a passive run (no activity computed).
+    mu_p : float
+        Coulomb friction coefficient. 0 keeps no tangential history.
+    strain : float
+        Total strain to run.
+    seed : int
+        Seed of the packing and the activity.
+    shear_rate, eta_f, a : float
+        The units (default 1).
+    radius_ratio : float
+        Large / small radius (1.4).
+    k_n : float or None
+        Normal stiffness; None picks one from the largest expected force (see ``stiffness``).
+    k_t : float or None
+        Tangential stiffness; None means 2/7 k_n.
+    debye_length : float
+        Repulsion decay length lambda (0.02 a).
+    tau_p : float or None
+        Persistence time; None means 1/shear_rate.
+    stokes_number : float
+        St = rho shear_rate a^2/eta_f for the inertial integrator.
+    integrator : {"inertial", "overdamped"}
+    dt : float or None
+        Time step; None derives it from the stiffness and lubrication limits.
+    lubrication_cutoff : float
+        Lubrication acts for h < lubrication_cutoff * a' (0.5).
+    gap_clamp : float
+        h_eff = max(h, gap_clamp * a') (0.001).
+    sample_every : float
+        Strain between samples of the time series.
+    checkpoint_every : float
+        Strain between checkpoints.
+    max_overlap_abort : float
+        Stop with an error when an overlap exceeds this fraction of a' (blow-up guard).
+    """
+
+    phi: float
+    N: int = 1000
+    f_r: float = 1.0
+    f_a: float = 0.0
+    mu_p: float = 1.0
+    strain: float = 10.0
+    seed: int = 0
+    shear_rate: float = 1.0
+    eta_f: float = 1.0
+    a: float = 1.0
+    radius_ratio: float = 1.4
+    k_n: float | None = None
+    k_t: float | None = None
+    debye_length: float = 0.02
+    tau_p: float | None = None
+    stokes_number: float = 0.01
+    integrator: str = "inertial"
+    dt: float | None = None
+    lubrication_cutoff: float = 0.5
+    gap_clamp: float = 0.001
+    sample_every: float = 0.01
+    checkpoint_every: float = 1.0
+    max_overlap_abort: float = 0.1
+
+    def __post_init__(self):
+        problems = []
+
+        def need(ok: bool, text: str):
+            if not ok:
+                problems.append(text)
+
+        need(0 < self.phi <= 0.64, f"phi = {self.phi}: expected 0 < phi <= 0.64")
+        need(isinstance(self.N, int) and self.N >= 2, f"N = {self.N}: expected an integer >= 2")
+        for name in ("f_r", "f_a", "mu_p", "stokes_number"):
+            need(getattr(self, name) >= 0 and math.isfinite(getattr(self, name)), f"{name} = {getattr(self, name)}: expected a finite value >= 0")
+        for name in ("strain", "shear_rate", "eta_f", "a", "debye_length", "sample_every", "checkpoint_every", "gap_clamp", "lubrication_cutoff", "max_overlap_abort"):
+            need(getattr(self, name) > 0, f"{name} = {getattr(self, name)}: expected > 0")
+        need(self.radius_ratio >= 1, f"radius_ratio = {self.radius_ratio}: expected >= 1")
+        for name in ("k_n", "k_t", "tau_p", "dt"):
+            value = getattr(self, name)
+            need(value is None or value > 0, f"{name} = {value}: expected > 0 or None")
+        need(self.integrator in INTEGRATORS, f"integrator = {self.integrator!r}: expected one of {INTEGRATORS}")
+        need(self.integrator != "inertial" or self.stokes_number > 0, "stokes_number = 0 needs integrator = 'overdamped'")
+        need(isinstance(self.seed, int) and self.seed >= 0, f"seed = {self.seed}: expected an integer >= 0")
+        if problems:
+            raise ConfigError("invalid simulation configuration:\n  - " + "\n  - ".join(problems))
+
+    # -- derived quantities -----------------------------------------------------------------
+    @property
+    def passive(self) -> bool:
+        return self.f_a == 0.0
+
+    @property
+    def frictional(self) -> bool:
+        return self.mu_p > 0.0
+
+    @property
+    def repulsive(self) -> bool:
+        return self.f_r > 0.0
+
+    @property
+    def sigma_a_star(self) -> float:
+        return self.f_a / (6 * math.pi * self.eta_f * self.shear_rate * self.a**2)
+
+    @property
+    def gamma_dot_star(self) -> float:
+        """6 pi eta_f a^2 shear_rate / f_r (inf without repulsion)."""
+        return math.inf if self.f_r == 0 else 6 * math.pi * self.eta_f * self.a**2 * self.shear_rate / self.f_r
+
+    @property
+    def persistence_time(self) -> float:
+        return 1.0 / self.shear_rate if self.tau_p is None else self.tau_p
+
+    @property
+    def density(self) -> float:
+        """rho from St = rho shear_rate a^2 / eta_f."""
+        return self.stokes_number * self.eta_f / (self.shear_rate * self.a**2)
+
+    # -- conversion -------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> "SimulationConfig":
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "SimulationConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(f"unknown simulation setting(s) {unknown}; known: {sorted(known)}")
+        return cls(**d)
+
+    @classmethod
+    def from_toml(cls, path) -> "SimulationConfig":
+        with open(path, "rb") as fh:
+            return cls.from_dict(tomllib.load(fh))
+
+    @classmethod
+    def from_sigma_a_star(cls, sigma_a_star: float, **kwargs) -> "SimulationConfig":
+        """Make a config whose active force gives the requested sigma*_a."""
+        probe = cls(**kwargs)
+        return probe.replace(f_a=sigma_a_star * 6 * math.pi * probe.eta_f * probe.shear_rate * probe.a**2)
+
+    @classmethod
+    def from_gamma_dot_star(cls, gamma_dot_star: float, **kwargs) -> "SimulationConfig":
+        """Make a config whose repulsion gives the requested dimensionless rate (inf: f_r = 0)."""
+        probe = cls(**kwargs)
+        f_r = 0.0 if math.isinf(gamma_dot_star) else 6 * math.pi * probe.eta_f * probe.a**2 * probe.shear_rate / gamma_dot_star
+        return probe.replace(f_r=f_r)
