@@ -1,0 +1,131 @@
+"""``scalingrheo import {table,lammps,lfdem} FILE... -o OUT.nc``: real files to a flow-curve set.
+
+Mappings are given as repeated ``--column QUANTITY=NAME`` and ``--unit QUANTITY=UNIT`` options.
+Several files make one set (one point per table row, per LAMMPS log or per LF-DEM file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+import warnings
+from pathlib import Path
+
+from data_schema import write_dataset
+from data_schema.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, concat_flow_curves, read_lammps_logs,
+                                   read_lfdem, read_table)
+from data_schema.importers.points import read_each
+
+
+def _pairs(values: list[str] | None, option: str) -> dict[str, str]:
+    out = {}
+    for text in values or []:
+        key, sep, value = text.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"{option} {text!r}: expected QUANTITY=VALUE, e.g. {option} stress='Shear Stress'")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _common(p: argparse.ArgumentParser, invalid_default: str) -> None:
+    p.add_argument("files", nargs="+", metavar="FILE", help="files to import")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.nc", help="flow-curve set to write (netCDF)")
+    p.add_argument("--column", action="append", metavar="QUANTITY=NAME", help="which column holds a quantity (repeatable)")
+    p.add_argument("--origin", help="instrument or simulator name (default: detected)")
+    p.add_argument("--invalid", choices=("error", "flag"), default=invalid_default,
+                   help=f"meaningless viscosities: raise, or keep with valid=False (default {invalid_default})")
+    p.add_argument("--huge", type=float, default=HUGE_VISCOSITY,
+                   help=f"viscosity above which a point is meaningless (default {HUGE_VISCOSITY:g})")
+
+
+def _steady(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--phi", type=float, help="volume fraction of every file")
+    p.add_argument("--sigma-a-star", type=float, help="dimensionless active stress of every file")
+    p.add_argument("--discard", type=float, default=0.2, help="fraction of rows dropped as transient (default 0.2)")
+    p.add_argument("--discard-strain", type=float, help="strain dropped as transient instead (needs a strain column)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("import", help="import rheometer tables, LAMMPS logs or LF-DEM output as a flow-curve set")
+    kinds = p.add_subparsers(dest="kind", required=True, metavar="KIND")
+
+    t = kinds.add_parser("table", help="CSV/TSV rheometer exports (long or wide layout)")
+    _common(t, "error")
+    t.add_argument("--unit", action="append", metavar="QUANTITY=UNIT", help="unit of a quantity, e.g. viscosity='mPa s' (repeatable)")
+    t.add_argument("--layout", choices=("auto", "long", "wide"), default="auto")
+    t.add_argument("--phi", type=float, help="volume fraction of a table without a phi column")
+    t.add_argument("--perturbation-name", help="named perturbation, e.g. osp_rate")
+    t.add_argument("--perturbation-units", help="its unit, e.g. 1/s")
+    t.add_argument("--delimiter", help="cell separator (default: sniffed); 'tab' for a tab")
+    t.add_argument("--decimal", choices=(".", ","), help="decimal separator (default: guessed)")
+    t.add_argument("--skip-rows", type=int, help="lines before the header row (default: detected)")
+    t.add_argument("--encoding", help="text encoding (default: from the byte-order mark, else UTF-8)")
+    t.set_defaults(func=run_table)
+
+    lm = kinds.add_parser("lammps", help="LAMMPS log files, one steady-state point each")
+    _common(lm, "flag")
+    _steady(lm)
+    lm.add_argument("--phi-variable", help="name of the LAMMPS variable holding phi")
+    lm.add_argument("--sigma-a-star-variable", help="name of the LAMMPS variable holding sigma_a_star")
+    lm.set_defaults(func=run_lammps)
+
+    lf = kinds.add_parser("lfdem", help="LF-DEM data_*.dat files, one steady-state point each")
+    _common(lf, "flag")
+    _steady(lf)
+    lf.add_argument("--stress-scale", type=float, help="factor from LF-DEM stress to sigma_star (default 1/(6 pi) in r units)")
+    lf.set_defaults(func=run_lfdem)
+
+
+def _write(ds, args: argparse.Namespace) -> int:
+    path = write_dataset(ds, args.output)
+    valid = ds["valid"].values
+    print(f"wrote {path}: {valid.size} points ({int(valid.sum())} valid) from {len(args.files)} file(s)")
+    return 0
+
+
+@contextlib.contextmanager
+def _flag_report():
+    # Print flagged-point warnings as one line on stderr, without a Python source location, and
+    # leave the process's warning filters as they were.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FlaggedPointsWarning)
+        yield
+    for w in caught:
+        if issubclass(w.category, FlaggedPointsWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+def run_table(args: argparse.Namespace) -> int:
+    delimiter = "\t" if args.delimiter in ("tab", "\\t") else args.delimiter
+    columns, units = _pairs(args.column, "--column"), _pairs(args.unit, "--unit")
+    with _flag_report():
+        sets = read_each([Path(f) for f in args.files], lambda f: read_table(
+            f, columns=columns, units=units, layout=args.layout,
+            phi=args.phi, perturbation_name=args.perturbation_name, perturbation_units=args.perturbation_units,
+            delimiter=delimiter, decimal=args.decimal, skip_rows=args.skip_rows, encoding=args.encoding,
+            origin=args.origin, invalid=args.invalid, huge=args.huge,
+        ))
+    return _write(concat_flow_curves(sets), args)
+
+
+def run_lammps(args: argparse.Namespace) -> int:
+    with _flag_report():
+        ds = read_lammps_logs(
+            args.files, columns=_pairs(args.column, "--column"), phi=args.phi, phi_variable=args.phi_variable,
+            sigma_a_star=args.sigma_a_star, sigma_a_star_variable=args.sigma_a_star_variable, discard=args.discard,
+            discard_strain=args.discard_strain, origin=args.origin, invalid=args.invalid, huge=args.huge,
+        )
+    return _write(ds, args)
+
+
+def run_lfdem(args: argparse.Namespace) -> int:
+    with _flag_report():
+        ds = read_lfdem(
+            args.files, columns=_pairs(args.column, "--column"), phi=args.phi, sigma_a_star=args.sigma_a_star,
+            stress_scale=args.stress_scale, discard=args.discard, discard_strain=args.discard_strain,
+            origin=args.origin, invalid=args.invalid, huge=args.huge,
+        )
+    return _write(ds, args)

@@ -1,0 +1,230 @@
+"""Write the importer test fixtures in this folder (run once: ``python make_fixtures.py``).
+
+The files imitate real exports (layouts modelled on Anton Paar RheoCompass, TA TRIOS, LAMMPS
+29 Sep 2021 and LF-DEM output) with synthetic numbers from known formulas, so the tests can check
+the values read back. See README.md.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).parent
+
+
+def anton_paar_utf16() -> None:
+    # One flow curve at one volume fraction: tab separated, UTF-16 LE with BOM, a preamble, a header
+    # row and a units row, viscosity in mPa·s. eta = sigma / rate holds exactly in the data.
+    rates = np.geomspace(0.1, 100.0, 8)
+    eta_mpas = 2000.0 * rates**0.3  # shear thickening, mPa s
+    lines = [
+        "Project:\tcornstarch_2024",
+        "Test:\tFlow curve 52 %",
+        "Device:\tMCR 302 SN81234567; FW3.90; Slot3",
+        "Application:\tRheoCompass V1.30.1064",
+        "Measuring System:\tCC27-SN12345; [d=0 mm]",
+        "",
+        "Result:\tcornstarch 52 - 1",
+        "Interval and data points:\t1\t8",
+        "Meas. Pts.\tShear Rate\tShear Stress\tViscosity\tStatus",
+        "\t[1/s]\t[Pa]\t[mPa·s]\t[]",
+    ]
+    for k, (rate, eta) in enumerate(zip(rates, eta_mpas), start=1):
+        stress = eta * 1e-3 * rate
+        lines.append(f"{k}\t{rate:.6g}\t{stress:.6g}\t{eta:.6g}\tDy_auto")
+    (HERE / "anton_paar_flow_curve.txt").write_bytes(("\r\n".join(lines) + "\r\n").encode("utf-16"))  # utf-16 writes the BOM
+
+
+def semicolon_decimal_comma() -> None:
+    # Long layout, UTF-8 with BOM, semicolons, decimal commas, a named perturbation column.
+    rows = ["phi;Shear stress [Pa];Viscosity [Pa s];OSP rate [1/s];Viscosity error [Pa s]"]
+    for phi in (0.50, 0.52):
+        for stress in (1.0, 10.0, 100.0):
+            for osp in (0.0, 5.0):
+                eta = 10.0 * phi * (1 + stress / 100.0) / (1 + osp / 10.0)
+                rows.append(";".join(f"{v:.6g}".replace(".", ",") for v in (phi, stress, eta, osp, 0.01 * eta)))
+    (HERE / "osp_semicolon_comma.csv").write_bytes(("\n".join(rows) + "\n").encode("utf-8-sig"))
+
+
+def wide() -> None:
+    # Wide layout: one stress column, one viscosity column per volume fraction; empty cells where a
+    # volume fraction was not measured at that stress.
+    stresses = [0.5, 1, 2, 5, 10, 20]
+    header = "Shear Stress [Pa],eta phi=0.50 [Pa s],eta phi=0.52 [Pa s],eta phi=0.54 [Pa s]"
+    out = [header]
+    for i, s in enumerate(stresses):
+        cells = [f"{s:g}"]
+        for j, phi in enumerate((0.50, 0.52, 0.54)):
+            eta = 1.0 / (0.6 - phi) ** 2 * (1 + 0.1 * s)
+            cells.append("" if (j == 2 and i >= 4) else f"{eta:.6g}")
+        out.append(",".join(cells))
+    (HERE / "wide_layout.csv").write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def reduced() -> None:
+    # Dimensionless data (sigma_star, eta_r, sigma_a_star) as a simulation group might tabulate it.
+    out = ["phi,sigma_star,eta_r,eta_r_err,sigma_a_star,n_fc"]
+    for phi in (0.54, 0.56):
+        for s in (0.1, 1.0, 10.0):
+            for sa in (0.0, 50.0):
+                eta = 20.0 * (1 + s) * (1 + phi) / (1 + sa / 100)
+                out.append(f"{phi},{s},{eta:.6g},{0.02 * eta:.4g},{sa},{2.0 + s / 10:.3g}")
+    (HERE / "reduced_units.csv").write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def broken_tables() -> None:
+    (HERE / "broken_cells.csv").write_text(
+        "phi,Shear Stress [Pa],Viscosity [Pa s]\n"
+        "0.50,1.0,2.0\n"
+        "0.50,abc,2.1\n"        # line 3: non-numeric stress
+        "0.50,3.0,\n"           # line 4: empty viscosity
+        "0.50,4.0,NaN\n"        # line 5: NaN viscosity
+        "1.20,5.0,2.5\n"        # line 6: phi outside (0, 1)
+        "0.50,6.0,-2.6\n",      # line 7: negative viscosity
+        encoding="utf-8",
+    )
+    (HERE / "broken_units.csv").write_text(
+        "phi,Shear Stress [furlong],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n", encoding="utf-8"
+    )
+    (HERE / "missing_column.csv").write_text(
+        "phi,Torque [mNm],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n", encoding="utf-8"
+    )
+    (HERE / "jammed_table.csv").write_text(
+        "phi,sigma_star,eta_r\n0.55,1.0,100\n0.60,1.0,-50\n0.62,1.0,1e15\n0.56,2.0,120\n", encoding="utf-8"
+    )
+
+
+def _ar1(n: int, rho: float, mean: float, sd: float, rng) -> np.ndarray:
+    x = np.empty(n)
+    x[0] = rng.normal(0.0, sd)
+    noise = rng.normal(0.0, sd * math.sqrt(1 - rho**2), n)
+    for i in range(1, n):
+        x[i] = rho * x[i - 1] + noise[i]
+    return mean + x
+
+
+def lammps(name: str, eta_mean: float, sigstar_mean: float, nfc_mean: float, phi: float, seed: int, columns_ok: bool = True) -> None:
+    rng = np.random.default_rng(seed)
+    n1, n2 = 21, 201
+    strain_rate, dt, every = 1.0, 1e-4, 500  # strain per thermo row = 0.05
+    visc = _ar1(n1 + n2, 0.5, eta_mean, 0.05 * abs(eta_mean), rng)
+    visc[:n1] = eta_mean * np.linspace(0.2, 1.0, n1)  # the start-up transient
+    sig = sigstar_mean * visc / eta_mean
+    nfc = _ar1(n1 + n2, 0.5, nfc_mean, 0.1, rng)
+    third = "c_nfc" if columns_ok else "c_ncontact"
+    header = f"   Step          Temp          v_visc       v_sigstar       {third}        v_strain"
+    out = [
+        "LAMMPS (29 Sep 2021 - Update 2)",
+        "OMP_NUM_THREADS environment is not set. Defaulting to 1 thread. (src/comm.cpp:98)",
+        "  using 1 OpenMP thread(s) per MPI task",
+        f"variable phi equal {phi}",
+        "variable sigastar equal 25.0",
+        "variable erate equal 1.0",
+        "units lj",
+        "atom_style sphere",
+        "comm_modify vel yes",
+        "fix 1 all nve/sphere",
+        "fix 2 all deform 1 xy erate ${erate} remap v",
+        "fix 2 all deform 1 xy erate 1 remap v",
+        "thermo_style custom step temp v_visc v_sigstar c_nfc v_strain",
+        f"thermo {every}",
+        "run 10000",
+        "WARNING: Using 'neigh_modify every 1 delay 0 check yes' setting during minimization (src/min.cpp:188)",
+        "Per MPI rank memory allocation (min/avg/max) = 5.123 | 5.123 | 5.123 Mbytes",
+        header,
+    ]
+    step = 0
+
+    def row(k):
+        return f"{step:8d} {1e-6 * (1 + k % 3):13.6g} {visc[k]:13.8g} {sig[k]:13.8g} {nfc[k]:13.8g} {step * dt * strain_rate:13.8g}"
+
+    for k in range(n1):
+        step = k * every
+        out.append(row(k))
+        if k == 7:
+            out.append("WARNING: Shake determinant < 0.0 (src/RIGID/fix_shake.cpp:2512)")
+    out += [
+        "Loop time of 12.3456 on 1 procs for 10000 steps with 1000 atoms",
+        "",
+        "Performance: 69987.654 tau/day, 810.042 timesteps/s",
+        "99.8% CPU use with 1 MPI tasks x 1 OpenMP threads",
+        "",
+        "run 100000",
+        "Per MPI rank memory allocation (min/avg/max) = 5.123 | 5.123 | 5.123 Mbytes",
+        header,
+    ]
+    # The second run starts with the last row of the first (same Step), as LAMMPS prints it.
+    for k in range(n1 - 1, n1 + n2):
+        step = k * every
+        out.append(row(k))
+        if k == n1 + 50:
+            out.append("WARNING: Dihedral problem: 0 100000 12 13 14 15 (src/dihedral.cpp:123)")
+    out += [
+        "Loop time of 123.456 on 1 procs for 100000 steps with 1000 atoms",
+        "",
+        "Total wall time: 0:02:15",
+    ]
+    (HERE / name).write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def lfdem(name: str, phi_in_header: bool = True, bad_cell: bool = False) -> None:
+    rng = np.random.default_rng(7)
+    n = 200
+    strain = np.arange(n) * 0.05
+    visc = _ar1(n, 0.6, 150.0, 8.0, rng)
+    visc[:20] = np.linspace(40, 150, 20)
+    target_stress = 2.0  # stress-controlled, in r units: sigma_LF
+    rate = target_stress / visc
+    nfc = _ar1(n, 0.6, 3.2, 0.1, rng)
+    header = [
+        "# LF_DEM version v2.5.1-12-gabc1234",
+        "# np 500",
+    ]
+    if phi_in_header:
+        header.append("# VF 0.56")
+    header += [
+        "# Lx 24.5", "# Ly 24.5", "# Lz 24.5", "# flow_type shear",
+        "# data in r units.",
+        "#1: time", "#2: cumulated shear strain", "#3: shear rate", "#4: viscosity",
+        "#5: Viscosity(contact)", "#6: Viscosity(hydro)", "#7: Viscosity(repulsion)",
+        "#8: particle pressure", "#9: particle pressure contact", "#10: N1 viscosity", "#11: N2 viscosity",
+        "#12: energy", "#13: min gap", "#14: max tangential displacement",
+        "#15: contact number", "#16: frictional contact number", "#17: number of interaction",
+        "#18: max velocity", "#19: max angular velocity", "#20: dt", "#21: kn", "#22: kt", "#23: kr",
+        "#24-26: shear strain", "#27: shear stress", "#28: theta shear",
+        "",
+    ]
+    rows = []
+    for k in range(n):
+        cells = [
+            f"{strain[k] / rate[k]:.6g}", f"{strain[k]:.6g}", f"{rate[k]:.6g}", f"{visc[k]:.6g}",
+            f"{0.7 * visc[k]:.6g}", f"{0.2 * visc[k]:.6g}", f"{0.1 * visc[k]:.6g}",
+            "12.3", "10.1", "5.5", "-2.2", "0.01", "-0.012", "0.003",
+            f"{nfc[k] + 0.4:.6g}", f"{nfc[k]:.6g}", "2300", "1.2", "0.8", "1e-4", "10000", "7000", "n",
+            f"{strain[k]:.6g}", "0", "0", f"{target_stress:g}", "0",
+        ]
+        if bad_cell and k == 30:
+            cells[3] = "1.2.3"
+        rows.append(" ".join(cells) + " ")
+    (HERE / name).write_text("\n".join(header + rows) + "\n", encoding="utf-8")
+
+
+def main() -> None:
+    anton_paar_utf16()
+    semicolon_decimal_comma()
+    wide()
+    reduced()
+    broken_tables()
+    lammps("log_phi0.56.lammps", 80.0, 1.5, 3.1, 0.56, seed=1)
+    lammps("log_jammed.lammps", -4.0e15, 2.0, 4.5, 0.62, seed=2)
+    lammps("log_wrong_columns.lammps", 80.0, 1.5, 3.1, 0.56, seed=3, columns_ok=False)
+    lfdem("data_D3N500VF0.56Bidi1.4_0.5Cubic_1_nobrownian_2X_stress2r.dat")
+    lfdem("data_D3N500VF0.58Bidi1.4_0.5Cubic_1_noheader_stress2r.dat", phi_in_header=False)
+    lfdem("data_D3N500VF0.56Bidi1.4_0.5Cubic_1_badcell_stress2r.dat", bad_cell=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,629 @@
+"""Importers: rheometer tables, LAMMPS logs and LF-DEM files to flow-curve sets.
+
+Fixtures are in tests/data/importers/ (see README.md there; regenerate with make_fixtures.py).
+Expected values are recomputed here from the fixture text by independent, simpler parsing, or from
+the formulas the fixtures were made with, never copied from the importer's output.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.signal import lfilter
+
+from data_schema import DataFileError, read_dataset, write_dataset
+from data_schema.importers import (DataFilesError, FlaggedPointsWarning, IgnoredRowsWarning, UnknownUnitError, block_average, concat_flow_curves,
+                                   convert, parse_unit, read_lammps_logs, read_lfdem, read_table)
+from data_schema.importers.lammps import parse_log
+from data_schema.importers.steady_state import steady_start
+from data_schema.importers.units import KNOWN_UNITS, unit_from_header
+from scalingrheo.cli import main
+
+DATA = Path(__file__).parent / "data" / "importers"
+ANTON = DATA / "anton_paar_flow_curve.txt"
+OSP = DATA / "osp_semicolon_comma.csv"
+WIDE = DATA / "wide_layout.csv"
+REDUCED = DATA / "reduced_units.csv"
+LOG = DATA / "log_phi0.56.lammps"
+LOG_JAMMED = DATA / "log_jammed.lammps"
+LFDEM = DATA / "data_D3N500VF0.56Bidi1.4_0.5Cubic_1_nobrownian_2X_stress2r.dat"
+LFDEM_NO_VF = DATA / "data_D3N500VF0.58Bidi1.4_0.5Cubic_1_noheader_stress2r.dat"
+LAMMPS_COLUMNS = {"eta_r": "v_visc", "sigma_star": "v_sigstar", "n_fc": "c_nfc", "strain": "v_strain"}
+
+
+def _round_trip(ds, tmp_path):
+    back = read_dataset(write_dataset(ds, tmp_path / "set.nc"), kind="flow_curves")
+    for name, var in ds.variables.items():
+        if var.dtype.kind in "fiub":
+            np.testing.assert_array_equal(back[name].values, var.values, err_msg=name)
+        else:
+            assert list(back[name].values.astype(str)) == list(var.values.astype(str)), name
+        assert back[name].attrs.get("units") == var.attrs.get("units"), name
+    assert back.attrs == ds.attrs
+    return back
+
+
+# -- units --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, name", [
+    ("Pa", "Pa"), ("mPa", "mPa"), ("Pa s", "Pa s"), ("Pa·s", "Pa s"), ("Pa.s", "Pa s"), ("Pa*s", "Pa s"),
+    ("mPa·s", "mPa s"), ("mPas", "mPa s"), ("cP", "cP"), ("1/s", "1/s"), ("s⁻¹", "1/s"), ("s^-1", "1/s"),
+    ("[1/s]", "1/s"), ("1", "1"), ("%", "%"),
+])
+def test_unit_spellings_of_instruments_are_understood(text, name):
+    assert parse_unit(text).name == name
+
+
+def test_unit_conversions_to_schema_units():
+    assert convert(2500.0, "mPa s", "Pa s") == pytest.approx(2.5)
+    assert convert(1.0, "cP", "mPa s") == pytest.approx(1.0)
+    assert convert(1.0, "P", "Pa s") == pytest.approx(0.1)
+    assert convert(60.0, "1/min", "1/s") == pytest.approx(1.0)
+    assert convert(3.0, "kPa", "Pa") == pytest.approx(3000.0)
+    with pytest.raises(ValueError, match="viscosity"):
+        convert(1.0, "Pa", "Pa s")
+
+
+def test_unknown_unit_lists_the_known_ones():
+    with pytest.raises(UnknownUnitError) as err:
+        parse_unit("furlong/fortnight")
+    for known in ("Pa", "mPa s", "cP", "1/s"):
+        assert known in str(err.value)
+
+
+def test_header_units_are_split_off():
+    assert unit_from_header("Shear Stress [Pa]") == ("Shear Stress", "Pa")
+    assert unit_from_header("Viscosity (mPa·s)") == ("Viscosity", "mPa·s")
+    assert unit_from_header("phi") == ("phi", None)
+
+
+_UNIT_PAIRS = [(a, b) for a in KNOWN_UNITS.values() for b in KNOWN_UNITS.values() if a.dimension == b.dimension]
+
+
+@given(st.sampled_from(_UNIT_PAIRS), st.floats(min_value=-1e12, max_value=1e12, allow_nan=False))
+def test_converting_there_and_back_is_identity(pair, x):
+    a, b = pair
+    assert convert(convert(x, a, b), b, a) == pytest.approx(x, rel=1e-12, abs=1e-300)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.floats(min_value=1e-3, max_value=1e6, allow_nan=False), min_size=1, max_size=6),
+    st.sampled_from([(",", "."), ("\t", "."), (";", ","), ("\t", ",")]),
+    st.sampled_from(["utf-8", "utf-8-sig", "utf-16"]),
+)
+def test_a_table_in_mpa_s_reads_back_in_pa_s(eta_mpas, dialect, encoding):
+    delimiter, decimal = dialect
+    rows = ["Project: x", "", delimiter.join(["phi", "Shear Stress [Pa]", "Viscosity [mPa·s]"])]
+    for k, eta in enumerate(eta_mpas, start=1):
+        cells = [f"{0.5:.2f}", f"{float(k):.3f}", repr(eta)]
+        rows.append(delimiter.join(c.replace(".", decimal) for c in cells))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "t.csv"
+        path.write_bytes("\n".join(rows).encode(encoding))
+        ds = read_table(path)
+    np.testing.assert_allclose(ds["eta"].values, np.array(eta_mpas) / 1000.0, rtol=1e-15)
+    assert ds["eta"].attrs["units"] == "Pa s"
+
+
+# -- rheometer tables ---------------------------------------------------------------------
+
+def _anton_rows():
+    # Independent reading of the fixture: UTF-16, tab separated, rows that start with an integer.
+    text = ANTON.read_bytes().decode("utf-16")
+    rows = [line.split("\t") for line in text.splitlines()]
+    return [(i + 1, r) for i, r in enumerate(rows) if r and r[0].isdigit()]
+
+
+def test_anton_paar_utf16_export_with_preamble(tmp_path):
+    ds = read_table(ANTON, phi=0.52)
+    rows = _anton_rows()
+    assert ds.sizes["point"] == len(rows) == 8
+    np.testing.assert_allclose(ds["eta"].values, [float(r[3]) / 1000 for _, r in rows], rtol=1e-15)
+    np.testing.assert_allclose(ds["sigma"].values, [float(r[2]) for _, r in rows], rtol=1e-15)
+    np.testing.assert_allclose(ds["eta"].values, ds["sigma"].values / ds["shear_rate"].values, rtol=1e-5)
+    assert list(ds["source"].values) == [f"{ANTON.name}:{line}" for line, _ in rows]
+    assert ds.attrs["origin"].startswith("Anton Paar")
+    prov = json.loads(ds.attrs["provenance"])
+    assert prov["encoding"] == "utf-16" and prov["delimiter"] == "\t" and prov["units"]["viscosity"] == "mPa s"
+    _round_trip(ds, tmp_path)
+
+
+def test_given_skip_rows_and_units_override_the_detection():
+    detected = read_table(ANTON, phi=0.52)
+    given = read_table(ANTON, phi=0.52, skip_rows=8, units={"viscosity": "Pa s"}, origin="MCR 302")
+    np.testing.assert_allclose(given["eta"].values, 1000 * detected["eta"].values)
+    assert given.attrs["origin"] == "MCR 302"
+
+
+def test_semicolon_decimal_comma_with_named_perturbation(tmp_path):
+    ds = read_table(OSP, perturbation_name="osp_rate")
+    phi, sigma, pert = ds["phi"].values, ds["sigma"].values, ds["perturbation"].values
+    expected = 10.0 * phi * (1 + sigma / 100.0) / (1 + pert / 10.0)  # the formula of the fixture
+    np.testing.assert_allclose(ds["eta"].values, expected, rtol=1e-5)
+    np.testing.assert_allclose(ds["eta_err"].values, 0.01 * expected, rtol=1e-4)
+    assert ds.sizes["point"] == 12
+    assert ds.attrs["perturbation_name"] == "osp_rate"
+    assert ds["perturbation"].attrs["units"] == "1/s"
+    back = _round_trip(ds, tmp_path)
+    assert back.attrs["perturbation_name"] == "osp_rate"
+
+
+def test_decimal_point_forced_on_a_decimal_comma_file_names_the_cell():
+    with pytest.raises(DataFileError) as err:
+        read_table(OSP, perturbation_name="osp_rate", decimal=".", skip_rows=0)
+    text = str(err.value)
+    assert OSP.name in text and "line 2, column 'phi'" in text and "decimal=','" in text
+
+
+def test_wide_layout(tmp_path):
+    ds = read_table(WIDE)
+    assert sorted(set(ds["phi"].values.round(6))) == [0.5, 0.52, 0.54]
+    assert int((ds["phi"] == 0.54).sum()) == 4  # two cells of that column are empty
+    expected = 1.0 / (0.6 - ds["phi"].values) ** 2 * (1 + 0.1 * ds["sigma"].values)
+    np.testing.assert_allclose(ds["eta"].values, expected, rtol=1e-5)
+    _round_trip(ds, tmp_path)
+
+
+def test_dimensionless_table_gives_sigma_star_and_eta_r(tmp_path):
+    ds = read_table(REDUCED)
+    assert {"sigma_star", "eta_r", "eta_r_err", "sigma_a_star", "n_fc"} <= set(ds.data_vars)
+    assert "sigma" not in ds and "eta" not in ds
+    expected = 20.0 * (1 + ds["sigma_star"]) * (1 + ds["phi"]) / (1 + ds["sigma_a_star"] / 100)
+    np.testing.assert_allclose(ds["eta_r"].values, expected.values, rtol=1e-5)
+    _round_trip(ds, tmp_path)
+
+
+def test_viscosity_from_stress_and_rate(tmp_path):
+    path = tmp_path / "rate.csv"
+    path.write_text("Volume fraction,Stress (kPa),Shear rate [1/min]\n0.4,1,60\n0.4,2,30\n", encoding="utf-8")
+    ds = read_table(path)
+    np.testing.assert_allclose(ds["sigma"].values, [1000.0, 2000.0])
+    np.testing.assert_allclose(ds["eta"].values, [1000.0 / 1.0, 2000.0 / 0.5])
+
+
+def test_user_column_mapping(tmp_path):
+    path = tmp_path / "odd.tsv"
+    path.write_text("vol\tTau [Pa]\tEta_app [cP]\n0.3\t1.5\t900\n", encoding="utf-8")
+    ds = read_table(path, columns={"phi": "vol", "stress": "tau", "viscosity": "ETA_APP"})
+    assert ds["eta"].values[0] == pytest.approx(0.9)
+    assert ds["phi"].values[0] == pytest.approx(0.3)
+
+
+# -- bad tables -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("line, column, words", [
+    (3, "Shear Stress [Pa]", "'abc', not a number"),
+    (4, "Viscosity [Pa s]", "empty"),
+    (5, "Viscosity [Pa s]", "NaN"),
+    (6, "phi", "outside (0, 1)"),
+    (7, "Viscosity [Pa s]", "<= 0"),
+])
+def test_bad_cells_are_named_by_file_line_and_column(line, column, words):
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "broken_cells.csv")
+    matching = [str(p) for p in err.value.problems if p.where == f"line {line}, column {column!r}"]
+    assert matching, str(err.value)
+    assert words in matching[0]
+    assert "broken_cells.csv" in str(err.value)
+
+
+def test_all_problems_of_a_file_are_collected():
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "broken_cells.csv")
+    assert len(err.value.problems) == 5
+    assert "5 problem(s)" in str(err.value)
+
+
+def test_unknown_unit_in_header():
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "broken_units.csv")
+    text = str(err.value)
+    assert "broken_units.csv" in text and "line 1, column 'Shear Stress [furlong]'" in text
+    assert "'furlong'" in text and "mPa s" in text
+
+
+def test_missing_column_lists_the_columns_there_are():
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "missing_column.csv")
+    text = str(err.value)
+    assert "missing_column.csv, line 1" in text and "no column for stress" in text and "'Torque [mNm]'" in text
+
+
+def test_missing_unit_is_an_error(tmp_path):
+    path = tmp_path / "nounit.csv"
+    path.write_text("phi,stress,viscosity\n0.5,1,2\n", encoding="utf-8")
+    with pytest.raises(DataFileError) as err:
+        read_table(path)
+    text = str(err.value)
+    assert "line 1, column 'stress'" in text and "gives no unit" in text and "line 1, column 'viscosity'" in text
+
+
+def test_undecodable_file_names_the_line(tmp_path):
+    path = tmp_path / "latin1.csv"
+    path.write_bytes("phi,Shear Stress [Pa],Viscosity [Pa s],T [°C]\n0.5,1,2,20\n".encode("cp1252"))
+    with pytest.raises(DataFileError) as err:
+        read_table(path)
+    assert "line 1" in str(err.value) and "encoding=" in str(err.value)
+    ds = read_table(path, encoding="cp1252")
+    assert ds["eta"].values[0] == 2.0
+
+
+# -- flags -----------------------------------------------------------------------------------
+
+def test_table_meaningless_viscosities_are_errors_by_default():
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "jammed_table.csv")
+    wheres = [p.where for p in err.value.problems]
+    assert wheres == ["line 3, column 'eta_r'", "line 4, column 'eta_r'"]
+
+
+def test_table_meaningless_viscosities_flagged_on_request(tmp_path):
+    with pytest.warns(FlaggedPointsWarning, match=r"2 of 4 points .*1 with eta_r <= 0, 1 with eta_r > 1e\+08"):
+        ds = read_table(DATA / "jammed_table.csv", invalid="flag")
+    assert list(ds["valid"].values) == [True, False, False, True]
+    assert ds["flag"].values[1].startswith("eta_r <= 0") and ds["flag"].values[2].startswith("eta_r > 1e+08")
+    assert ds["eta_r"].values[2] == 1e15  # kept as it was
+    back = _round_trip(ds, tmp_path)
+    assert list(back["valid"].values) == [True, False, False, True]
+
+
+def test_huge_threshold_is_configurable():
+    with pytest.warns(FlaggedPointsWarning, match="1 of 4"):
+        ds = read_table(DATA / "jammed_table.csv", invalid="flag", huge=1e16)
+    assert list(ds["valid"].values) == [True, False, True, True]
+
+
+def test_invalid_option_is_checked():
+    with pytest.raises(ValueError, match="invalid="):
+        read_table(REDUCED, invalid="ignore")
+
+
+# -- steady state -----------------------------------------------------------------------------
+
+def _ar1(n, rho, seed):
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0.0, math.sqrt(1 - rho**2), n)
+    noise[0] = rng.normal()
+    return lfilter([1.0], [1.0, -rho], noise)
+
+
+def test_block_average_of_independent_samples_is_the_naive_error():
+    x = np.random.default_rng(0).normal(3.0, 2.0, 4096)
+    result = block_average(x)
+    assert result.mean == pytest.approx(x.mean())
+    assert result.sem == pytest.approx(x.std(ddof=1) / math.sqrt(x.size), rel=0.15)
+    assert result.converged
+
+
+def test_block_average_matches_the_exact_error_of_an_ar1_series():
+    # Var(mean) of AR(1) with unit variance is (1 + rho) / (1 - rho) / n for n >> correlation time.
+    n, rho = 2**14, 0.8
+    exact = math.sqrt((1 + rho) / (1 - rho) / n)
+    ratios = np.array([block_average(_ar1(n, rho, seed)).sem / exact for seed in range(20)])
+    naive = np.array([_ar1(n, rho, seed).std() / math.sqrt(n) / exact for seed in range(3)])
+    assert np.all(naive < 0.4)  # the naive error would be three times too small
+    assert 0.85 < np.median(ratios) < 1.15
+    assert np.all((ratios > 0.6) & (ratios < 1.6))
+
+
+def test_block_average_edge_cases():
+    assert block_average(np.full(100, 2.0)).sem == 0.0
+    assert math.isnan(block_average([1.0]).sem)
+    short = block_average([1.0, 2.0, 3.0])
+    assert short.sem == pytest.approx(np.std([1.0, 2.0, 3.0], ddof=1) / math.sqrt(3)) and not short.converged
+
+
+def test_steady_start():
+    assert steady_start(10, discard=0.25) == 3
+    assert steady_start(5, strain=[0.0, 0.5, 1.0, 1.5, 2.0], discard_strain=1.0) == 2
+    with pytest.raises(ValueError, match="strain"):
+        steady_start(5, discard_strain=1.0)
+
+
+# -- LAMMPS -------------------------------------------------------------------------------------
+
+def _thermo_rows(path):
+    # Independent reading: every line of six numbers is a thermo row; repeated steps once.
+    rows, seen = [], set()
+    for line in path.read_text().splitlines():
+        tokens = line.split()
+        if len(tokens) == 6 and all(re.fullmatch(r"[-+0-9.eE]+", t) for t in tokens) and tokens[0] not in seen:
+            seen.add(tokens[0])
+            rows.append([float(t) for t in tokens])
+    return np.array(rows)
+
+
+def test_lammps_log_with_two_blocks_and_warnings(tmp_path):
+    blocks, variables, version = parse_log(LOG)
+    assert len(blocks) == 2 and all(b.complete for b in blocks)
+    assert [len(b.lines) for b in blocks] == [21, 202]  # warnings skipped, the repeated row in both
+    assert version == "29 Sep 2021 - Update 2"
+    ds = read_lammps_logs(LOG, columns=LAMMPS_COLUMNS, phi_variable="phi", sigma_a_star_variable="sigastar")
+    rows = _thermo_rows(LOG)
+    kept = rows[math.ceil(0.2 * len(rows)):]
+    assert ds["eta_r"].values[0] == pytest.approx(kept[:, 2].mean(), rel=1e-12)
+    assert ds["sigma_star"].values[0] == pytest.approx(kept[:, 3].mean(), rel=1e-12)
+    assert ds["n_fc"].values[0] == pytest.approx(kept[:, 4].mean(), rel=1e-12)
+    assert 0 < ds["eta_r_err"].values[0] < kept[:, 2].std()
+    assert ds["phi"].values[0] == 0.56 and ds["sigma_a_star"].values[0] == 25.0
+    assert ds.attrs["origin"] == "LAMMPS (29 Sep 2021 - Update 2)"
+    assert ds["source"].values[0].startswith(f"{LOG.name}:lines ")
+    _round_trip(ds, tmp_path)
+
+
+def test_lammps_discard_by_strain():
+    ds = read_lammps_logs(LOG, columns=LAMMPS_COLUMNS, phi=0.56, discard_strain=2.0)
+    rows = _thermo_rows(LOG)
+    kept = rows[rows[:, 5] - rows[0, 5] >= 2.0]
+    assert ds["eta_r"].values[0] == pytest.approx(kept[:, 2].mean(), rel=1e-12)
+    assert json.loads(ds.attrs["provenance"])["runs"][str(LOG)]["first_kept_row"] == len(rows) - len(kept)
+
+
+def test_lammps_jammed_run_is_flagged_by_default():
+    with pytest.warns(FlaggedPointsWarning, match="1 of 2 points"):
+        ds = read_lammps_logs([LOG, LOG_JAMMED], columns=LAMMPS_COLUMNS, phi=[0.56, 0.62])
+    assert list(ds["valid"].values) == [True, False]
+    assert ds["eta_r"].values[1] < 0 and "eta_r <= 0" in ds["flag"].values[1]
+    with pytest.raises(DataFileError) as err:
+        read_lammps_logs(LOG_JAMMED, columns=LAMMPS_COLUMNS, phi=0.62, invalid="error")
+    assert "log_jammed.lammps" in str(err.value) and "column 'v_visc'" in str(err.value) and "lines " in str(err.value)
+
+
+def test_lammps_missing_column_names_what_exists():
+    with pytest.raises(DataFileError) as err:
+        read_lammps_logs(DATA / "log_wrong_columns.lammps", columns=LAMMPS_COLUMNS, phi=0.56)
+    text = str(err.value)
+    assert "log_wrong_columns.lammps, line 18" in text and "'c_nfc' (for n_fc)" in text and "c_ncontact" in text
+
+
+def test_lammps_default_column_names_and_bad_variables(tmp_path):
+    lines = ["variable phi equal ${x}", "variable sa equal 1", "variable sa equal 2", "Step v_eta_r v_sigma_star"]
+    lines += [f"{k} {50 + k % 2} 0.5" for k in range(40)] + ["Loop time of 1 on 1 procs"]
+    log = tmp_path / "log.lammps"
+    log.write_text("\n".join(lines) + "\n")
+    ds = read_lammps_logs(log, phi=0.5)
+    assert ds["eta_r"].values[0] == pytest.approx(50.5, abs=0.05)
+    with pytest.raises(DataFileError) as err:
+        read_lammps_logs(log, phi_variable="phi", sigma_a_star_variable="sa")
+    text = str(err.value)
+    assert "line 1: variable phi is '${x}', not a number" in text
+    assert "1 (line 2), 2 (line 3)" in text
+
+
+def test_lammps_non_numeric_thermo_cell(tmp_path):
+    lines = ["Step v_eta_r v_sigma_star"] + [f"{k} 50 0.5" for k in range(20)] + ["20 fifty 0.5", "Loop time of 1"]
+    log = tmp_path / "log.bad"
+    log.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataFileError) as err:
+        read_lammps_logs(log, phi=0.5)
+    assert "log.bad, line 22, column 'v_eta_r': is 'fifty', not a number" in str(err.value)
+
+
+# -- LF-DEM --------------------------------------------------------------------------------------
+
+def _lfdem_table(path):
+    text = [line.replace(" n ", " nan ") for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    return np.loadtxt(text)
+
+
+def test_lfdem_file_with_header(tmp_path):
+    ds = read_lfdem(LFDEM)
+    table = _lfdem_table(LFDEM)
+    kept = table[math.ceil(0.2 * len(table)):]
+    assert ds["phi"].values[0] == 0.56  # from "# VF 0.56"
+    assert ds["eta_r"].values[0] == pytest.approx(kept[:, 3].mean(), rel=1e-12)  # "#4: viscosity"
+    assert ds["n_fc"].values[0] == pytest.approx(kept[:, 15].mean(), rel=1e-12)  # "#16: frictional contact number"
+    # stress-controlled at sigma_LF = 2 in r units: sigma_star = sigma_LF / (6 pi)
+    assert ds["sigma_star"].values[0] == pytest.approx(2.0 / (6 * math.pi), rel=1e-12)
+    assert ds.attrs["origin"] == "LF_DEM v2.5.1-12-gabc1234"
+    _round_trip(ds, tmp_path)
+
+
+def test_lfdem_rate_controlled_stress_is_viscosity_times_rate(tmp_path):
+    # Zero the "shear stress" column: sigma_LF then comes from eta_r * rate, which is 2 here.
+    lines = LFDEM.read_text().splitlines()
+    out = []
+    for line in lines:
+        if line.strip() and not line.startswith("#"):
+            cells = line.split()
+            cells[26] = "0"
+            line = " ".join(cells)
+        out.append(line)
+    path = tmp_path / "data_rate.dat"
+    path.write_text("\n".join(out) + "\n")
+    ds = read_lfdem(path)
+    assert ds["sigma_star"].values[0] == pytest.approx(2.0 / (6 * math.pi), rel=1e-5)
+    assert json.loads(ds.attrs["provenance"])["runs"][str(path)]["stress_from"] == "viscosity * shear rate"
+
+
+def test_lfdem_phi_from_file_name_or_user():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FlaggedPointsWarning)  # valid runs raise no flag warning
+        ds = read_lfdem([LFDEM, LFDEM_NO_VF])
+    assert list(ds["phi"].values) == [0.56, 0.58]
+    ds = read_lfdem([LFDEM, LFDEM_NO_VF], phi={LFDEM.name: 0.5, LFDEM_NO_VF.name: 0.51}, sigma_a_star=10.0)
+    assert list(ds["phi"].values) == [0.5, 0.51] and list(ds["sigma_a_star"].values) == [10.0, 10.0]
+
+
+def test_lfdem_old_header_ranges_off_by_one(tmp_path):
+    # Some LF-DEM versions wrote "#24-27" for a 3-wide column; columns must follow the start numbers.
+    text = LFDEM.read_text().replace("#24-26: shear strain", "#24-27: shear strain")
+    path = tmp_path / "data_old.dat"
+    path.write_text(text)
+    assert read_lfdem(path)["sigma_star"].values[0] == pytest.approx(2.0 / (6 * math.pi))
+
+
+def test_lfdem_bad_files(tmp_path):
+    with pytest.raises(DataFileError) as err:
+        read_lfdem(DATA / "data_D3N500VF0.56Bidi1.4_0.5Cubic_1_badcell_stress2r.dat")
+    assert "badcell_stress2r.dat, line 66, column 'viscosity': is '1.2.3', not a number" in str(err.value)
+    with pytest.raises(DataFileError) as err:
+        read_lfdem(LFDEM, columns={"n_fc": "contacts"})
+    assert "header, lines 1-34: has no column 'contacts' for n_fc" in str(err.value) and "'frictional contact number'" in str(err.value)
+    h_units = tmp_path / "data_h.dat"
+    h_units.write_text(LFDEM.read_text().replace("# data in r units.", "# data in h units."))
+    with pytest.raises(DataFileError, match="stress_scale"):
+        read_lfdem(h_units)
+    assert read_lfdem(h_units, stress_scale=1.0)["sigma_star"].values[0] == pytest.approx(2.0)
+
+
+# -- joining and the command line -------------------------------------------------------------------
+
+def test_concat_keeps_points_and_refuses_mixed_variables():
+    a, b = read_table(WIDE), read_table(ANTON, phi=0.52)
+    joined = concat_flow_curves([a, read_table(WIDE)])
+    assert joined.sizes["point"] == 2 * a.sizes["point"]
+    assert len(json.loads(joined.attrs["provenance"])) == 2
+    with pytest.raises(ValueError, match="variables"):
+        concat_flow_curves([a, b])
+
+
+def test_cli_import_table(tmp_path, capsys):
+    out = tmp_path / "osp.nc"
+    code = main(["import", "table", str(OSP), str(OSP), "-o", str(out), "--perturbation-name", "osp_rate",
+                 "--unit", "viscosity=mPa s"])
+    assert code == 0
+    ds = read_dataset(out, kind="flow_curves")
+    assert ds.sizes["point"] == 24
+    direct = read_table(OSP, perturbation_name="osp_rate")
+    np.testing.assert_allclose(ds["eta"].values[:12], direct["eta"].values / 1000)
+    assert "24 points" in capsys.readouterr().out
+
+
+def test_cli_import_simulations(tmp_path, capsys):
+    out = tmp_path / "lammps.nc"
+    args = ["import", "lammps", str(LOG), str(LOG_JAMMED), "-o", str(out), "--phi-variable", "phi"]
+    args += [f"--column={q}={c}" for q, c in LAMMPS_COLUMNS.items()]
+    assert main(args) == 0
+    assert list(read_dataset(out)["valid"].values) == [True, False]
+    assert "1 of 2 points kept with valid=False" in capsys.readouterr().err
+    out2 = tmp_path / "lfdem.nc"
+    assert main(["import", "lfdem", str(LFDEM), "-o", str(out2), "--discard", "0.5"]) == 0
+    assert read_dataset(out2)["phi"].values[0] == 0.56
+
+
+def test_cli_reports_bad_files(tmp_path, capsys):
+    code = main(["import", "table", str(DATA / "broken_cells.csv"), "-o", str(tmp_path / "x.nc")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "broken_cells.csv, line 3, column 'Shear Stress [Pa]'" in err
+    assert not (tmp_path / "x.nc").exists()
+
+
+# -- more table shapes --------------------------------------------------------------------------------
+
+TA_STYLE = (
+    "Filename\tcornstarch.tri\nInstrument serial number\t4010-1234\nrundate\t3/12/2024\n"
+    "Geometry name\t40 mm parallel plate\nTemperature\t25.0\t°C\n[step]\nFlow ramp - 1\n"
+    "Shear rate\tStress\tViscosity\tStep time\tTemperature\n1/s\tPa\tPa.s\ts\t°C\n"
+    "0.1\t1.2\t12\t5\t25.01\n1\t3.4\t3.4\t10\t25.02\n"
+    "\n[step]\nFlow ramp - 2\n"
+    "Shear rate\tStress\tViscosity\tStep time\tTemperature\n1/s\tPa\tPa.s\ts\t°C\n"
+    "0.1\t1.0\t10\t5\t25.0\n"
+)
+
+
+def test_ta_style_export_with_units_row_and_two_steps(tmp_path):
+    path = tmp_path / "trios.txt"
+    path.write_text(TA_STYLE, encoding="utf-8")
+    with pytest.warns(IgnoredRowsWarning, match="ends at line 12; more rows of numbers follow from line 17"):
+        ds = read_table(path, phi=0.45, origin="TA DHR-3")
+    np.testing.assert_allclose(ds["eta"].values, [12.0, 3.4])
+    np.testing.assert_allclose(ds["shear_rate"].values, [0.1, 1.0])
+    assert list(ds["source"].values) == ["trios.txt:10", "trios.txt:11"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        second = read_table(path, phi=0.45, skip_rows=14)
+    np.testing.assert_allclose(second["eta"].values, [10.0])
+
+
+def test_wide_columns_given_and_constant_perturbation(tmp_path):
+    path = tmp_path / "wide.csv"
+    path.write_text("Stress [Pa];A [mPa s];B [Pa s]\n1;100;0,2\n2;110;\n", encoding="utf-8")
+    ds = read_table(path, layout="wide", phi_columns={0.4: "A", 0.45: "B"},
+                    perturbation=30.0, perturbation_name="acoustic_voltage", perturbation_units="V")
+    assert list(ds["phi"].values) == [0.4, 0.45, 0.4]
+    np.testing.assert_allclose(ds["eta"].values, [0.1, 0.2, 0.11])
+    assert ds["perturbation"].attrs["units"] == "V" and ds.attrs["perturbation_name"] == "acoustic_voltage"
+    np.testing.assert_allclose(ds["perturbation"].values, 30.0)
+
+
+def test_phi_in_percent_and_phi_given_twice(tmp_path):
+    path = tmp_path / "pct.csv"
+    path.write_text("phi [%],Shear Stress [Pa],Viscosity [Pa s]\n52,1,2\n", encoding="utf-8")
+    assert read_table(path)["phi"].values[0] == pytest.approx(0.52)
+    with pytest.raises(ValueError, match="give one"):
+        read_table(path, phi=0.5)
+
+
+def test_german_export(tmp_path):
+    path = tmp_path / "de.csv"
+    text = "Probe:;Maisstärke\nMesspunkt;Scherrate [1/s];Schubspannung [Pa];Viskosität [mPa·s]\n1;0,5;1,5;3000\n2;1,0;2,5;2500\n"
+    path.write_text(text, encoding="utf-8")
+    ds = read_table(path, phi=0.44)
+    np.testing.assert_allclose(ds["eta"].values, [3.0, 2.5])
+    np.testing.assert_allclose(ds["shear_rate"].values, [0.5, 1.0])
+    assert json.loads(ds.attrs["provenance"])["decimal"] == ","
+
+
+def test_header_is_the_row_above_the_longest_run_of_numbers(tmp_path):
+    # The preamble has a names line over one line of numbers; the table below has more rows.
+    path = tmp_path / "pre.csv"
+    path.write_text("Interval,Points,Of\n1,8,2\n\nphi,Shear Stress [Pa],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n", encoding="utf-8")
+    ds = read_table(path)
+    assert list(ds["source"].values) == ["pre.csv:5", "pre.csv:6"]
+
+
+def test_lammps_warning_after_header_and_run_cut_off(tmp_path):
+    lines = ["Step Time v_eta_r v_sigma_star", "WARNING: Too many neighbors (src/npair.cpp:1)"]
+    lines += [f"{k} {0.1 * k:.1f} {40 + k % 3} 2.5" for k in range(30)] + ["30 3.0 41"]  # killed mid-row
+    log = tmp_path / "log.cut"
+    log.write_text("\n".join(lines) + "\n")
+    blocks, _, _ = parse_log(log)
+    assert len(blocks) == 1 and not blocks[0].complete and len(blocks[0].lines) == 30
+    ds = read_lammps_logs(log, phi=0.5, discard=0.0)
+    assert ds["eta_r"].values[0] == pytest.approx(np.mean([40 + k % 3 for k in range(30)]))
+    assert json.loads(ds.attrs["provenance"])["runs"][str(log)]["incomplete_blocks"] == [1]
+
+
+def test_problems_of_several_files_are_reported_together(tmp_path, capsys):
+    bad = [DATA / "broken_cells.csv", DATA / "broken_units.csv"]
+    code = main(["import", "table", *map(str, bad), str(REDUCED), "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and "2 files cannot be imported" in err
+    assert "broken_cells.csv, line 3" in err and "broken_units.csv, line 1" in err
+    with pytest.raises(DataFilesError) as many:
+        read_lfdem([DATA / "data_D3N500VF0.56Bidi1.4_0.5Cubic_1_badcell_stress2r.dat", LFDEM], columns={"n_fc": "nope"})
+    assert len(many.value.errors) == 2
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=2, max_size=300))
+def test_block_average_mean_is_the_sample_mean_and_error_is_bounded(x):
+    result = block_average(x)
+    assert result.mean == pytest.approx(np.mean(x), rel=1e-9, abs=1e-6)
+    # never negative, never more than the spread of the data allows
+    assert 0.0 <= result.sem <= np.std(x) * math.sqrt(2) + 1e-9
+
+
+def test_missing_phi_is_an_error_for_simulations(tmp_path):
+    no_vf = tmp_path / "data_run7.dat"
+    no_vf.write_text(LFDEM_NO_VF.read_text())
+    with pytest.raises(DataFileError) as err:
+        read_lfdem(no_vf)
+    assert "data_run7.dat, header, lines 1-33" in str(err.value) and "phi= given" in str(err.value)
+    with pytest.raises(DataFileError) as err:
+        read_lammps_logs(LOG, columns=LAMMPS_COLUMNS)
+    assert "log_phi0.56.lammps, phi: is not given" in str(err.value)
+    with pytest.raises(DataFileError, match="define no variable 'volfrac'"):
+        read_lammps_logs(LOG, columns=LAMMPS_COLUMNS, phi_variable="volfrac")
