@@ -1,0 +1,360 @@
+"""``scalingrheo fit``, ``scalingrheo cardy`` and ``scalingrheo phase-diagram``.
+
+* ``fit DATA.nc -o FIT.nc``: fit the scaling collapse to a flow-curve set; print the parameter
+  table and the collapse quality; write FIT.nc (collapse_result), FIT.csv and FIT.json, and the
+  figures (collapse, C, f, g, flow curves).
+* ``cardy FIT.nc -o DIR``: the Cardy analysis of a fit (figure, exponents, delta(x_c)).
+* ``phase-diagram FIT.nc --sigma-a 0 150 -o DIR`` (or ``--paper``): regions and lines of the
+  sigma*-phi diagram (figure, netCDF, CSV).
+
+Every file is written atomically. Numbers in JSON are plain floats, with null for NaN (not
+estimated) and the strings "inf"/"-inf" for open bounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from data_schema import atomic_write_bytes, read_dataset, write_dataset
+
+PAPER_PHI0 = 0.64
+PAPER_PHI_MU = 0.58
+PAPER_DELTA = 1.48
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    f = sub.add_parser("fit", help="fit the scaling collapse to a flow-curve set",
+                       description="Fit eta_r (phi0 - phi)^2 = F(f C g/(phi0 - phi)) to a flow_curves dataset.")
+    f.add_argument("data", help="flow_curves dataset (.nc)")
+    f.add_argument("-o", "--output", required=True, help="collapse_result to write (.nc); FIT.csv and FIT.json go beside it")
+    f.add_argument("--crossover", default="ramaswamy", choices=("ramaswamy", "asymptote", "wyart_cates"),
+                   help="crossover function F(x) (default ramaswamy)")
+    f.add_argument("--anisotropy", default="per_phi", choices=("per_phi", "linear", "quadratic"),
+                   help="form of C(phi) (default per_phi: one value per volume fraction)")
+    f.add_argument("--perturbation", default="auto", choices=("auto", "none", "stretched_exp", "onset_shift"),
+                   help="perturbation factor (default auto: stretched_exp if the data have a non-zero perturbation)")
+    f.add_argument("--fix", action="extend", nargs="+", default=[], metavar="NAME=VALUE", help="hold parameters fixed, e.g. --fix w=1 delta=1.48")
+    f.add_argument("--initial", action="extend", nargs="+", default=[], metavar="NAME=VALUE", help="starting values, e.g. --initial phi0=0.64")
+    f.add_argument("--bound", action="extend", nargs="+", default=[], metavar="NAME=LO:HI",
+                   help="bounds, e.g. --bound delta=1:3 phi0=0.6:inf")
+    f.add_argument("--bootstrap", type=int, default=0, metavar="N", help="bootstrap replicates over phi curves (default 0)")
+    f.add_argument("--mcmc", type=int, default=0, metavar="N", help="emcee steps (default 0: none)")
+    f.add_argument("--loss", default="linear", choices=("linear", "soft_l1", "huber", "cauchy"), help="least-squares loss")
+    f.add_argument("--seed", type=int, default=0, help="seed of bootstrap and MCMC")
+    f.add_argument("--x-c", type=float, default=None, dest="x_c",
+                   help="report in the gauge where the critical scaling variable is X_C (default 1)")
+    f.add_argument("--figures", default=None, metavar="DIR", help="directory for figures (default FIT_figures beside FIT.nc)")
+    f.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    f.set_defaults(func=run_fit)
+
+    c = sub.add_parser("cardy", help="Cardy analysis of a collapse fit",
+                       description="H = x^2 F against |1/x - 1/x_c|: power laws far from and near x_c, local slopes, delta(x_c).")
+    c.add_argument("fit", help="collapse_result (.nc)")
+    c.add_argument("-o", "--output", default=".", metavar="DIR", help="output directory (default .)")
+    c.add_argument("--xc-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="range of assumed x_c for delta(x_c), in the reported gauge (default x_c (1 +- 0.05))")
+    c.add_argument("--n-xc", type=int, default=41, help="number of x_c values (default 41)")
+    c.add_argument("--near", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="xi range of the near-x_c power law (default the smallest decade of the data)")
+    c.add_argument("--far", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="xi range of the far power law (default the largest decade within 8 decades of x_c)")
+    c.add_argument("--x-c", type=float, default=None, dest="x_c", help="gauge to report in (default the fit's x_c)")
+    c.add_argument("--all-points", action="store_true", help="also use points the fit left out")
+    c.set_defaults(func=run_cardy)
+
+    p = sub.add_parser("phase-diagram", help="sigma*-phi phase diagram from a collapse fit or the paper's functions",
+                       description="Regions (isotropic jamming, shear jamming, DST, continuous) and the lines phi_J and "
+                                   "phi_DST on a (sigma*, phi) grid.")
+    p.add_argument("fit", nargs="?", help="collapse_result (.nc); omit with --paper")
+    p.add_argument("--paper", action="store_true",
+                   help="use the paper's fitted functions (sigma0 = 0.25, beta = 1, sigma_a0 = 125, alpha = 3.2, "
+                        "C = 7.51 phi - 2.85, delta = 1.48) with the assumed phi0 and x_c below")
+    p.add_argument("--phi0", type=float, default=PAPER_PHI0, help=f"with --paper: assumed phi0 (default {PAPER_PHI0})")
+    p.add_argument("--phi-mu", type=float, default=PAPER_PHI_MU,
+                   help=f"with --paper: x_c is chosen so that phi_J(inf, 0) = PHI_MU (default {PAPER_PHI_MU})")
+    p.add_argument("--x-c", type=float, default=None, dest="x_c",
+                   help="with --paper: x_c in the paper's normalization (overrides --phi-mu)")
+    p.add_argument("--delta", type=float, default=PAPER_DELTA, help=f"with --paper: exponent delta (default {PAPER_DELTA})")
+    p.add_argument("--sigma-a", type=float, nargs="+", default=[0.0], metavar="SIGMA_A",
+                   help="active stress(es) sigma_a*, one diagram each (default 0)")
+    p.add_argument("-o", "--output", default=".", metavar="DIR", help="output directory (default .)")
+    p.add_argument("--grid", type=int, default=400, help="grid points per axis (default 400)")
+    p.add_argument("--phi-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="volume-fraction axis (default phi_mu - 0.08 ... phi0 + 0.02)")
+    p.add_argument("--sigma-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="sigma* axis (default sigma0 x [1e-2, 1e3])")
+    p.add_argument("--name", default="phase_diagram", help="stem of the output files (default phase_diagram)")
+    p.add_argument("--figure-only", action="store_true", help="write only the combined PNG (no per-level PNGs, netCDF, CSV, JSON)")
+    p.set_defaults(func=run_phase_diagram)
+
+
+# --------------------------------------------------------------------------------------------
+# small helpers
+# --------------------------------------------------------------------------------------------
+def _assignments(items: list[str], option: str) -> dict[str, str]:
+    out, bad = {}, []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            bad.append(item)
+            continue
+        out[name.strip()] = value.strip()
+    if bad:
+        raise ValueError(f"{option} expects NAME=VALUE, got {', '.join(repr(b) for b in bad)}")
+    return out
+
+
+def _floats(items: list[str], option: str) -> dict[str, float]:
+    out = {}
+    for name, value in _assignments(items, option).items():
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"{option} {name}={value}: {value!r} is not a number") from None
+    return out
+
+
+def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for name, value in _assignments(items, "--bound").items():
+        lo, sep, hi = value.partition(":")
+        try:
+            bounds = (float(lo) if lo.strip() else -math.inf, float(hi) if hi.strip() else math.inf)
+        except ValueError:
+            raise ValueError(f"--bound {name}={value}: expected LO:HI with numbers (or empty/inf for open ends)") from None
+        if not sep or not bounds[0] < bounds[1]:
+            raise ValueError(f"--bound {name}={value}: expected LO:HI with LO < HI")
+        out[name] = bounds
+    return out
+
+
+def _jsonable(obj):
+    """NaN -> None, +-inf -> "inf"/"-inf" (open bounds), NumPy scalars -> Python ones, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        if math.isnan(obj):
+            return None
+        return float(obj) if math.isfinite(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def _write_json(path: Path, payload: dict) -> Path:
+    return atomic_write_bytes(path, (json.dumps(_jsonable(payload), indent=2, allow_nan=False) + "\n").encode())
+
+
+def _write_csv(path: Path, frame, **kwargs) -> Path:
+    return atomic_write_bytes(path, frame.to_csv(**kwargs).encode())
+
+
+def _close(fig) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# fit
+# --------------------------------------------------------------------------------------------
+def run_fit(args: argparse.Namespace) -> int:
+    from scalingrheo.collapse import fit_collapse
+
+    flow = read_dataset(args.data, "flow_curves")
+    fixed = _floats(args.fix, "--fix")
+    initial = _floats(args.initial, "--initial")
+    bounds = _bounds(args.bound)
+    perturbation = None if args.perturbation == "none" else args.perturbation
+    fit = fit_collapse(flow, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
+                       initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
+                       bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed,
+                       progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
+    quality = _quality(fit)
+    table = fit.table()
+    out = Path(args.output)
+    result = fit.to_dataset()
+    write_dataset(result, out)
+    _write_csv(out.with_suffix(".csv"), table)
+    payload = {
+        "data": str(args.data), "model": json.loads(fit.model.to_json()), "x_c_report": args.x_c,
+        "parameters": {n: {"value": fit.params[n], "stderr": fit.stderr[n],
+                           "stderr_bootstrap": (fit.stderr_bootstrap or {}).get(n),
+                           "stderr_mcmc": (fit.stderr_mcmc or {}).get(n), "vary": fit.vary[n],
+                           "lower": fit.bounds[n][0], "upper": fit.bounds[n][1]} for n in fit.parameter_names},
+        "statistics": {"n_data": fit.n_data, "n_varys": fit.n_varys, "chisqr": fit.chisqr, "redchi": fit.redchi,
+                       "aic": fit.aic, "bic": fit.bic, "success": fit.success, "message": fit.message},
+        "uncertainty": fit.uncertainty,
+        "quality": quality,
+    }
+    if args.x_c is not None:
+        payload["parameters_in_gauge"] = fit.parameters_in_gauge(args.x_c)
+    _write_json(out.with_suffix(".json"), payload)
+
+    import pandas as pd
+
+    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.6g}".format):
+        print(f"collapse fit of {args.data}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, "
+              f"perturbation {fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters")
+        print(table.to_string())
+    print("(values in the x_c = 1 gauge)")
+    if args.x_c is not None:
+        gauge = fit.parameters_in_gauge(args.x_c)
+        changed = [n for n in fit.parameter_names if not np.isclose(gauge[n], fit.params[n], rtol=0, atol=0)]
+        print(f"in the x_c = {args.x_c:g} gauge: " + ", ".join(f"{n} = {gauge[n]:.6g}" for n in changed))
+    print(f"chi-square {fit.chisqr:.4g}, reduced {fit.redchi:.4g}, AIC {fit.aic:.4g}, BIC {fit.bic:.4g}, success {fit.success}")
+    print("collapse quality:")
+    for key, value in quality.items():
+        print(f"  {key}: {value}")
+    written = [out, out.with_suffix(".csv"), out.with_suffix(".json")]
+    if not args.no_figures:
+        written += _fit_figures(result, Path(args.figures) if args.figures else out.parent / f"{out.stem}_figures")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _quality(fit) -> dict:
+    """The collapse-quality summary of the fit library, as a flat dict."""
+    from scalingrheo.quality import collapse_quality
+
+    return _jsonable(collapse_quality(fit))
+
+
+def _fit_figures(result, directory: Path) -> list[Path]:
+    from scalingrheo import plotting
+
+    directory.mkdir(parents=True, exist_ok=True)
+    drawers = {"collapse": plotting.plot_collapse, "anisotropy": plotting.plot_anisotropy,
+               "onset_f": plotting.plot_onset, "perturbation_g": plotting.plot_perturbation,
+               "flow_curves": plotting.plot_flow_curves}
+    if "sigma_a_star" in result or "perturbation" in result:
+        drawers["perturbation_scans"] = plotting.plot_perturbation_scans
+    paths = []
+    for name, draw in drawers.items():
+        try:
+            ax = draw(result)
+        except ValueError as err:  # e.g. a perturbation axis without a scan at fixed stress
+            print(f"no {name} figure: {err}")
+            continue
+        paths.append(plotting.save_figure(ax.figure, directory / f"{name}.png"))
+        _close(ax.figure)
+    return paths
+
+
+# --------------------------------------------------------------------------------------------
+# cardy
+# --------------------------------------------------------------------------------------------
+def run_cardy(args: argparse.Namespace) -> int:
+    from scalingrheo import plotting
+    from scalingrheo.cardy import cardy_analysis
+
+    result = read_dataset(args.fit, "collapse_result")
+    cardy = cardy_analysis(result, x_c=args.x_c, selected_only=not args.all_points,
+                           near=tuple(args.near) if args.near else None, far=tuple(args.far) if args.far else None,
+                           x_c_range=tuple(args.xc_range) if args.xc_range else None, n_x_c=args.n_xc)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    plt = plotting._pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
+    cardy.plot(ax=axes[0])
+    plotting.plot_local_slopes(cardy, ax=axes[1])
+    plotting.plot_delta_vs_x_c(cardy, ax=axes[2])
+    written = [plotting.save_figure(fig, out / "cardy.png")]
+    _close(fig)
+    summary = cardy.summary()
+    summary["source"] = str(args.fit)
+    written.append(_write_json(out / "cardy.json", summary))
+    written.append(_write_csv(out / "cardy_delta_vs_x_c.csv", cardy.delta_vs_x_c, index=False))
+    written.append(_write_csv(out / "cardy_local_slopes.csv", cardy.slopes, index=False))
+    print(f"Cardy analysis of {args.fit} (x_c = {cardy.x_c:.6g}, {summary['n_points']} points, "
+          f"{summary['n_above_x_c']} beyond x_c):")
+    for which, fit in (("far", cardy.far), ("near", cardy.near)):
+        print(f"  {which:4s}: slope {fit.slope:.4f} +- {fit.slope_stderr:.2g} over xi in "
+              f"[{fit.xi_range[0]:.3g}, {fit.xi_range[1]:.3g}] ({fit.n_points} points"
+              f"{', automatic range' if fit.automatic else ''})")
+    print(f"  delta = {cardy.delta:.4f} +- {cardy.delta_stderr:.2g}" +
+          (f" (collapse fit: {summary['collapse_delta']:.4f})" if "collapse_delta" in summary else ""))
+    d = cardy.delta_vs_x_c.dropna(subset=["delta"])
+    if len(d):
+        print(f"  delta(x_c) over x_c in [{d['x_c'].min():.4g}, {d['x_c'].max():.4g}]: "
+              f"{d['delta'].min():.3f} ... {d['delta'].max():.3f}")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# phase diagram
+# --------------------------------------------------------------------------------------------
+def run_phase_diagram(args: argparse.Namespace) -> int:
+    from scalingrheo import plotting
+    from scalingrheo.phase import paper_model, phase_diagram
+
+    if args.paper == bool(args.fit):
+        raise ValueError("give either a collapse_result file or --paper (not both, not neither)")
+    if args.paper:
+        model, params, x_c = paper_model(phi0=args.phi0, phi_mu=args.phi_mu, x_c=args.x_c, delta=args.delta)
+        how = f"x_c = {x_c:.4g} given" if args.x_c is not None else f"x_c chosen so that φμ = {args.phi_mu:g}"
+        assumed = f"paper's f, g, C and δ = {args.delta:g};\nassumed: φ0 = {args.phi0:g}, {how}"
+        source = (model, params)
+        title = "phase diagram from the paper's fitted functions (phi0 and x_c assumed)"
+        origin = "paper (Bhowmik & Ness) functions with assumed phi0 and x_c"
+    else:
+        source = read_dataset(args.fit, "collapse_result")
+        assumed = ""
+        title = f"phase diagram from the collapse fit {Path(args.fit).name}"
+        origin = str(args.fit)
+    diagram = phase_diagram(source, args.sigma_a, grid=args.grid,
+                            phi_range=tuple(args.phi_range) if args.phi_range else None,
+                            sigma_star_range=tuple(args.sigma_range) if args.sigma_range else None,
+                            x_c=args.x_c if args.paper else None, assumed=assumed)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = plotting.plot_phase_diagrams(diagram, suptitle=title)
+    written = [plotting.save_figure(fig, out / f"{args.name}.png")]
+    _close(fig)
+    if len(diagram.sigma_a_star) > 1 and not args.figure_only:  # and one figure per level, for slides
+        for sa in diagram.sigma_a_star:
+            ax = diagram.plot(sigma_a_star=sa)
+            ax.figure.suptitle(title, fontsize="small")
+            written.append(plotting.save_figure(ax.figure, out / f"{args.name}_sigma_a_{sa:g}.png"))
+            _close(ax.figure)
+    fractions = diagram.fractions()
+    if not args.figure_only:
+        written += _phase_files(diagram, out, args.name, origin, assumed, fractions)
+    print(f"phase diagram ({origin}): phi0 = {diagram.phi0:.4g}, phi_mu = {diagram.phi_mu:.4g}, x_c = {diagram.x_c:.4g}")
+    if assumed:
+        print("  " + assumed.replace("\n", " "))
+    print("  share of the grid per region:")
+    print(fractions.to_string(float_format="{:.3f}".format))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _phase_files(diagram, out: Path, name: str, origin: str, assumed: str, fractions) -> list[Path]:
+    ds = diagram.to_dataset()
+    ds.attrs["source"] = origin
+    written = []
+    # not one of the three schema'd kinds: written atomically without schema validation
+    written.append(write_dataset(ds, out / f"{name}.nc", validate=False))
+    written.append(_write_csv(out / f"{name}_lines.csv", diagram.lines_frame(), index=False))
+    written.append(_write_json(out / f"{name}.json", {
+        "source": origin, "phi0": diagram.phi0, "phi_mu": diagram.phi_mu, "x_c": diagram.x_c,
+        "assumed": assumed, "anisotropy_note": diagram.anisotropy_note, "crossover_note": diagram.crossover_note,
+        "grid": {diagram.stress_name: [float(diagram.stress.min()), float(diagram.stress.max()), int(diagram.stress.size)],
+                 "phi": [float(diagram.regions["phi"].min()), float(diagram.regions["phi"].max()), diagram.regions.sizes["phi"]]},
+        "perturbation_name": diagram.perturbation_name,
+        "region_fractions": {str(k): v for k, v in fractions.to_dict(orient="index").items()},
+        "phi_J_at_largest_stress": {str(sa): float(v) for sa, v in zip(diagram.sigma_a_star, diagram.lines["phi_J"].values[:, -1])},
+    }))
+    return written

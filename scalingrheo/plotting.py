@@ -1,0 +1,707 @@
+"""Figures of a scaling collapse: the collapse, the Cardy plot, C, f, g, flow curves, phase diagrams.
+
+Every function takes ``ax=None`` (a new constrained-layout figure is made) and returns the Axes it
+drew on; matplotlib is imported only when a figure is drawn. Volume fractions are coloured with
+viridis and regions with the Okabe-Ito palette, both readable with the common colour-vision
+deficiencies; markers (not colours alone) tell perturbation levels apart.
+:func:`save_figure` writes a PNG atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import textwrap
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from data_schema import atomic_write_bytes
+from scalingrheo.models import ScalingModel, model_from_result
+
+__all__ = [
+    "MARKERS",
+    "REGION_COLOURS",
+    "plot_anisotropy",
+    "plot_cardy",
+    "plot_collapse",
+    "plot_delta_vs_x_c",
+    "plot_flow_curves",
+    "plot_local_slopes",
+    "plot_onset",
+    "plot_perturbation",
+    "plot_perturbation_scans",
+    "plot_phase_diagram",
+    "plot_phase_diagrams",
+    "save_figure",
+]
+
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p")
+# Okabe-Ito: continuous (near white), DST (grey), shear jamming (bluish green), isotropic (vermillion)
+REGION_COLOURS = ("#f4f4f4", "#9a9a9a", "#009E73", "#D55E00")
+PHI_CMAP = "viridis"
+
+_X_LABEL = r"$x = f(\sigma^*)\,C(\phi)\,g(\sigma_a^*)\,/\,(\phi_0-\phi)$"
+_F_LABEL = r"$\mathcal{F} = \eta_r\,(\phi_0-\phi)^2$"
+
+
+def _pyplot():
+    # imported here so that scalingrheo works without drawing; matplotlib falls back to Agg
+    # by itself where there is no display (CI, the CLI over ssh)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _axes(ax, figsize=(5.2, 4.0)):
+    if ax is not None:
+        return ax
+    plt = _pyplot()
+    fig = plt.figure(figsize=figsize, layout="constrained")
+    return fig.add_subplot()
+
+
+def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
+    """Save a figure as PNG through a temporary file and a rename (never a half-written file).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : path-like
+    dpi : int
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+# --------------------------------------------------------------------------------------------
+# helpers on collapse-result datasets
+# --------------------------------------------------------------------------------------------
+def _model_pair(source) -> tuple[ScalingModel, dict[str, float]]:
+    if isinstance(source, xr.Dataset):
+        return model_from_result(source)
+    model, params = source[:2]
+    return model, dict(params)
+
+
+def _stderr(source) -> dict[str, float]:
+    if isinstance(source, xr.Dataset) and "stderr" in source:
+        names = [str(n) for n in source["parameter"].values]
+        return dict(zip(names, (float(v) for v in source["stderr"].values)))
+    return {}
+
+
+def _x_c(source, x_c) -> float:
+    if x_c is not None:
+        return float(x_c)
+    if isinstance(source, xr.Dataset):
+        return float(source.attrs.get("x_c", 1.0))
+    return float(dict(source[1]).get("x_c", 1.0))
+
+
+def _perturbation(ds: xr.Dataset) -> tuple[str | None, np.ndarray | None]:
+    for name in ("sigma_a_star", "perturbation"):
+        if name in ds:
+            return name, np.asarray(ds[name].values, dtype=float)
+    return None, None
+
+
+def _value_text(name: str, value: float, err: float | None, symbol: str) -> str:
+    if err is not None and np.isfinite(err) and err > 0:
+        return f"{symbol} = {value:.3g} ± {err:.2g}"
+    return f"{symbol} = {value:.3g}"
+
+
+def _phi_norm(phi):
+    import matplotlib.colors as mcolors
+
+    lo, hi = float(np.nanmin(phi)), float(np.nanmax(phi))
+    if hi == lo:
+        lo, hi = lo - 0.005, hi + 0.005
+    return mcolors.Normalize(lo, hi)
+
+
+def _marker_map(levels) -> dict[float, str]:
+    return {level: MARKERS[i % len(MARKERS)] for i, level in enumerate(levels)}
+
+
+def _level_handles(name: str | None, markers: dict[float, str]) -> list:
+    """Legend entries for perturbation levels: grey markers, since colour is phi."""
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], ls="", marker=m, color="0.55", markeredgecolor="k", markeredgewidth=0.4,
+                   label=_level_label(name, lv)) for lv, m in markers.items()]
+
+
+def _level_label(name: str | None, level: float) -> str:
+    symbol = r"$\sigma_a^*$" if name == "sigma_a_star" else (name or "")
+    return f"{symbol} = {level:g}"
+
+
+# --------------------------------------------------------------------------------------------
+# the collapse
+# --------------------------------------------------------------------------------------------
+def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show_excluded: bool = True, model_curve: bool = True,
+                  x_min_fraction: float = 1e-4):
+    """F = eta_r (phi0 - phi)^2 against x on log-log axes.
+
+    Points are coloured by phi (colour bar), their marker says the perturbation level; points the
+    fit left out are grey crosses. The model's F(x) is drawn, and x_c is marked.
+
+    Parameters
+    ----------
+    result : xarray.Dataset
+        A collapse_result dataset.
+    ax : matplotlib Axes, optional
+    x_c : float, optional
+        Gauge to draw in (default the dataset's ``x_c``).
+    show_excluded, model_curve : bool
+    x_min_fraction : float
+        Left end of the x axis as a fraction of x_c (points further left sit on the F0 plateau
+        and are counted on the figure instead).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    ax = _axes(ax)
+    plt = _pyplot()
+    x_c = _x_c(result, x_c)
+    model, params = model_from_result(result)
+    x = np.asarray(result["x"].values, dtype=float) * x_c
+    F = np.asarray(result["F"].values, dtype=float)
+    phi = np.asarray(result["phi"].values, dtype=float)
+    selected = np.asarray(result["selected"].values, dtype=bool)
+    ok = np.isfinite(x) & np.isfinite(F) & (x > 0) & (F > 0)
+    norm = _phi_norm(phi[ok & selected] if (ok & selected).any() else phi)
+    cmap = plt.get_cmap(PHI_CMAP)
+    pname, level = _perturbation(result)
+    levels = np.unique(level[ok]) if level is not None else np.array([np.nan])
+    markers = _marker_map(levels)
+    # points deep in the F0 plateau (f underflowing at small stress) would stretch the axis over
+    # hundreds of decades; show x >= x_min and say how many are off scale
+    x_lo = max(np.nanmin(x[ok]) / 2, x_min_fraction * x_c) if ok.any() else x_min_fraction * x_c
+    shown = ok & (x >= x_lo)
+    for lv in levels:
+        at = shown & selected & ((level == lv) if level is not None else True)
+        if not at.any():
+            continue
+        ax.scatter(x[at], F[at], c=phi[at], cmap=cmap, norm=norm, marker=markers[lv], s=22, edgecolors="k",
+                   linewidths=0.3, zorder=3)
+    if show_excluded and (shown & ~selected).any():
+        ax.scatter(x[shown & ~selected], F[shown & ~selected], marker="x", s=16, color="0.6", linewidths=0.8,
+                   label="left out of the fit", zorder=2)
+    if model_curve:
+        xi = np.logspace(np.log10(x_c / x_lo), -4, 400)          # reported-gauge distance to x_c
+        x_curve = x_c / (1.0 + xi * x_c)
+        F_curve = model.F(params, x_curve / x_c)
+        ax.plot(x_curve, F_curve, color="k", lw=1.4, label=f"model ({model.crossover})", zorder=4)
+    ax.axvline(x_c, color="k", ls="--", lw=1.0, label=f"$x_c$ = {x_c:.3g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(x_lo, x_c * 1.5)
+    if shown.any():
+        ax.set_ylim(np.nanmin(F[shown]) / 1.5, np.nanmax(F[shown]) * 2.0)
+    off = int((ok & ~shown).sum())
+    if off:
+        ax.text(0.98, 0.02, f"{off} point(s) with x < {x_lo:.2g} (F = F0 plateau) not shown", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize="x-small", color="0.3")
+    ax.set_xlabel(_X_LABEL)
+    ax.set_ylabel(_F_LABEL)
+    ax.set_title(f"scaling collapse ($\\phi_0$ = {params['phi0']:.4g})")
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    ax.figure.colorbar(sm, ax=ax, label=r"$\phi$")
+    handles, _ = ax.get_legend_handles_labels()
+    if level is not None:
+        handles = _level_handles(pname, markers) + handles
+    ax.legend(handles=handles, fontsize="small", loc="upper left")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# Cardy
+# --------------------------------------------------------------------------------------------
+def plot_cardy(cardy, ax=None, *, model_curve: bool = True, max_decades: float = 10.0):
+    """H = x^2 F against xi = |1/x - 1/x_c| with the near and far power laws and their slopes.
+
+    Parameters
+    ----------
+    cardy : scalingrheo.cardy.CardyAnalysis
+    ax : matplotlib Axes, optional
+    model_curve : bool
+        Draw the collapse model's H(xi) if the analysis knows the model.
+    max_decades : float
+        Widest xi axis, in decades from the point closest to x_c.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    from scalingrheo.cardy import model_cardy_curve
+
+    ax = _axes(ax)
+    plt = _pyplot()
+    xi, H = cardy.xi, cardy.H
+    ok = np.isfinite(xi) & np.isfinite(H) & (xi > 0) & (H > 0)
+    below = ok & ~cardy.above_x_c
+    if cardy.phi is not None:
+        norm = _phi_norm(cardy.phi[ok])
+        sc = ax.scatter(xi[below], H[below], c=cardy.phi[below], cmap=PHI_CMAP, norm=norm, s=16, edgecolors="k",
+                        linewidths=0.25, label=r"data ($x < x_c$)", zorder=3)
+        ax.figure.colorbar(sc, ax=ax, label=r"$\phi$")
+    else:
+        ax.scatter(xi[below], H[below], s=16, color="#0072B2", label=r"data ($x < x_c$)", zorder=3)
+    above = ok & cardy.above_x_c
+    if above.any():
+        ax.scatter(xi[above], H[above], s=16, facecolors="none", edgecolors="0.4", label=r"$x > x_c$ (not fitted)", zorder=2)
+    styles = ((cardy.far, "#D55E00", "far"), (cardy.near, "#0072B2", "near"))
+    for fit, colour, which in styles:
+        if not np.isfinite(fit.slope):
+            continue
+        lo, hi = fit.xi_range
+        grid = np.logspace(np.log10(lo) - 0.3, np.log10(hi) + 0.3, 50)
+        label = f"{which}: slope {fit.slope:.3f} ± {fit.slope_stderr:.2g}"
+        if which == "near":
+            label += f"  ($\\delta$ = {-fit.slope:.3f})"
+        ax.plot(grid, fit(grid), color=colour, lw=2.2, alpha=0.9, label=label, zorder=4)
+        ax.axvspan(lo, hi, color=colour, alpha=0.08, zorder=0)
+    if model_curve and cardy.model is not None and cardy.params is not None and ok.any():
+        grid = np.logspace(np.log10(xi[ok].min()) - 0.3, np.log10(xi[ok].max()) + 0.3, 300)
+        ax.plot(grid, model_cardy_curve(cardy.model, cardy.params, grid, cardy.x_c), color="k", lw=1, ls=":",
+                label="collapse model", zorder=5)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    if ok.any():
+        # at most ``max_decades`` of xi from the closest point: far-plateau points at xi ~ 1e100
+        # (f underflowing) would hide both power laws
+        lo = xi[ok].min() / 2
+        hi = min(xi[ok].max() * 2, lo * 10.0**max_decades)
+        visible = ok & (xi <= hi)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(H[visible].min() / 3, H[visible].max() * 3)
+        off = int((ok & ~visible).sum())
+        if off:
+            ax.text(0.98, 0.98, f"{off} point(s) with xi > {hi:.2g} not shown", transform=ax.transAxes, ha="right",
+                    va="top", fontsize="x-small", color="0.3")
+    ax.set_xlabel(r"$\xi = |1/x - 1/x_c|$" + f"  ($x_c$ = {cardy.x_c:.3g})")
+    ax.set_ylabel(r"$H = x^2\mathcal{F} = \eta_r\,(C f g)^2$")
+    ax.set_title("Cardy plot")
+    ax.legend(fontsize="small", loc="lower left")
+    return ax
+
+
+def plot_local_slopes(cardy, ax=None):
+    """Local slopes d ln H/d ln xi (Theil-Sen, 95 % intervals) with the reference values -2 and -delta."""
+    ax = _axes(ax)
+    s = cardy.slopes
+    if len(s):
+        yerr = np.vstack([s["slope"] - s["slope_low"], s["slope_high"] - s["slope"]])
+        ax.errorbar(s["xi"], s["slope"], yerr=np.clip(yerr, 0, None), fmt="o", ms=4, color="#0072B2", capsize=2,
+                    label="local slope (Theil-Sen, 95 %)")
+    ax.axhline(-2.0, color="#D55E00", ls="--", lw=1, label="-2 (isotropic jamming)")
+    if np.isfinite(cardy.delta):
+        ax.axhline(-cardy.delta, color="#0072B2", ls=":", lw=1, label=f"$-\\delta$ = {-cardy.delta:.3f} (near fit)")
+    ax.set_xscale("log")
+    ax.set_xlabel(r"$\xi = |1/x - 1/x_c|$")
+    ax.set_ylabel(r"$d\ln H / d\ln\xi$")
+    ax.set_title("local slope")
+    ax.legend(fontsize="small")
+    return ax
+
+
+def plot_delta_vs_x_c(cardy, ax=None):
+    """The near-x_c exponent refitted for each assumed x_c (how sensitive delta is to x_c)."""
+    ax = _axes(ax)
+    d = cardy.delta_vs_x_c
+    ax.errorbar(d["x_c"], d["delta"], yerr=d["delta_stderr"].fillna(0), fmt="o-", ms=3, lw=1, color="#0072B2",
+                capsize=2, label=r"$\delta$ from the near-$x_c$ fit")
+    ax.axvline(cardy.x_c, color="k", ls="--", lw=1, label=f"fitted $x_c$ = {cardy.x_c:.4g}")
+    if cardy.params is not None and "delta" in cardy.params:
+        ax.axhline(cardy.params["delta"], color="#D55E00", ls=":", lw=1, label=f"collapse $\\delta$ = {cardy.params['delta']:.3g}")
+    ax.set_xlabel(r"assumed $x_c$")
+    ax.set_ylabel(r"$\delta$")
+    ax.set_title(r"sensitivity of $\delta$ to $x_c$")
+    ax.legend(fontsize="small")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# the pieces: C, f, g
+# --------------------------------------------------------------------------------------------
+def plot_anisotropy(source, ax=None, *, x_c: float | None = None, phi_range: tuple[float, float] | None = None):
+    """C(phi) in the reported gauge: per-phi values with error bars, or the fitted parametric curve.
+
+    For per-phi C the smooth interpolation the phase diagrams use is drawn as a dashed line.
+
+    Parameters
+    ----------
+    source : xarray.Dataset or (ScalingModel, params)
+    ax : matplotlib Axes, optional
+    x_c : float, optional
+        Gauge (default the dataset's x_c).
+    phi_range : (float, float), optional
+        Range of the parametric curve (default the data's phis, or 0.45-0.65).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    from scalingrheo.phase import anisotropy_function
+
+    ax = _axes(ax)
+    model, params = _model_pair(source)
+    err = _stderr(source)
+    x_c = _x_c(source, x_c)
+    if phi_range is None:
+        if isinstance(source, xr.Dataset):
+            phis = np.asarray(source["phi"].values, dtype=float)
+            phi_range = (phis.min(), phis.max())
+        elif model.phis:
+            phi_range = (min(model.phis), max(model.phis))
+        else:
+            phi_range = (0.45, 0.65)
+    if model.anisotropy == "per_phi":
+        names = model.anisotropy_names
+        phis = np.asarray(model.phis)
+        C = np.array([params[n] for n in names]) * x_c
+        yerr = np.array([err.get(n, np.nan) for n in names]) * x_c
+        ax.errorbar(phis, C, yerr=np.where(np.isfinite(yerr), yerr, 0.0), fmt="o", ms=5, capsize=3, color="#0072B2",
+                    label=r"fitted $C(\phi)$, one per $\phi$")
+        interp = anisotropy_function(model, params)[0]
+        span = np.ptp(phis) if phis.size > 1 else 0.02
+        grid = np.linspace(phis.min() - 0.1 * span, phis.max() + 0.1 * span, 200)
+        ax.plot(grid, interp(grid) * x_c, color="0.4", ls="--", lw=1, label="interpolation used for phase diagrams")
+    else:
+        grid = np.linspace(phi_range[0], phi_range[1], 200)
+        names = model.anisotropy_names
+        text = ", ".join(_value_text(n, params[n] * x_c, err.get(n, np.nan) * x_c, n) for n in names)
+        ax.plot(grid, model.C(params, grid) * x_c, color="#0072B2", lw=1.8, label=f"{model.anisotropy}: {text}")
+    ax.set_xlabel(r"$\phi$")
+    ax.set_ylabel(r"$C(\phi)$" + f"  ($x_c$ = {x_c:.3g})")
+    ax.set_title("anisotropy factor")
+    ax.legend(fontsize="small")
+    return ax
+
+
+def _stress_span(source, default=(1e-3, 1e3)) -> tuple[float, float]:
+    if isinstance(source, xr.Dataset):
+        name = "sigma_star" if "sigma_star" in source else "sigma"
+        s = np.asarray(source[name].values, dtype=float)
+        s = s[np.isfinite(s) & (s > 0)]
+        if s.size:
+            return s.min() / 3, s.max() * 3
+    return default
+
+
+def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = None):
+    """f(sigma*) = exp[-(sigma0/sigma*)^beta] with the fitted values (and errors) in the legend.
+
+    The stresses of the data are marked along the curve. With the onset-shift perturbation the
+    curve is drawn for each perturbation level of the data.
+    """
+    ax = _axes(ax)
+    model, params = _model_pair(source)
+    err = _stderr(source)
+    lo, hi = sigma_range if sigma_range is not None else _stress_span(source, (params["sigma0"] * 1e-2, params["sigma0"] * 1e3))
+    sigma = np.logspace(np.log10(lo), np.log10(hi), 300)
+    label = (_value_text("sigma0", params["sigma0"], err.get("sigma0"), r"$\sigma_0$") + ", "
+             + _value_text("beta", params["beta"], err.get("beta"), r"$\beta$"))
+    if model.perturbation == "onset_shift" and isinstance(source, xr.Dataset) and _perturbation(source)[1] is not None:
+        pname, level = _perturbation(source)
+        for i, lv in enumerate(np.unique(level)[:8]):
+            ax.plot(sigma, np.exp(model.log_f(params, sigma, lv)), lw=1.5, ls=("-", "--", ":", "-.")[i % 4],
+                    label=f"{_level_label(pname, lv)}")
+        label += ", " + _value_text("k_onset", params["k_onset"], err.get("k_onset"), r"$k$") + r" ($\sigma_0 + k\sigma_a$)"
+        ax.plot([], [], " ", label=label)
+    else:
+        ax.plot(sigma, np.exp(model.log_f(params, sigma)), color="#0072B2", lw=1.8, label=label)
+    if isinstance(source, xr.Dataset):
+        name = "sigma_star" if "sigma_star" in source else "sigma"
+        s = np.unique(np.asarray(source[name].values, dtype=float))
+        s = s[np.isfinite(s) & (s > 0)]
+        ax.plot(s, np.exp(model.log_f(params, s)) if model.perturbation != "onset_shift" else np.full(s.shape, 0.0),
+                "|", color="k", ms=8, label="stresses in the data")
+    in_pa = isinstance(source, xr.Dataset) and "sigma" in source
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.05)
+    ax.set_xlabel(r"$\sigma$ (Pa)" if in_pa else r"$\sigma^*$")
+    ax.set_ylabel(r"$f(\sigma)$" if in_pa else r"$f(\sigma^*)$")
+    ax.set_title("fraction of frictional contacts")
+    ax.legend(fontsize="small", loc="upper left")
+    return ax
+
+
+def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | None = None):
+    """g(sigma_a*) = exp[-(sigma_a*/sigma_a0)^alpha] with the fitted values in the legend.
+
+    A model without a perturbation axis (g = 1) or with the onset shift (g = 1, sigma0 shifted)
+    draws g = 1 and says so.
+    """
+    ax = _axes(ax)
+    model, params = _model_pair(source)
+    err = _stderr(source)
+    if sigma_a_range is None:
+        level = _perturbation(source)[1] if isinstance(source, xr.Dataset) else None
+        top = float(np.nanmax(level)) * 1.3 if level is not None and np.nanmax(level) > 0 else 3 * params.get("sigma_a0", 100.0)
+        sigma_a_range = (0.0, top)
+    sa = np.linspace(sigma_a_range[0], sigma_a_range[1], 300)
+    if model.perturbation == "stretched_exp":
+        label = (_value_text("sigma_a0", params["sigma_a0"], err.get("sigma_a0"), r"$\sigma_{a0}$") + ", "
+                 + _value_text("alpha", params["alpha"], err.get("alpha"), r"$\alpha$"))
+        ax.plot(sa, np.exp(model.log_g(params, sa)), color="#0072B2", lw=1.8, label=label)
+        if isinstance(source, xr.Dataset) and _perturbation(source)[1] is not None:
+            levels = np.unique(_perturbation(source)[1])
+            ax.plot(levels, np.exp(model.log_g(params, levels)), "o", color="k", ms=4, label="levels in the data")
+    else:
+        why = "no perturbation axis" if model.perturbation is None else r"onset shift: $\sigma_0 \to \sigma_0 + k\,\sigma_a$"
+        ax.plot(sa, np.ones_like(sa), color="#0072B2", lw=1.8, label=f"g = 1 ({why})")
+    ax.set_ylim(-0.03, 1.05)
+    ax.set_xlabel(r"$\sigma_a^*$")
+    ax.set_ylabel(r"$g(\sigma_a^*)$")
+    ax.set_title("suppression of frictional contacts by the perturbation")
+    ax.legend(fontsize="small", loc="lower left")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# flow curves
+# --------------------------------------------------------------------------------------------
+def plot_flow_curves(data: xr.Dataset, ax=None, *, model: ScalingModel | None = None, params: Mapping[str, float] | None = None,
+                     sigma_a_star: float | None = None, min_stresses: int = 3):
+    """eta_r against sigma* for each phi (log-log), with the model overlaid.
+
+    Parameters
+    ----------
+    data : xarray.Dataset
+        A collapse_result (its model is used unless ``model`` is given) or a flow_curves dataset.
+    ax : matplotlib Axes, optional
+    model, params : optional
+        Model to overlay (x_c = 1 gauge).
+    sigma_a_star : float, optional
+        Show only this perturbation level (default: all, told apart by marker).
+    min_stresses : int
+        Draw the model only for (phi, perturbation) curves with at least this many stresses.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    ax = _axes(ax, figsize=(5.6, 4.2))
+    plt = _pyplot()
+    if model is None and data.attrs.get("schema") == "collapse_result":
+        model, params = model_from_result(data)
+    s_name = "sigma_star" if "sigma_star" in data else "sigma"
+    v_name = "eta_r" if "eta_r" in data else "eta"
+    sigma = np.asarray(data[s_name].values, dtype=float)
+    eta = np.asarray(data[v_name].values, dtype=float)
+    phi = np.asarray(data["phi"].values, dtype=float)
+    valid = np.asarray(data["valid"].values if "valid" in data else np.ones(phi.size, bool), dtype=bool)
+    pname, level = _perturbation(data)
+    if level is None:
+        level = np.zeros(phi.size)
+    keep = valid & np.isfinite(sigma) & np.isfinite(eta) & (sigma > 0) & (eta > 0)
+    if sigma_a_star is not None:
+        keep &= np.isclose(level, sigma_a_star)
+    norm = _phi_norm(phi[keep] if keep.any() else phi)
+    cmap = plt.get_cmap(PHI_CMAP)
+    levels = np.unique(level[keep])
+    markers = _marker_map(levels)
+    for lv in levels:
+        at = keep & (level == lv)
+        ax.scatter(sigma[at], eta[at], c=phi[at], cmap=cmap, norm=norm, marker=markers[lv], s=20, edgecolors="k",
+                   linewidths=0.3, zorder=3)
+    if model is not None and keep.any():
+        grid = np.logspace(np.log10(sigma[keep].min() / 2), np.log10(sigma[keep].max() * 2), 200)
+        for p_ in np.unique(phi[keep]):
+            for lv in np.unique(level[keep & (phi == p_)]):
+                if np.unique(sigma[keep & (phi == p_) & (level == lv)]).size < min_stresses:
+                    continue  # a perturbation scan at one stress is not a flow curve
+                sa = lv if model.perturbation is not None else None
+                with np.errstate(all="ignore"):
+                    curve = model.eta_r(params, np.full(grid.shape, p_), grid, sa)
+                finite = np.isfinite(curve)
+                ax.plot(grid[finite], curve[finite], color=cmap(norm(p_)), lw=1.0, zorder=2)
+        ax.plot([], [], color="k", lw=1.0, label="model")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$ (Pa)")
+    ax.set_ylabel(r"$\eta_r$" if v_name == "eta_r" else r"$\eta$ (Pa s)")
+    ax.set_title("flow curves")
+    ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
+    handles, _ = ax.get_legend_handles_labels()
+    if pname:
+        handles = _level_handles(pname, markers) + handles
+    ax.legend(handles=handles, fontsize="small", loc="upper left")
+    return ax
+
+
+def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3):
+    """eta_r against the perturbation at fixed stress (the paper's Fig. 1b), with the model.
+
+    Every (phi, stress) with at least ``min_levels`` perturbation levels is a scan. Points the
+    fit left out (for instance the rising branch past the viscosity minimum) are grey crosses.
+
+    Parameters
+    ----------
+    result : xarray.Dataset
+        A collapse_result with ``sigma_a_star`` (or ``perturbation``).
+    ax : matplotlib Axes, optional
+    min_levels : int
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValueError
+        If the dataset has no perturbation variable or no scan.
+    """
+    pname, level = _perturbation(result)
+    if pname is None:
+        raise ValueError("this collapse result has no perturbation variable (sigma_a_star or perturbation) to plot against")
+    ax = _axes(ax, figsize=(5.6, 4.2))
+    plt = _pyplot()
+    model, params = model_from_result(result)
+    s_name = "sigma_star" if "sigma_star" in result else "sigma"
+    v_name = "eta_r" if "eta_r" in result else "eta"
+    sigma = np.asarray(result[s_name].values, dtype=float)
+    eta = np.asarray(result[v_name].values, dtype=float)
+    phi = np.asarray(result["phi"].values, dtype=float)
+    selected = np.asarray(result["selected"].values, dtype=bool)
+    ok = np.isfinite(eta) & (eta > 0) & np.isfinite(level)
+    norm = _phi_norm(phi[ok] if ok.any() else phi)
+    cmap = plt.get_cmap(PHI_CMAP)
+    scans = [(p_, s_) for p_ in np.unique(phi[ok]) for s_ in np.unique(sigma[ok & (phi == p_)])
+             if np.unique(level[ok & (phi == p_) & (sigma == s_)]).size >= min_levels]
+    if not scans:
+        raise ValueError(f"no (phi, stress) has {min_levels} or more perturbation levels: nothing to plot")
+    stresses = sorted({s_ for _, s_ in scans})
+    styles = {s_: ls for s_, ls in zip(stresses, ("-", "--", ":", "-."))}
+    grid = np.linspace(0.0, np.nanmax(level[ok]) * 1.1, 200)
+    for p_, s_ in scans:
+        at = ok & (phi == p_) & (sigma == s_)
+        colour = cmap(norm(p_))
+        ax.scatter(level[at & selected], eta[at & selected], color=colour, s=22, edgecolors="k", linewidths=0.3, zorder=3)
+        if (at & ~selected).any():
+            ax.scatter(level[at & ~selected], eta[at & ~selected], marker="x", s=20, color="0.55", zorder=3)
+        if model.perturbation is not None:
+            with np.errstate(all="ignore"):
+                curve = model.eta_r(params, np.full(grid.shape, p_), np.full(grid.shape, s_), grid)
+            ax.plot(grid, curve, color=colour, lw=1.0, ls=styles.get(s_, "-"), zorder=2)
+    from matplotlib.lines import Line2D
+
+    symbol = r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$"
+    handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}")
+               for s_ in stresses[:4]]
+    if (ok & ~selected).any():
+        handles.append(Line2D([], [], ls="", marker="x", color="0.55", label="left out of the fit"))
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\sigma_a^*$" if pname == "sigma_a_star" else f"perturbation ({result[pname].attrs.get('units', '')})")
+    ax.set_ylabel(r"$\eta_r$" if v_name == "eta_r" else r"$\eta$ (Pa s)")
+    ax.set_title("perturbation scans at fixed stress")
+    ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
+    ax.legend(handles=handles, fontsize="small")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# phase diagrams
+# --------------------------------------------------------------------------------------------
+def _region_handles():
+    from matplotlib.patches import Patch
+
+    from scalingrheo.phase import REGION_CODES
+
+    return [Patch(facecolor=REGION_COLOURS[c], edgecolor="0.3", lw=0.5, label=name) for c, name in REGION_CODES.items()]
+
+
+def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, legend: bool = True, annotate: bool = True):
+    """One sigma*-phi phase diagram: regions, phi_J and the DST boundaries, phi0 and phi_mu.
+
+    phi on the x axis, sigma* on a log y axis (as the paper's Fig. 4). phi0 and x_c are written
+    on the figure, with a note when they were assumed rather than fitted.
+
+    Parameters
+    ----------
+    diagram : scalingrheo.phase.PhaseDiagram
+    ax : matplotlib Axes, optional
+    sigma_a_star : float, optional
+        Which perturbation level to draw (default the first).
+    legend, annotate : bool
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    ax = _axes(ax, figsize=(8.0, 4.6))
+    levels = diagram.sigma_a_star
+    sa = float(levels[0]) if sigma_a_star is None else float(sigma_a_star)
+    i = int(np.argmin(np.abs(levels - sa)))
+    if not np.isclose(levels[i], sa):
+        raise ValueError(f"the diagram has sigma_a_star = {levels.tolist()}, not {sa:g}")
+    regions = diagram.regions.isel({diagram.perturbation_name: i})
+    phi = regions["phi"].values
+    sigma = diagram.stress
+    cmap = ListedColormap(REGION_COLOURS)
+    norm = BoundaryNorm(np.arange(-0.5, len(REGION_COLOURS) + 0.5), cmap.N)
+    ax.pcolormesh(phi, sigma, regions.values, cmap=cmap, norm=norm, shading="nearest", rasterized=True)
+    lines = diagram.lines.isel({diagram.perturbation_name: i})
+    ax.plot(lines["phi_J"].values, sigma, color="k", lw=1.8, label=r"$\phi_J(\sigma^*, \sigma_a^*)$")
+    ax.plot(lines["phi_dst"].values, sigma, color="k", lw=1.4, ls="--", label="DST boundary (full $\\mathcal{F}$)")
+    ax.plot(lines["phi_dst_asymptote"].values, sigma, color="#0072B2", lw=1.2, ls=":",
+            label=r"DST boundary (asymptote, $\delta x/(x_c-x)\,\beta(\sigma_0/\sigma^*)^\beta = 1$)")
+    ax.axvline(diagram.phi0, color="k", lw=0.9, ls="-.", label=r"$\phi_0$")
+    ax.axvline(diagram.phi_mu, color="0.3", lw=0.8, ls=(0, (1, 2)), label=r"$\phi_\mu = \phi_J(\sigma^*\to\infty, 0)$")
+    ax.set_yscale("log")
+    ax.set_xlim(phi.min(), phi.max())
+    ax.set_ylim(sigma.min(), sigma.max())
+    ax.set_xlabel(r"$\phi$")
+    ax.set_ylabel(r"$\sigma^*$" if diagram.stress_name == "sigma_star" else r"$\sigma$ (Pa)")
+    if diagram.perturbation_name == "sigma_a_star":
+        ax.set_title(f"$\\sigma_a^*$ = {sa:g}")
+    else:
+        units = diagram.regions[diagram.perturbation_name].attrs.get("units", "")
+        ax.set_title(f"perturbation = {sa:g} {units}".strip())
+    if annotate:
+        text = (f"$\\phi_0$ = {diagram.phi0:.4g}, $x_c$ = {diagram.x_c:.4g}\n$\\phi_\\mu$ = {diagram.phi_mu:.4g}")
+        if diagram.assumed:
+            text += f"\n{diagram.assumed}"
+        ax.text(0.02, 0.02, text, transform=ax.transAxes, fontsize="x-small", va="bottom", ha="left",
+                bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
+    if legend:  # outside, to the right: inside it would hide part of a region
+        handles, _ = ax.get_legend_handles_labels()
+        ax.legend(handles=_region_handles() + handles, fontsize="x-small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    return ax
+
+
+def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, suptitle: str | None = None):
+    """All sigma_a* levels of a diagram side by side, sharing axes and one legend.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _pyplot()
+    n = len(diagram.sigma_a_star)
+    fig, axes = plt.subplots(1, n, figsize=figsize or (max(4.6 * n + 0.4, 8.0), 5.2 if n > 1 else 6.4), sharey=True, layout="constrained", squeeze=False)
+    for ax, sa in zip(axes[0], diagram.sigma_a_star):
+        plot_phase_diagram(diagram, ax=ax, sigma_a_star=sa, legend=False)
+    for ax in axes[0][1:]:
+        ax.set_ylabel("")
+    handles, _ = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles=_region_handles() + handles, loc="outside lower center", ncol=3 if n > 1 else 2, fontsize="small")
+    title = suptitle or "phase diagram from the scaling collapse"
+    width = int(16 * fig.get_figwidth())  # characters per line at this font size
+    notes = textwrap.fill(f"{diagram.crossover_note}; {diagram.anisotropy_note}", width)
+    fig.suptitle(f"{title}\n{notes}", fontsize="small")
+    return fig
