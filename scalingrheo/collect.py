@@ -1,0 +1,283 @@
+"""From runs to a flow-curve set: the steady state of every run becomes one point.
+
+``collect_runs`` reads RUN datasets (a sweep directory, run files, or both), averages each over
+its steady state (:mod:`scalingrheo.steady`) and builds a FLOW_CURVES dataset ready for
+``scalingrheo fit``: per run ``phi``, ``sigma_star`` (the measured mean; it is an output of a
+rate-controlled run), ``sigma_a_star`` (an input, from the run's attributes), ``eta_r`` and
+``n_fc`` with correlation-aware standard errors, the ``replica`` index and the ``source``.
+
+Runs that did not give a meaningful viscosity (negative, NaN or huge ``eta_r``: jammed or blown-up
+runs) stay in the set with ``valid = False`` and a ``flag`` saying why. Replicas are separate
+points unless ``merge_replicas`` asks for their inverse-variance average.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from data_schema import FLOW_CURVES, RUN, read_dataset
+from scalingrheo.steady import ShortRunWarning, SteadyState, steady_state_of_run
+
+__all__ = ["CollectedRun", "ETA_R_MAX", "collect_runs", "find_runs", "merge_replica_points", "collect_run"]
+
+# Above this a "viscosity" is a jammed run's number, not a flow-curve point (PHYSICS.md: fits
+# leave jammed points out). Suspensions that flow at all stay far below it near phi_J.
+ETA_R_MAX = 1e8
+VARIABLES = ("eta_r", "sigma_star", "n_fc")
+# Run attributes that define a state point apart from its seed: runs equal in all of these are
+# replicas of one another.
+STATE_ATTRS = ("phi", "N", "f_r", "f_a", "mu_p", "shear_rate", "eta_f", "a", "radius_ratio",
+               "debye_length", "tau_p", "stokes_number", "integrator", "k_n", "k_t")
+
+
+@dataclass(frozen=True)
+class CollectedRun:
+    """The steady state of one run, before it becomes a flow-curve point.
+
+    Attributes
+    ----------
+    source : str
+        Where the run came from (path relative to the sweep directory, or as given).
+    phi, sigma_a_star : float
+        From the run's attributes.
+    steady : dict of str to SteadyState
+        ``eta_r``, ``sigma_star`` and ``n_fc``.
+    replica : int or None
+        From the run's ``replica`` attribute (sweeps write it); None if absent.
+    seed : int
+    key : tuple
+        The state point without the seed (see ``STATE_ATTRS``).
+    flag : str
+        Why the point is not valid ("" if it is).
+    """
+
+    source: str
+    phi: float
+    sigma_a_star: float
+    steady: dict[str, SteadyState]
+    replica: int | None
+    seed: int
+    key: tuple
+    flag: str
+    code_version: str = ""
+
+    @property
+    def valid(self) -> bool:
+        return not self.flag
+
+
+def find_runs(inputs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[tuple[Path, str]]:
+    """``(path, source)`` of every run in a sweep directory, run file, or a list of them.
+
+    A sweep directory contributes the finished points of its manifest, in index order, with the
+    source ``points/<id>/run.nc``; a directory without a manifest contributes every
+    ``**/run.nc`` below it; a file is taken as it is.
+    """
+    if isinstance(inputs, (str, os.PathLike)):
+        inputs = [inputs]
+    found: list[tuple[Path, str]] = []
+    for item in inputs:
+        path = Path(item)
+        if path.is_dir():
+            manifest = path / "manifest.json"
+            if manifest.exists():
+                entries = json.loads(manifest.read_text())["points"]
+                for entry in sorted(entries, key=lambda e: e["index"]):
+                    run = path / entry["path"] / "run.nc"
+                    if run.exists():
+                        found.append((run, f"{entry['path']}/run.nc"))
+            else:
+                found += [(run, str(run.relative_to(path))) for run in sorted(path.rglob("run.nc"))]
+        elif path.exists():
+            found.append((path, str(item)))
+        else:
+            raise FileNotFoundError(f"no such run file or sweep directory: {path}")
+    return found
+
+
+def _missing_points(inputs: Iterable[str | os.PathLike]) -> list[str]:
+    missing = []
+    for item in inputs:
+        manifest = Path(item) / "manifest.json"
+        if Path(item).is_dir() and manifest.exists():
+            for entry in json.loads(manifest.read_text())["points"]:
+                if not (Path(item) / entry["path"] / "run.nc").exists():
+                    missing.append(f"{item}/{entry['path']}")
+    return missing
+
+
+def collect_run(ds: xr.Dataset, source: str, *, discard: None | str | float = "auto", eta_r_max: float = ETA_R_MAX) -> CollectedRun:
+    """The steady state of one RUN dataset and whether it is a valid flow-curve point.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run (any source).
+    source : str
+        Its name in the flow-curve set.
+    discard : "auto", float or None
+        Transient handling, as in :func:`scalingrheo.steady.steady_state` (float: a strain).
+    eta_r_max : float
+        Larger mean relative viscosities are flagged as jammed.
+    """
+    steady = steady_state_of_run(ds, VARIABLES, discard, warn=False)
+    eta_r, sigma_star = steady["eta_r"].mean, steady["sigma_star"].mean
+    flags = []
+    if not math.isfinite(eta_r):
+        flags.append(f"eta_r is {eta_r} (blown-up or broken run)")
+    elif eta_r <= 0:
+        flags.append(f"eta_r = {eta_r:.4g} <= 0 (jammed or unphysical run)")
+    elif eta_r > eta_r_max:
+        flags.append(f"eta_r = {eta_r:.4g} > {eta_r_max:g} (jammed run)")
+    if not (sigma_star > 0) and not flags:  # NaN or <= 0; +inf (f_r = 0) is a real value
+        flags.append(f"sigma_star = {sigma_star:.4g} is not positive")
+    attrs = ds.attrs
+    key = tuple(_plain(attrs.get(name)) for name in STATE_ATTRS)
+    return CollectedRun(
+        source=source, phi=float(attrs["phi"]), sigma_a_star=float(attrs["sigma_a_star"]), steady=steady,
+        replica=int(attrs["replica"]) if "replica" in attrs else None, seed=int(attrs["seed"]), key=key,
+        flag="; ".join(flags), code_version=str(attrs.get("code_version", "")),
+    )
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        value = value.item()
+    return round(value, 12) if isinstance(value, float) else value
+
+
+def _replica_indices(runs: Sequence[CollectedRun]) -> list[int]:
+    """The run's own replica attribute, or its seed's rank among runs of the same state point."""
+    seeds: dict[tuple, list[int]] = {}
+    for r in runs:
+        seeds.setdefault(r.key, []).append(r.seed)
+    return [r.replica if r.replica is not None else sorted(set(seeds[r.key])).index(r.seed) for r in runs]
+
+
+def _weighted(means: np.ndarray, errs: np.ndarray) -> tuple[float, float]:
+    """Inverse-variance mean of replicas; the error is scaled up by the Birge ratio when the
+    replicas scatter more than their error bars say (then the error bars were too small)."""
+    k = means.size
+    if k == 1:
+        return float(means[0]), float(errs[0])
+    if np.all(np.isfinite(means)) and np.all(means == means[0]):
+        return float(means[0]), float(np.sqrt(1.0 / np.sum(1.0 / errs**2))) if np.all(errs > 0) else 0.0
+    if not (np.all(np.isfinite(errs)) and np.all(errs > 0)):
+        return float(np.mean(means)), float(np.std(means, ddof=1) / math.sqrt(k))
+    w = 1.0 / errs**2
+    mean = float(np.sum(w * means) / np.sum(w))
+    err = float(math.sqrt(1.0 / np.sum(w)))
+    chi2_red = float(np.sum(w * (means - mean) ** 2) / (k - 1))
+    return mean, err * math.sqrt(max(chi2_red, 1.0))
+
+
+def merge_replica_points(runs: Sequence[CollectedRun]) -> list[dict[str, Any]]:
+    """One row per state point: the replicas' inverse-variance means (valid replicas only)."""
+    groups: dict[tuple, list[CollectedRun]] = {}
+    for r in runs:
+        groups.setdefault(r.key, []).append(r)
+    rows = []
+    for members in groups.values():
+        valid = [m for m in members if m.valid]
+        use = valid or members
+        row: dict[str, Any] = {"phi": use[0].phi, "sigma_a_star": use[0].sigma_a_star}
+        for name in VARIABLES:
+            means = np.array([m.steady[name].mean for m in use])
+            errs = np.array([m.steady[name].stderr for m in use])
+            if name == "sigma_star" and np.all(np.isinf(means)):
+                row[name], row[f"{name}_err"] = float(means[0]), math.nan
+            else:
+                row[name], row[f"{name}_err"] = _weighted(means, errs)
+        row["valid"] = bool(valid)
+        row["flag"] = "" if valid else " | ".join(f"{m.source}: {m.flag}" for m in members)
+        row["source"] = "+".join(m.source for m in use)
+        rows.append(row)
+    return rows
+
+
+def collect_runs(
+    inputs: str | os.PathLike | Iterable[str | os.PathLike],
+    *,
+    discard: None | str | float = "auto",
+    merge_replicas: bool = False,
+    eta_r_max: float = ETA_R_MAX,
+    progress: bool = False,
+) -> xr.Dataset:
+    """Build a FLOW_CURVES dataset from runs.
+
+    Parameters
+    ----------
+    inputs : path-like or iterable of path-like
+        Sweep directories (their finished points, in index order) and/or run files.
+    discard : "auto", float or None
+        Start-up transient: MSER-5 detection, a strain below which to drop samples, or none.
+    merge_replicas : bool
+        Average the replicas of each state point (inverse-variance weights, Birge-scaled
+        errors; invalid replicas left out). Off by default: replicas are separate points.
+    eta_r_max : float
+        Mean relative viscosities above this are flagged invalid (jammed), as are negative ones.
+    progress : bool
+        Show a progress bar over the runs.
+
+    Returns
+    -------
+    xarray.Dataset
+        A FLOW_CURVES dataset: phi, sigma_star, sigma_a_star, eta_r ± eta_r_err, n_fc ± n_fc_err,
+        replica (unless merged), valid, flag, source. ``provenance`` (JSON) records the inputs,
+        the settings, runs that look too short and sweep points without a run yet.
+    """
+    from tqdm.auto import tqdm
+
+    inputs = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
+    found = find_runs(inputs)
+    if not found:
+        raise ValueError(f"no runs found in {', '.join(map(str, inputs))} (a sweep directory with finished points, or run .nc files)")
+    runs = []
+    for path, source in tqdm(found, desc="collect", unit="run", disable=not progress):
+        runs.append(collect_run(read_dataset(path, kind=RUN.name), source, discard=discard, eta_r_max=eta_r_max))
+    short = sorted({f"{r.source}: {w}" for r in runs for s in r.steady.values() for w in s.warnings})
+    if short:
+        warnings.warn(f"{len(short)} steady-state warning(s), e.g. {short[0]}; see the provenance attribute", ShortRunWarning, stacklevel=2)
+
+    if merge_replicas:
+        rows = merge_replica_points(runs)
+        names = ("phi", "sigma_a_star", "sigma_star", "eta_r", "eta_r_err", "n_fc", "n_fc_err", "valid", "flag", "source")
+        data = {name: [row[name] for row in rows] for name in names}
+    else:
+        data = {
+            "phi": [r.phi for r in runs],
+            "sigma_a_star": [r.sigma_a_star for r in runs],
+            "sigma_star": [r.steady["sigma_star"].mean for r in runs],
+            "eta_r": [r.steady["eta_r"].mean for r in runs],
+            "eta_r_err": [r.steady["eta_r"].stderr for r in runs],
+            "n_fc": [r.steady["n_fc"].mean for r in runs],
+            "n_fc_err": [r.steady["n_fc"].stderr for r in runs],
+            "replica": _replica_indices(runs),
+            "valid": [r.valid for r in runs],
+            "flag": [r.flag for r in runs],
+            "source": [r.source for r in runs],
+        }
+    versions = sorted({r.code_version for r in runs if r.code_version})
+    provenance = {
+        "command": "collect_runs", "inputs": [str(Path(i).resolve()) for i in inputs],
+        "discard": discard, "eta_r_max": eta_r_max, "merge_replicas": merge_replicas,
+        "steady_state": "MSER-5 transient, Flyvbjerg-Petersen blocking with Jonsson's plateau test (scalingrheo.steady)",
+        "short_runs": short, "points_without_run": _missing_points(inputs),
+    }
+    attrs = {
+        "origin": "scalingrheo simulator " + ", ".join(versions) if versions else "runs collected by scalingrheo",
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "provenance": json.dumps(provenance),
+    }
+    return FLOW_CURVES.build(data, attrs)
