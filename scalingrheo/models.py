@@ -106,9 +106,7 @@ def asymptote_F(x, A: float, delta: float) -> np.ndarray:
     """The pure near-x_c asymptote F(x) = A (1 - x)^(-delta); inf for x >= 1."""
     x = np.asarray(x, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = A * np.power(1.0 - x, -delta)
-    out[x >= 1] = np.inf
-    return out
+        return np.where(x >= 1, np.inf, A * np.power(1.0 - x, -delta))
 
 
 def wyart_cates_F(x, F0: float) -> np.ndarray:
