@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from data_schema.importers import read_lammps_logs, read_lfdem, read_table
+from scalingrheo.importers import read_lammps_logs, read_lfdem, read_table
 
 
 def main(rows: int = 100_000) -> None:

@@ -1,4 +1,8 @@
-"""What scalingrheo's data are: run, flow-curve set and collapse-result schemas, their I/O and importers."""
+"""What scalingrheo's data are: run, flow-curve set and collapse-result schemas and their I/O.
+
+The importers of real files (rheometer tables, LAMMPS logs, LF-DEM output) are in
+:mod:`scalingrheo.importers`, which averages simulator runs with :mod:`scalingrheo.steady`.
+"""
 
 from data_schema.collapse_result import COLLAPSE_RESULT
 from data_schema.errors import DataFileError, Problem, SchemaError

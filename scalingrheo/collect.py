@@ -7,7 +7,8 @@ rate-controlled run), ``sigma_a_star`` (an input, from the run's attributes), ``
 ``n_fc`` with correlation-aware standard errors, the ``replica`` index and the ``source``.
 
 Runs that did not give a meaningful viscosity (negative, NaN or huge ``eta_r``: jammed or blown-up
-runs) stay in the set with ``valid = False`` and a ``flag`` saying why. Replicas are separate
+runs) or stress stay in the set with ``valid = False`` and a ``flag`` saying why, judged and worded
+as imported points are (:func:`scalingrheo.flags.point_flags`). Replicas are separate
 points unless ``merge_replicas`` asks for their inverse-variance average.
 """
 
@@ -27,13 +28,14 @@ import numpy as np
 import xarray as xr
 
 from data_schema import FLOW_CURVES, RUN, read_dataset
+from scalingrheo.flags import HUGE_VISCOSITY, point_flags
 from scalingrheo.steady import ShortRunWarning, SteadyState, steady_state_of_run
 
 __all__ = ["CollectedRun", "ETA_R_MAX", "collect_runs", "find_runs", "merge_replica_points", "collect_run"]
 
-# Above this a "viscosity" is a jammed run's number, not a flow-curve point (PHYSICS.md: fits
-# leave jammed points out). Suspensions that flow at all stay far below it near phi_J.
-ETA_R_MAX = 1e8
+# Above this a "viscosity" is a jammed run's number, not a flow-curve point: the same bound as
+# for imported points (scalingrheo.flags).
+ETA_R_MAX = HUGE_VISCOSITY
 VARIABLES = ("eta_r", "sigma_star", "n_fc")
 # Run attributes that define a state point apart from its seed: runs equal in all of these are
 # replicas of one another.
@@ -120,6 +122,9 @@ def _missing_points(inputs: Iterable[str | os.PathLike]) -> list[str]:
 def collect_run(ds: xr.Dataset, source: str, *, discard: None | str | float = "auto", eta_r_max: float = ETA_R_MAX) -> CollectedRun:
     """The steady state of one RUN dataset and whether it is a valid flow-curve point.
 
+    The point is flagged (:func:`scalingrheo.flags.point_flags`) when the mean ``eta_r`` is NaN,
+    ``<= 0`` or above ``eta_r_max``, or the mean ``sigma_star`` is NaN or ``<= 0``.
+
     Parameters
     ----------
     ds : xarray.Dataset
@@ -132,16 +137,7 @@ def collect_run(ds: xr.Dataset, source: str, *, discard: None | str | float = "a
         Larger mean relative viscosities are flagged as jammed.
     """
     steady = steady_state_of_run(ds, VARIABLES, discard, warn=False)
-    eta_r, sigma_star = steady["eta_r"].mean, steady["sigma_star"].mean
-    flags = []
-    if not math.isfinite(eta_r):
-        flags.append(f"eta_r is {eta_r} (blown-up or broken run)")
-    elif eta_r <= 0:
-        flags.append(f"eta_r = {eta_r:.4g} <= 0 (jammed or unphysical run)")
-    elif eta_r > eta_r_max:
-        flags.append(f"eta_r = {eta_r:.4g} > {eta_r_max:g} (jammed run)")
-    if not (sigma_star > 0) and not flags:  # NaN or <= 0; +inf (f_r = 0) is a real value
-        flags.append(f"sigma_star = {sigma_star:.4g} is not positive")
+    flags = point_flags(steady["eta_r"].mean, steady["sigma_star"].mean, eta_r_max)
     attrs = ds.attrs
     key = tuple(_plain(attrs.get(name)) for name in STATE_ATTRS)
     return CollectedRun(

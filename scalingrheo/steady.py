@@ -307,6 +307,10 @@ def steady_state(
     stderr = float(curve_se[j])
     if n_blocks < min_blocks:
         notes.append(f"{name}: only {n_blocks} independent block(s) of {2 ** j} samples after the transient (at least {min_blocks} wanted)")
+    if stderr == 0.0:
+        # The block means are all equal though the samples are not (a series alternating between
+        # two values): the mean is exact at this level, and there is no correlation time to report.
+        return result(mean, 0.0, math.inf, 0.0, math.sqrt(var), 2**j, n_blocks, curve)
     n_eff = var / stderr**2
     tau_samples = 0.5 * n / n_eff
     if 2**j < BLOCK_OVER_TAU * tau_samples:

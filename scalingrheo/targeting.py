@@ -5,6 +5,10 @@ a^2 shear_rate / f_r) and sigma* = eta_r gamma_dot* / (6 pi) is measured. To sit
 (the paper's sigma* = 7.29 for its activity scans) one either sweeps gamma_dot* and reads sigma*
 off the flow curve, or iterates f_r with short runs until the measured sigma* is close enough:
 :func:`find_f_r_for_sigma_star`.
+
+It lives in scalingrheo, not in the simulator, because it measures (with
+:mod:`scalingrheo.steady`): the simulator makes runs and knows nothing of their analysis. Any
+runner that turns a config into a RUN dataset will do; the default is :func:`simulator.simulate`.
 """
 
 from __future__ import annotations
@@ -13,9 +17,12 @@ import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from simulator.config import SimulationConfig
+from scalingrheo.steady import steady_state_of_run
+
+if TYPE_CHECKING:  # for the annotations only: importing scalingrheo must not start the simulator
+    from simulator import SimulationConfig
 
 __all__ = ["TargetResult", "TargetWarning", "find_f_r_for_sigma_star", "measure_sigma_star"]
 
@@ -60,10 +67,6 @@ class TargetResult:
 
 def measure_sigma_star(run) -> tuple[float, float]:
     """Steady-state mean and standard error of sigma* of a RUN dataset (MSER-5 + blocking)."""
-    # The analysis lives in scalingrheo; imported here only, so the simulator has no hard
-    # dependency on it.
-    from scalingrheo.steady import steady_state_of_run
-
     result = steady_state_of_run(run, ("sigma_star",), warn=False)["sigma_star"]
     return result.mean, result.stderr
 
@@ -97,7 +100,7 @@ def find_f_r_for_sigma_star(
         Target sigma* (> 0; inf gives f_r = 0 without running anything).
     runner : callable, optional
         ``runner(config, *, checkpoint_path, progress) -> RUN dataset``; default
-        :func:`simulator.simulate`.
+        :func:`simulator.simulate` (the simulator's public API, imported only when needed).
     tol : float
         Relative tolerance on sigma*. Should exceed the relative standard error of sigma* of the
         short runs, or the iteration chases noise.
@@ -121,9 +124,9 @@ def find_f_r_for_sigma_star(
     if max_iter < 1:
         raise ValueError(f"max_iter = {max_iter}: expected >= 1")
     if runner is None:
-        import simulator
+        from simulator import simulate
 
-        runner = simulator.simulate
+        runner = simulate
     trial = config if strain is None else config.replace(strain=float(strain))
     threshold = math.log1p(tol)
     history: list[tuple[float, float, float]] = []

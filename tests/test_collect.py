@@ -89,8 +89,9 @@ def test_jammed_and_broken_runs_are_flagged_not_dropped(tmp_path):
     ds = collect_runs(paths)
     assert list(ds["valid"].values) == [True, False, False]
     assert ds["flag"].values[0] == ""
-    assert "<= 0" in ds["flag"].values[1] and "jammed" in ds["flag"].values[1]
-    assert "> 1e+08" in ds["flag"].values[2]
+    # The same texts as for imported points (scalingrheo.flags).
+    assert ds["flag"].values[1].startswith("eta_r <= 0 (")
+    assert ds["flag"].values[2].startswith("eta_r > 1e+08 (")
     assert list(ds["source"].values) == [str(p) for p in paths]
     # A flagged set still writes and reads back.
     write_dataset(ds, tmp_path / "flow.nc")

@@ -18,15 +18,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.signal import lfilter
 
 from data_schema import DataFileError, read_dataset, write_dataset
-from data_schema.importers import (DataFilesError, FlaggedPointsWarning, IgnoredRowsWarning, UnknownUnitError, block_average, concat_flow_curves,
+from scalingrheo.importers import (DataFilesError, FlaggedPointsWarning, IgnoredRowsWarning, UnknownUnitError, concat_flow_curves,
                                    convert, parse_unit, read_lammps_logs, read_lfdem, read_table)
-from data_schema.importers.lammps import parse_log
-from data_schema.importers.steady_state import steady_start
-from data_schema.importers.units import KNOWN_UNITS, unit_from_header
+from scalingrheo.importers.lammps import parse_log
+from scalingrheo.importers.runs import steady_start
+from scalingrheo.importers.units import KNOWN_UNITS, unit_from_header
 from scalingrheo.cli import main
+from scalingrheo.steady import ShortRunWarning
 
 DATA = Path(__file__).parent / "data" / "importers"
 ANTON = DATA / "anton_paar_flow_curve.txt"
@@ -290,39 +290,6 @@ def test_invalid_option_is_checked():
 
 # -- steady state -----------------------------------------------------------------------------
 
-def _ar1(n, rho, seed):
-    rng = np.random.default_rng(seed)
-    noise = rng.normal(0.0, math.sqrt(1 - rho**2), n)
-    noise[0] = rng.normal()
-    return lfilter([1.0], [1.0, -rho], noise)
-
-
-def test_block_average_of_independent_samples_is_the_naive_error():
-    x = np.random.default_rng(0).normal(3.0, 2.0, 4096)
-    result = block_average(x)
-    assert result.mean == pytest.approx(x.mean())
-    assert result.sem == pytest.approx(x.std(ddof=1) / math.sqrt(x.size), rel=0.15)
-    assert result.converged
-
-
-def test_block_average_matches_the_exact_error_of_an_ar1_series():
-    # Var(mean) of AR(1) with unit variance is (1 + rho) / (1 - rho) / n for n >> correlation time.
-    n, rho = 2**14, 0.8
-    exact = math.sqrt((1 + rho) / (1 - rho) / n)
-    ratios = np.array([block_average(_ar1(n, rho, seed)).sem / exact for seed in range(20)])
-    naive = np.array([_ar1(n, rho, seed).std() / math.sqrt(n) / exact for seed in range(3)])
-    assert np.all(naive < 0.4)  # the naive error would be three times too small
-    assert 0.85 < np.median(ratios) < 1.15
-    assert np.all((ratios > 0.6) & (ratios < 1.6))
-
-
-def test_block_average_edge_cases():
-    assert block_average(np.full(100, 2.0)).sem == 0.0
-    assert math.isnan(block_average([1.0]).sem)
-    short = block_average([1.0, 2.0, 3.0])
-    assert short.sem == pytest.approx(np.std([1.0, 2.0, 3.0], ddof=1) / math.sqrt(3)) and not short.converged
-
-
 def test_steady_start():
     assert steady_start(10, discard=0.25) == 3
     assert steady_start(5, strain=[0.0, 0.5, 1.0, 1.5, 2.0], discard_strain=1.0) == 2
@@ -398,6 +365,20 @@ def test_lammps_default_column_names_and_bad_variables(tmp_path):
     text = str(err.value)
     assert "line 1: variable phi is '${x}', not a number" in text
     assert "1 (line 2), 2 (line 3)" in text
+
+
+def test_short_lammps_run_warns_once_and_lists_why(tmp_path):
+    # 12 rows, 9 kept: the steady-state estimator cannot see independent blocks that short.
+    values = np.round(np.random.default_rng(1).normal(50.0, 1.0, 12), 6)
+    lines = ["Step v_eta_r v_sigma_star"] + [f"{k} {v:.6f} 0.5" for k, v in enumerate(values)] + ["Loop time of 1"]
+    log = tmp_path / "log.short"
+    log.write_text("\n".join(lines) + "\n")
+    with pytest.warns(ShortRunWarning, match="steady-state warning") as caught:
+        ds = read_lammps_logs([log, log], phi=0.5)
+    assert len([w for w in caught if issubclass(w.category, ShortRunWarning)]) == 1
+    assert ds["eta_r"].values[0] == pytest.approx(values[3:].mean(), rel=1e-12)
+    steady = json.loads(ds.attrs["provenance"])["runs"][str(log)]["steady_state"]["eta_r"]
+    assert not steady["steady"] and steady["warnings"]
 
 
 def test_lammps_non_numeric_thermo_cell(tmp_path):
@@ -605,15 +586,6 @@ def test_problems_of_several_files_are_reported_together(tmp_path, capsys):
     with pytest.raises(DataFilesError) as many:
         read_lfdem([DATA / "data_D3N500VF0.56Bidi1.4_0.5Cubic_1_badcell_stress2r.dat", LFDEM], columns={"n_fc": "nope"})
     assert len(many.value.errors) == 2
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=2, max_size=300))
-def test_block_average_mean_is_the_sample_mean_and_error_is_bounded(x):
-    result = block_average(x)
-    assert result.mean == pytest.approx(np.mean(x), rel=1e-9, abs=1e-6)
-    # never negative, never more than the spread of the data allows
-    assert 0.0 <= result.sem <= np.std(x) * math.sqrt(2) + 1e-9
 
 
 def test_missing_phi_is_an_error_for_simulations(tmp_path):

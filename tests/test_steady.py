@@ -185,3 +185,51 @@ def test_steady_state_of_run_uses_one_transient_for_all_variables(run_dataset):
     assert res["eta_r"].mean == pytest.approx(10, abs=4 * res["eta_r"].stderr)
     with pytest.raises(KeyError, match="no variable"):
         steady_state_of_run(ds, ("viscosity",))
+
+
+# -- moved from the importers' own block average (the importers now use steady_state) ----------
+
+def test_one_uncorrelated_series_gives_the_naive_error_and_no_warning():
+    x = np.random.default_rng(0).normal(3.0, 2.0, 4096)
+    r = steady_state(x, discard=None)
+    assert r.mean == pytest.approx(x.mean())
+    assert r.stderr == pytest.approx(x.std(ddof=1) / math.sqrt(x.size), rel=0.15)
+    assert r.steady
+
+
+def test_every_long_ar1_series_is_close_to_the_exact_error():
+    # rho = 0.8, 2^14 samples (tau_int = 4.5 samples): each series, not only the ensemble, must
+    # land near the exact error, while the naive one is three times too small.
+    rho, n = 0.8, 2**14
+    series = ar1(rho, n, 20, seed=8)
+    exact = math.sqrt(variance_of_mean(rho, n))
+    ratios = np.array([steady_state(x, discard=None, warn=False).stderr / exact for x in series])
+    naive = series.std(axis=1) / math.sqrt(n) / exact
+    assert np.all(naive < 0.4)
+    assert 0.85 < np.median(ratios) < 1.15
+    assert np.all((ratios > 0.6) & (ratios < 1.6)), ratios
+
+
+def test_one_and_three_samples():
+    one = steady_state([1.0], discard=None, warn=False)
+    assert math.isnan(one.stderr) and any("only 1 sample" in w for w in one.warnings)
+    short = steady_state([1.0, 2.0, 3.0], discard=None, warn=False)
+    # One blocking level: the naive error is all there is, and the run is marked too short.
+    assert short.stderr == pytest.approx(np.std([1.0, 2.0, 3.0], ddof=1) / math.sqrt(3)) and not short.steady
+    assert any("only 3 independent block" in w for w in short.warnings)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=2, max_size=300))
+def test_mean_is_the_sample_mean_and_error_is_bounded(x):
+    r = steady_state(x, discard=None, warn=False)
+    assert r.mean == pytest.approx(np.mean(x), rel=1e-9, abs=1e-6)
+    # never negative, never more than the spread of the data allows
+    assert 0.0 <= r.stderr <= np.std(x) * math.sqrt(2) + 1e-9
+
+
+def test_a_series_whose_block_means_are_equal_has_an_exact_mean():
+    # 50, 51, 50, 51, ...: pairs average to 50.5 exactly, so the mean has no error at all
+    # (this used to divide by zero).
+    r = steady_state(50.0 + np.arange(40) % 2, discard=None, warn=False)
+    assert r.mean == 50.5 and r.stderr == 0.0 and r.n_effective == math.inf

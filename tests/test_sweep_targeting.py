@@ -7,7 +7,7 @@ import math
 import pytest
 
 from simulator.config import SimulationConfig
-from simulator.targeting import TargetWarning, find_f_r_for_sigma_star
+from scalingrheo.targeting import TargetWarning, find_f_r_for_sigma_star
 from test_sweep_runners import ar1_runner, toy_eta_r, toy_steady
 
 

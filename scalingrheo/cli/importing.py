@@ -13,9 +13,10 @@ import warnings
 from pathlib import Path
 
 from data_schema import write_dataset
-from data_schema.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, concat_flow_curves, read_lammps_logs,
+from scalingrheo.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, concat_flow_curves, read_lammps_logs,
                                    read_lfdem, read_table)
-from data_schema.importers.points import read_each
+from scalingrheo.importers.points import read_each
+from scalingrheo.steady import ShortRunWarning
 
 
 def _pairs(values: list[str] | None, option: str) -> dict[str, str]:
@@ -86,13 +87,14 @@ def _write(ds, args: argparse.Namespace) -> int:
 
 @contextlib.contextmanager
 def _flag_report():
-    # Print flagged-point warnings as one line on stderr, without a Python source location, and
+    # Print flagged-point and short-run warnings as one line on stderr, without a Python source location, and
     # leave the process's warning filters as they were.
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FlaggedPointsWarning)
+        warnings.simplefilter("always", ShortRunWarning)
         yield
     for w in caught:
-        if issubclass(w.category, FlaggedPointsWarning):
+        if issubclass(w.category, (FlaggedPointsWarning, ShortRunWarning)):
             print(f"warning: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

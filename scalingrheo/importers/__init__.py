@@ -7,19 +7,24 @@ Each reader returns a validated :data:`~data_schema.flow_curves.FLOW_CURVES` dat
 * :func:`read_lammps_logs` — one steady-state point per LAMMPS log.
 * :func:`read_lfdem` — one steady-state point per LF-DEM ``data_*.dat`` file.
 
+The simulator readers share :mod:`scalingrheo.importers.runs`: the transient is cut by the user's
+rule and the rest averaged with :func:`scalingrheo.steady.steady_state`, the same estimator that
+collects the project's own runs. Whether a point is meaningful is decided by
+:mod:`scalingrheo.flags`, for imported and collected points alike.
+
 For simulator output meaningless means (jammed runs) are kept flagged by default
 (``invalid="flag"``), with a :class:`FlaggedPointsWarning`. Bad files raise
 :class:`~data_schema.errors.DataFileError` naming file, line and column.
 """
 
-from data_schema.importers.lammps import read_lammps_logs
-from data_schema.importers.lfdem import read_lfdem
-from data_schema.importers.points import HUGE_VISCOSITY, DataFilesError, FlaggedPointsWarning, concat_flow_curves
-from data_schema.importers.steady_state import BlockAverage, block_average
-from data_schema.importers.table import IgnoredRowsWarning, read_table
-from data_schema.importers.units import UnknownUnitError, convert, parse_unit
+from scalingrheo.flags import HUGE_VISCOSITY
+from scalingrheo.importers.lammps import read_lammps_logs
+from scalingrheo.importers.lfdem import read_lfdem
+from scalingrheo.importers.points import DataFilesError, FlaggedPointsWarning, concat_flow_curves
+from scalingrheo.importers.table import IgnoredRowsWarning, read_table
+from scalingrheo.importers.units import UnknownUnitError, convert, parse_unit
 
 __all__ = [
-    "HUGE_VISCOSITY", "BlockAverage", "DataFilesError", "FlaggedPointsWarning", "IgnoredRowsWarning", "UnknownUnitError", "block_average",
+    "HUGE_VISCOSITY", "DataFilesError", "FlaggedPointsWarning", "IgnoredRowsWarning", "UnknownUnitError",
     "concat_flow_curves", "convert", "parse_unit", "read_lammps_logs", "read_lfdem", "read_table",
 ]

@@ -5,8 +5,9 @@ A LAMMPS log holds one thermo block per ``run`` command: a header line naming th
 thermo output, and a closing ``Loop time of ...`` line. Warnings may be interleaved with the rows.
 Every block is parsed; those that have all the mapped columns are joined in order (the first row of
 a ``run`` repeats the last row of the one before when they share ``Step``; the repeat is dropped),
-the start-up transient is cut, and the rest is averaged with a block-averaged standard error (see
-:mod:`data_schema.importers.steady_state`).
+the start-up transient is cut, and the rest is averaged with the project's steady-state estimator,
+whose standard error respects the correlation in time (see :mod:`scalingrheo.importers.runs` and
+:func:`scalingrheo.steady.steady_state`).
 
 The user says which thermo column holds which quantity, e.g.
 ``{"eta_r": "v_visc", "sigma_star": "v_sigstar", "n_fc": "c_nfc", "strain": "v_strain"}``.
@@ -27,8 +28,9 @@ import numpy as np
 import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
-from data_schema.importers.points import HUGE_VISCOSITY, build_flow_curves, check_invalid_option, per_file, read_each, stress_flag, viscosity_flag
-from data_schema.importers.steady_state import block_average, steady_start
+from scalingrheo.flags import HUGE_VISCOSITY
+from scalingrheo.importers.points import build_flow_curves
+from scalingrheo.importers.runs import read_runs, steady_point, steady_start
 
 __all__ = ["QUANTITIES", "ThermoBlock", "parse_log", "read_lammps_logs"]
 
@@ -212,14 +214,15 @@ def read_lammps_logs(
     discard_strain : float, optional
         Strain to drop instead (needs a ``strain`` column).
     min_blocks : int
-        Fewest blocks for the block-averaged error (default 8).
+        Fewest blocks at the plateau of the blocking error before the error bar is marked doubtful
+        in the provenance (default 8; :func:`scalingrheo.steady.steady_state`).
     origin : str, optional
         Defaults to "LAMMPS (<version>)" from the log's first line.
     invalid : {"flag", "error"}
         What to do with a meaningless steady-state mean (``eta_r <= 0``, ``eta_r > huge``, NaN, or
         ``sigma_star <= 0``). Default ``"flag"`` for simulator output, where jammed runs really
         give them: the point is kept with ``valid = False``, a ``flag``, and a
-        :class:`~data_schema.importers.FlaggedPointsWarning`. ``"error"`` raises instead.
+        :class:`~scalingrheo.importers.FlaggedPointsWarning`. ``"error"`` raises instead.
     huge : float
         ``eta_r`` above this is meaningless (default 1e8).
 
@@ -235,53 +238,20 @@ def read_lammps_logs(
         For a log without a usable thermo block (naming the columns its blocks have), without
         phi, with non-numeric thermo cells, or too short after the transient.
     """
-    check_invalid_option(invalid)
-    paths = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
-    if not paths:
-        raise ValueError("no log files given")
-    for quantity in columns or {}:
-        if quantity not in QUANTITIES:
-            raise ValueError(f"columns has unknown quantity {quantity!r}; expected some of {', '.join(QUANTITIES)}")
-    phis = per_file(phi, paths, "phi")
-    actives = per_file(sigma_a_star, paths, "sigma_a_star")
-    for path in paths:
-        if not path.exists():
-            raise FileNotFoundError(f"no such file: {path}")
-    given = {path: (p, a) for path, p, a in zip(paths, phis, actives)}
-    results = read_each(paths, lambda path: _read_one(
-        path, columns or {}, given[path][0], phi_variable, given[path][1], sigma_a_star_variable,
-        discard, discard_strain, min_blocks, invalid, huge,
-    ))
-    data: dict[str, list] = {}
-    notes: dict[str, dict] = {}
-    versions = []
-    for path, (point, note, version) in zip(paths, results):
-        versions.append(version)
-        notes[str(path)] = note
-        for key, value in point.items():
-            data.setdefault(key, []).append(value)
-    lengths = {k: len(v) for k, v in data.items()}
-    if len(set(lengths.values())) != 1:
-        raise ValueError(f"the logs map different quantities ({lengths}); import logs with the same thermo columns together")
+    def read_one(path, phi_value, active):
+        return _read_one(path, columns or {}, phi_value, phi_variable, active, sigma_a_star_variable,
+                         discard, discard_strain, min_blocks, invalid, huge)
+
+    runs = read_runs(paths, read_one, what="logs", columns=columns, quantities=QUANTITIES,
+                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid)
     if origin is None:
-        known = sorted({v for v in versions if v})
-        origin = f"LAMMPS ({', '.join(known)})" if known else "LAMMPS"
-    provenance = {
-        "importer": "data_schema.importers.read_lammps_logs",
-        "files": [str(p) for p in paths],
-        "columns": dict(columns or {}),
-        "phi": phi if not isinstance(phi, Mapping) else dict(phi),
-        "phi_variable": phi_variable,
-        "sigma_a_star": sigma_a_star if not isinstance(sigma_a_star, Mapping) else dict(sigma_a_star),
-        "sigma_a_star_variable": sigma_a_star_variable,
-        "discard": discard,
-        "discard_strain": discard_strain,
-        "min_blocks": min_blocks,
-        "invalid": invalid,
-        "huge": huge,
-        "runs": notes,
-    }
-    return build_flow_curves(data, origin=origin, provenance=provenance)
+        origin = f"LAMMPS ({', '.join(runs.versions)})" if runs.versions else "LAMMPS"
+    provenance = runs.provenance(
+        "scalingrheo.importers.read_lammps_logs", columns=dict(columns or {}), phi=phi, phi_variable=phi_variable,
+        sigma_a_star=sigma_a_star, sigma_a_star_variable=sigma_a_star_variable, discard=discard,
+        discard_strain=discard_strain, min_blocks=min_blocks, invalid=invalid, huge=huge,
+    )
+    return build_flow_curves(runs.data, origin=origin, provenance=provenance)
 
 
 def _read_one(path, columns, phi, phi_variable, sigma_a_star, sigma_a_star_variable, discard, discard_strain, min_blocks, invalid, huge):
@@ -323,28 +293,13 @@ def _read_one(path, columns, phi, phi_variable, sigma_a_star, sigma_a_star_varia
             last_step = b.rows[-1, step]
     arrays = {q: np.asarray(v, dtype=np.float64) for q, v in series.items()}
     start = steady_start(len(lines), discard=discard, strain=arrays.get("strain"), discard_strain=discard_strain)
-    if len(lines) - start < 2:
-        raise DataFileError(path, [Problem(
-            f"lines {lines[0]}-{lines[-1]}" if lines else f"line {usable[0].header_line}",
-            f"leave {len(lines) - start} thermo row(s) after the transient ({len(lines)} rows, discard={discard}, discard_strain={discard_strain})",
-            "at least 2 rows: a longer run or a smaller discard",
-        )])
-    kept = slice(start, None)
-    where = f"lines {lines[start]}-{lines[-1]}"
-    source = f"{path.name}:{where}"
-    if invalid == "error":
-        for q in mapping:
-            bad = np.isnan(arrays[q][kept])
-            if bad.any():
-                first = start + int(np.flatnonzero(bad)[0])
-                problems.append(Problem(f"line {lines[first]}, column {mapping[q]!r}", f"is NaN ({int(bad.sum())} rows in the steady state)", "numbers, or invalid='flag'"))
-    stats = {q: block_average(arrays[q][kept], min_blocks=min_blocks) for q in mapping if q != "strain"}
-    point: dict = {"eta_r": stats["eta_r"].mean, "eta_r_err": stats["eta_r"].sem, "sigma_star": stats["sigma_star"].mean}
-    if "n_fc" in stats:
-        point["n_fc"] = stats["n_fc"].mean
-        point["n_fc_err"] = stats["n_fc"].sem
+    steady = steady_point(path, arrays, lines, start, column_of=mapping, min_blocks=min_blocks, invalid=invalid, huge=huge,
+                          options=f", discard={discard}, discard_strain={discard_strain}")
+    problems += steady.problems
+    point: dict = dict(steady.point)
+    means = {q: s.mean for q, s in steady.steady.items()}
     phi_value = phi if phi is not None else (
-        _variable_value(variables, phi_variable, path, problems, "phi") if phi_variable else (stats["phi"].mean if "phi" in stats else None)
+        _variable_value(variables, phi_variable, path, problems, "phi") if phi_variable else means.get("phi")
     )
     if phi_value is None and not phi_variable:
         problems.append(Problem("phi", "is not given, named as a variable or mapped to a column", "phi=, phi_variable= or columns={'phi': ...}"))
@@ -352,25 +307,21 @@ def _read_one(path, columns, phi, phi_variable, sigma_a_star, sigma_a_star_varia
         problems.append(Problem("phi", f"is {phi_value:g}, outside (0, 1)", "a volume fraction"))
     point["phi"] = phi_value
     active = sigma_a_star if sigma_a_star is not None else (
-        _variable_value(variables, sigma_a_star_variable, path, problems, "sigma_a_star") if sigma_a_star_variable else (stats["sigma_a_star"].mean if "sigma_a_star" in stats else None)
+        _variable_value(variables, sigma_a_star_variable, path, problems, "sigma_a_star") if sigma_a_star_variable else means.get("sigma_a_star")
     )
     if active is not None:
         if active < 0:
             problems.append(Problem("sigma_a_star", f"is {active:g}", "sigma_a_star >= 0"))
         point["sigma_a_star"] = active
-    flags = [t for t in (viscosity_flag(point["eta_r"], "eta_r", huge), stress_flag(point["sigma_star"], "sigma_star")) if t]
-    if invalid == "error":
-        for text in flags:
-            col = mapping["eta_r"] if text.startswith("eta_r") else mapping["sigma_star"]
-            problems.append(Problem(f"{where}, column {col!r}", f"steady-state mean {text}", "a meaningful run, or invalid='flag' to keep it flagged"))
     if problems:
         raise DataFileError(path, problems)
-    point.update(valid=not flags, flag="; ".join(flags), source=source)
+    point.update(valid=not steady.flags, flag="; ".join(steady.flags), source=f"{path.name}:{steady.where}")
     note = {
+        "version": version,
         "blocks": [b.header_line for b in usable],
         "incomplete_blocks": [b.header_line for b in usable if not b.complete],
         "rows": len(lines), "first_kept_row": start,
         "columns": mapping,
-        "block_average": {q: {"block_size": s.block_size, "n_blocks": s.n_blocks, "converged": s.converged} for q, s in stats.items()},
+        "steady_state": steady.note,
     }
-    return point, note, version
+    return point, note

@@ -38,8 +38,9 @@ import numpy as np
 import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
-from data_schema.importers.points import HUGE_VISCOSITY, build_flow_curves, check_invalid_option, per_file, read_each, stress_flag, viscosity_flag
-from data_schema.importers.steady_state import block_average, steady_start
+from scalingrheo.flags import HUGE_VISCOSITY
+from scalingrheo.importers.points import build_flow_curves
+from scalingrheo.importers.runs import read_runs, steady_point, steady_start
 
 __all__ = ["DEFAULT_COLUMNS", "LFDEMData", "parse_data_file", "read_lfdem"]
 
@@ -198,14 +199,15 @@ def read_lfdem(
     discard_strain : float, optional
         Strain dropped instead, counted on the strain column.
     min_blocks : int
-        Fewest blocks for the block-averaged error (default 8).
+        Fewest blocks at the plateau of the blocking error before the error bar is marked doubtful
+        in the provenance (default 8; :func:`scalingrheo.steady.steady_state`).
     origin : str, optional
         Defaults to "LF_DEM <version>" from the header.
     invalid : {"flag", "error"}
         Default ``"flag"`` for simulator output: a meaningless mean (``eta_r <= 0``,
         ``eta_r > huge``, NaN, ``sigma_star <= 0``), as jammed runs give, is kept with
         ``valid = False`` and a ``flag`` and counted in a
-        :class:`~data_schema.importers.FlaggedPointsWarning`. ``"error"`` raises instead.
+        :class:`~scalingrheo.importers.FlaggedPointsWarning`. ``"error"`` raises instead.
     huge : float
         ``eta_r`` above this is meaningless (default 1e8).
 
@@ -223,50 +225,19 @@ def read_lfdem(
         cells, rows of the wrong length, no phi, units other than ``r`` without
         ``stress_scale``, or too few rows after the transient.
     """
-    check_invalid_option(invalid)
-    paths = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
-    if not paths:
-        raise ValueError("no data files given")
-    for quantity in columns or {}:
-        if quantity not in DEFAULT_COLUMNS:
-            raise ValueError(f"columns has unknown quantity {quantity!r}; expected some of {', '.join(DEFAULT_COLUMNS)}")
-    phis = per_file(phi, paths, "phi")
-    actives = per_file(sigma_a_star, paths, "sigma_a_star")
-    for path in paths:
-        if not path.exists():
-            raise FileNotFoundError(f"no such file: {path}")
-    given = {path: (p, a) for path, p, a in zip(paths, phis, actives)}
-    results = read_each(paths, lambda path: _read_one(
-        path, columns or {}, given[path][0], given[path][1], stress_scale, discard, discard_strain, min_blocks, invalid, huge,
-    ))
-    data: dict[str, list] = {}
-    notes, versions = {}, []
-    for path, (point, note) in zip(paths, results):
-        versions.append(note.get("version"))
-        notes[str(path)] = note
-        for key, value in point.items():
-            data.setdefault(key, []).append(value)
-    lengths = {k: len(v) for k, v in data.items()}
-    if len(set(lengths.values())) != 1:
-        raise ValueError(f"the files give different quantities ({lengths}); import files with the same columns together")
+    def read_one(path, phi_value, active):
+        return _read_one(path, columns or {}, phi_value, active, stress_scale, discard, discard_strain, min_blocks, invalid, huge)
+
+    runs = read_runs(paths, read_one, what="data files", columns=columns, quantities=tuple(DEFAULT_COLUMNS),
+                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid)
     if origin is None:
-        known = sorted({v for v in versions if v})
-        origin = f"LF_DEM {', '.join(known)}" if known else "LF_DEM"
-    provenance = {
-        "importer": "data_schema.importers.read_lfdem",
-        "files": [str(p) for p in paths],
-        "columns": dict(columns or {}),
-        "phi": phi if not isinstance(phi, Mapping) else dict(phi),
-        "sigma_a_star": sigma_a_star if not isinstance(sigma_a_star, Mapping) else dict(sigma_a_star),
-        "stress_scale": stress_scale,
-        "discard": discard,
-        "discard_strain": discard_strain,
-        "min_blocks": min_blocks,
-        "invalid": invalid,
-        "huge": huge,
-        "runs": notes,
-    }
-    return build_flow_curves(data, origin=origin, provenance=provenance)
+        origin = f"LF_DEM {', '.join(runs.versions)}" if runs.versions else "LF_DEM"
+    provenance = runs.provenance(
+        "scalingrheo.importers.read_lfdem", columns=dict(columns or {}), phi=phi, sigma_a_star=sigma_a_star,
+        stress_scale=stress_scale, discard=discard, discard_strain=discard_strain, min_blocks=min_blocks,
+        invalid=invalid, huge=huge,
+    )
+    return build_flow_curves(runs.data, origin=origin, provenance=provenance)
 
 
 def _read_one(path, columns, phi, sigma_a_star, stress_scale, discard, discard_strain, min_blocks, invalid, huge):
@@ -315,42 +286,23 @@ def _read_one(path, columns, phi, sigma_a_star, stress_scale, discard, discard_s
         sigma_lf, stress_from = eta * col("shear_rate"), f"{found['eta_r']} * {found['shear_rate']}"
     strain = col("strain") if "strain" in found else None
     start = steady_start(eta.size, discard=discard, strain=strain, discard_strain=discard_strain)
-    if eta.size - start < 2:
-        raise DataFileError(path, [Problem(
-            f"lines {parsed.lines[0]}-{parsed.lines[-1]}", f"leave {eta.size - start} row(s) after the transient",
-            "at least 2 rows: a longer run or a smaller discard",
-        )])
-    kept = slice(start, None)
-    where = f"lines {parsed.lines[start]}-{parsed.lines[-1]}"
     series = {"eta_r": eta, "sigma_star": sigma_lf * stress_scale}
     if "n_fc" in found:
         series["n_fc"] = col("n_fc")
-    if invalid == "error":
-        for q, values in series.items():
-            bad = np.isnan(values[kept])
-            if bad.any():
-                first = parsed.lines[start + int(np.flatnonzero(bad)[0])]
-                name = found.get(q, stress_from)
-                problems.append(Problem(f"line {first}, column {name!r}", f"is NaN or 'n' ({int(bad.sum())} rows in the steady state)", "numbers, or invalid='flag'"))
-    stats = {q: block_average(v[kept], min_blocks=min_blocks) for q, v in series.items()}
-    point = {"phi": phi, "sigma_star": stats["sigma_star"].mean, "eta_r": stats["eta_r"].mean, "eta_r_err": stats["eta_r"].sem}
-    if "n_fc" in stats:
-        point["n_fc"], point["n_fc_err"] = stats["n_fc"].mean, stats["n_fc"].sem
+    steady = steady_point(path, series, parsed.lines, start, column_of={**found, "sigma_star": stress_from},
+                          min_blocks=min_blocks, invalid=invalid, huge=huge, nan_text="is NaN or 'n'",
+                          options=f", discard={discard}, discard_strain={discard_strain}")
+    if steady.problems:
+        raise DataFileError(path, steady.problems)
+    point = {"phi": phi, **steady.point}
     if sigma_a_star is not None:
         point["sigma_a_star"] = float(sigma_a_star)
-    flags = [t for t in (viscosity_flag(point["eta_r"], "eta_r", huge), stress_flag(point["sigma_star"], "sigma_star")) if t]
-    if invalid == "error":
-        for text in flags:
-            name = found["eta_r"] if text.startswith("eta_r") else stress_from
-            problems.append(Problem(f"{where}, column {name!r}", f"steady-state mean {text}", "a meaningful run, or invalid='flag' to keep it flagged"))
-    if problems:
-        raise DataFileError(path, problems)
-    point.update(valid=not flags, flag="; ".join(flags), source=f"{path.name}:{where}")
+    point.update(valid=not steady.flags, flag="; ".join(steady.flags), source=f"{path.name}:{steady.where}")
     note = {
         "version": parsed.settings.get("LF_DEM version"),
         "units": parsed.units, "np": parsed.settings.get("np"), "phi_from": phi_from,
         "stress_from": stress_from, "stress_scale": stress_scale,
         "rows": int(eta.size), "first_kept_row": start, "columns": found,
-        "block_average": {q: {"block_size": s.block_size, "n_blocks": s.n_blocks, "converged": s.converged} for q, s in stats.items()},
+        "steady_state": steady.note,
     }
     return point, note

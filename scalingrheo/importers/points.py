@@ -1,15 +1,15 @@
 """Assemble imported points into a validated flow-curve set: flags, provenance, concatenation.
 
 Every importer collects per-point values in plain lists, decides for each point whether it is
-meaningful, and hands the lists to :func:`build_flow_curves`. Points that are present in real data
-but mean nothing (a jammed simulation with a negative or 1e15 viscosity) stay in the set with
-``valid = False`` and a ``flag``; a :class:`FlaggedPointsWarning` says how many and why.
+meaningful (with :mod:`scalingrheo.flags`, which the collection of simulator runs uses too), and
+hands the lists to :func:`build_flow_curves`. Points that are present in real data but mean nothing
+(a jammed simulation with a negative or 1e15 viscosity) stay in the set with ``valid = False`` and
+a ``flag``; a :class:`FlaggedPointsWarning` says how many and why.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -24,12 +24,10 @@ from data_schema.errors import DataFileError
 from data_schema.flow_curves import FLOW_CURVES
 
 __all__ = [
-    "HUGE_VISCOSITY", "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "build_flow_curves",
-    "check_invalid_option", "concat_flow_curves", "per_file", "read_each", "stress_flag", "viscosity_flag",
+    "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "build_flow_curves", "check_invalid_option",
+    "concat_flow_curves", "per_file", "read_each", "warn_flagged",
 ]
 
-# Above this a viscosity (eta_r, or eta in Pa s) is taken as a jammed, meaningless value.
-HUGE_VISCOSITY = 1e8
 INVALID_CHOICES = ("error", "flag")
 
 
@@ -79,41 +77,6 @@ def check_invalid_option(invalid: str) -> str:
     if invalid not in INVALID_CHOICES:
         raise ValueError(f"invalid={invalid!r}; expected one of {INVALID_CHOICES}")
     return invalid
-
-
-def viscosity_flag(value: float, name: str, huge: float = HUGE_VISCOSITY) -> str:
-    """Why a viscosity value is meaningless ("" if it is fine).
-
-    Parameters
-    ----------
-    value : float
-        The viscosity, in schema units (``eta_r`` dimensionless, ``eta`` in Pa s).
-    name : str
-        Its variable name, for the text.
-    huge : float
-        Values above this are flagged (default 1e8).
-    """
-    if math.isnan(value):
-        return f"{name} is NaN"
-    if value <= 0:
-        return f"{name} <= 0 ({value:g})"
-    if value > huge:
-        return f"{name} > {huge:g} ({value:g})"
-    return ""
-
-
-def stress_flag(value: float, name: str) -> str:
-    """Why a stress (or rate) value is meaningless ("" if fine).
-
-    ``sigma_star = +inf`` is allowed: it is a run without repulsion (``f_r = 0``).
-    """
-    if math.isnan(value):
-        return f"{name} is NaN"
-    if value <= 0:
-        return f"{name} <= 0 ({value:g})"
-    if math.isinf(value) and name != "sigma_star":
-        return f"{name} is infinite"
-    return ""
 
 
 def _reason(flag: str) -> str:

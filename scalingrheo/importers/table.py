@@ -37,8 +37,9 @@ import numpy as np
 import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
-from data_schema.importers.points import HUGE_VISCOSITY, build_flow_curves, check_invalid_option, stress_flag, viscosity_flag
-from data_schema.importers.units import DIMENSIONLESS, Unit, UnknownUnitError, known_units_text, parse_unit, unit_from_header
+from scalingrheo.flags import HUGE_VISCOSITY, stress_flag, viscosity_flag
+from scalingrheo.importers.points import build_flow_curves, check_invalid_option
+from scalingrheo.importers.units import DIMENSIONLESS, Unit, UnknownUnitError, known_units_text, parse_unit, unit_from_header
 
 __all__ = ["QUANTITIES", "IgnoredRowsWarning", "read_table"]
 
@@ -503,7 +504,7 @@ def read_table(
         viscosity above ``huge``. The default for rheometer tables is ``"error"``: a negative
         viscosity from an instrument means a wrong column or unit. ``"flag"`` keeps such points
         with ``valid = False`` and a ``flag``, leaves them out of fits and issues a
-        :class:`~data_schema.importers.FlaggedPointsWarning`.
+        :class:`~scalingrheo.importers.FlaggedPointsWarning`.
     huge : float
         Viscosities above this, in schema units (``eta_r``, or ``eta`` in Pa s), are meaningless
         (default 1e8).
@@ -593,7 +594,7 @@ def read_table(
     if sigma_a_star is not None:
         data["sigma_a_star"] = [float(sigma_a_star)] * n
     provenance = {
-        "importer": "data_schema.importers.read_table",
+        "importer": "scalingrheo.importers.read_table",
         "file": str(path),
         "encoding": table.encoding,
         "delimiter": table.delimiter,
