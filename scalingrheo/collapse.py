@@ -1,0 +1,1148 @@
+"""Fit the universal scaling collapse to flow curves.
+
+:func:`fit_collapse` fits
+
+    ln eta_r = ln F(x) - 2 ln(phi0 - phi),    x = f(sigma) C(phi) g(sigma_a)/(phi0 - phi),
+
+(PHYSICS.md section 4, gauge x_c = 1) to the selected points of a ``flow_curves`` dataset with an
+lmfit :class:`~lmfit.Minimizer` (method ``least_squares``). Residuals are in ln eta, divided by
+the per-point error of :class:`ErrorModel`. The result is a :class:`CollapseFit` with read-only
+attributes, covariance, bootstrap and MCMC error bars, and ``to_dataset()`` for the
+``collapse_result`` schema.
+
+Numerics
+--------
+The model is evaluated in logarithms from ln x, so f underflowing (sigma -> 0), sigma = inf and
+g -> 0 need no special cases: ln x is clipped below at :data:`LOG_X_MIN` (x ~ 1e-26, where
+F = F0 to 1e-26). Where the parameters make a finite data point jammed the prediction is not
+inf but a large finite number that keeps growing the deeper the point is jammed, so the optimizer
+sees a slope back to the physical region:
+
+* beyond x_max = 1 - :data:`X_JAM_EPS`, ln F is continued linearly in ln x with the slope it has at
+  x_max (delta x_max/(1 - x_max)), i.e. continuous with a continuous derivative;
+* below phi0 - phi = :data:`GAP_MIN`, ln(phi0 - phi) is continued linearly in phi0 - phi with the
+  slope it has at GAP_MIN.
+
+Residuals that are still not finite (which would need infinite parameters) are replaced by
++-1e10 as a last guard, so a result never holds a silent NaN.
+
+The fit runs with single-threaded OpenBLAS (restored afterwards): its matrices are tall and thin,
+and threaded BLAS on a busy machine made it 30-40 times slower (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+from threadpoolctl import threadpool_limits
+import pandas as pd
+import xarray as xr
+
+from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
+from scalingrheo.models import ScalingModel, to_gauge
+from scalingrheo.selection import Selection
+
+#: x_max = 1 - X_JAM_EPS: beyond it ln F is continued linearly (see the module notes).
+X_JAM_EPS = 1e-7
+#: phi0 - phi below which ln(phi0 - phi) is continued linearly.
+GAP_MIN = 1e-6
+#: ln x is clipped below at this value (x ~ 1e-26: F = F0 to machine precision).
+LOG_X_MIN = -60.0
+#: Curves with fewer selected points than this trigger a :class:`FewPointsWarning`.
+MIN_POINTS_PER_CURVE = 3
+#: Residual put in place of a non-finite one (last guard; never reached for finite parameters).
+RESIDUAL_GUARD = 1e10
+
+#: Run a Wyart-Cates stage before the requested crossover. Off: on data close to x_c with
+#: delta != 2 the Wyart-Cates optimum lies far from the true one (eta_r up to 1e7 in the tests),
+#: while the data-derived guesses plus the delta starts converge on every case tested.
+WC_STAGE = False
+#: Exponent of F = F0 (1 - x)^-delta used for the grid search of the initial C.
+GUESS_DELTA = 1.5
+#: Evaluations allowed in one least-squares pass.
+MAX_NFEV = 1000
+#: Extra passes, alternating the parameter scaling, when the polished fit has not converged.
+RETRIES = 4
+#: Starting values of delta for the final stage when delta is neither given nor fixed.
+DELTA_STARTS = (1.2, 1.6, 2.5)
+
+LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+
+
+class FewPointsWarning(UserWarning):
+    """A volume fraction has too few selected points to pin its own parameters (C_i)."""
+
+
+class CollapseFitError(ValueError):
+    """The collapse cannot be fitted as asked (too little data, unidentifiable parameters)."""
+
+
+# --------------------------------------------------------------------------------------------
+# BLAS threads
+# --------------------------------------------------------------------------------------------
+def _one_blas_thread(func):
+    """Run ``func`` with single-threaded BLAS (threadpoolctl), then restore the thread counts.
+
+    The fit's linear algebra is on tall, thin matrices (points x parameters): threaded OpenBLAS
+    gains nothing there and, on a busy machine, made a 1400-point fit 30-40 times slower
+    (docs/benchmarks.md).
+    """
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+    return wrapper
+
+
+# --------------------------------------------------------------------------------------------
+# error model
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ErrorModel:
+    """The standard error of ln eta at each point, three terms added in quadrature.
+
+    s_i^2 = (eta_err_i/eta_i)^2 + floor^2 + (2 dphi_i/(phi0 - phi_i))^2
+
+    Parameters
+    ----------
+    floor : float
+        Relative error floor (dimensionless; 0.02 = 2 %), for model error and underestimated
+        error bars.
+    dphi : float, optional
+        Uncertainty of the volume fraction for every point (dimensionless). ``None``: the
+        dataset's ``phi_err`` where present, else 0. The term is the isotropic-branch
+        sensitivity d ln eta/d phi = 2/(phi0 - phi), evaluated at the current phi0 and held fixed
+        during one least-squares pass (then the fit is repeated once with the updated phi0), so
+        that the weights cannot be inflated by moving phi0.
+    use_measurement : bool
+        Use the dataset's ``eta_r_err`` (or ``eta_err``). Missing or NaN errors count as 0.
+    scale_covar : bool
+        Scale the covariance by the reduced chi-square (lmfit's default). Keep True unless the
+        error bars are known to be right.
+
+    Notes
+    -----
+    Where all three terms are zero (no error bars, no floor, no phi error) the point gets the
+    median s of the others; if every s is zero the fit is unweighted (s = 1, residuals in ln eta)
+    and the covariance is always scaled.
+
+    A sample's volume-fraction error shifts its whole curve; added per point in quadrature it is
+    treated as independent between points, so the covariance error bars then understate its
+    effect on phi0 and C. The bootstrap over whole phi curves accounts for it.
+    """
+
+    floor: float = 0.0
+    dphi: float | None = None
+    use_measurement: bool = True
+    scale_covar: bool = True
+
+    def log_sigma(self, eta, eta_err, phi, phi_err, phi0: float) -> np.ndarray:
+        """Standard error of ln eta (dimensionless) at each point.
+
+        Parameters
+        ----------
+        eta, eta_err : numpy.ndarray
+            Viscosity and its standard error (any consistent units); ``eta_err`` may be None.
+        phi, phi_err : numpy.ndarray
+            Volume fraction and its uncertainty (``phi_err`` may be None).
+        phi0 : float
+            Current isotropic jamming point.
+        """
+        eta = np.asarray(eta, dtype=float)
+        var = np.full(eta.shape, self.floor**2)
+        if self.use_measurement and eta_err is not None:
+            rel = np.asarray(eta_err, dtype=float) / eta
+            var += np.where(np.isfinite(rel), rel, 0.0) ** 2
+        dphi = phi_err if self.dphi is None else np.full(eta.shape, self.dphi)
+        if dphi is not None:
+            dphi = np.where(np.isfinite(dphi), dphi, 0.0)
+            gap = np.maximum(phi0 - np.asarray(phi, dtype=float), GAP_MIN)
+            var += (2.0 * dphi / gap) ** 2
+        s = np.sqrt(var)
+        if not np.any(s > 0):
+            return np.ones_like(s)
+        return np.where(s > 0, s, np.median(s[s > 0]))
+
+    def unweighted(self, eta_err, phi_err) -> bool:
+        """True when no error information exists (the fit then runs unweighted)."""
+        return (self.floor == 0 and (not self.use_measurement or eta_err is None or not np.any(np.isfinite(eta_err) & (eta_err > 0)))
+                and (self.dphi in (None, 0) and (phi_err is None or not np.any(np.nan_to_num(phi_err) > 0))))
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self))
+
+
+# --------------------------------------------------------------------------------------------
+# the model in logarithms, vectorized over points and (for MCMC) over parameter sets
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Design:
+    """The selected points as arrays, in the form the residual needs."""
+
+    phi: np.ndarray
+    log_sigma: np.ndarray        # ln sigma (inf for sigma = inf)
+    sigma_a: np.ndarray | None   # perturbation level, None if the model has none
+    y: np.ndarray                # ln eta (the fitted viscosity)
+    s: np.ndarray                # standard error of ln eta
+    index: np.ndarray            # position of each point's phi in model.phis
+    eta_err: np.ndarray | None
+    phi_err: np.ndarray | None
+
+    def subset(self, rows: np.ndarray) -> "_Design":
+        take = lambda a: None if a is None else a[rows]  # noqa: E731
+        return _Design(self.phi[rows], self.log_sigma[rows], take(self.sigma_a), self.y[rows], self.s[rows],
+                       self.index[rows], take(self.eta_err), take(self.phi_err))
+
+    def with_s(self, s: np.ndarray) -> "_Design":
+        return dataclasses.replace(self, s=s)
+
+
+class _Evaluator:
+    """ln eta of a model for a parameter vector ``theta`` (shape (nparam,) or (k, nparam))."""
+
+    def __init__(self, model: ScalingModel, names: list[str]):
+        self.model = model
+        self.names = list(names)
+        self.pos = {n: i for i, n in enumerate(self.names)}
+        c_names = model.anisotropy_names
+        self.c_pos = np.array([self.pos[n] for n in c_names]) if model.anisotropy == "per_phi" else None
+
+    def _p(self, theta: np.ndarray, name: str) -> np.ndarray:
+        return theta[..., self.pos[name], None]
+
+    def log_eta(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        m, p = self.model, lambda n: self._p(theta, n)  # noqa: E731
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+            log_sigma0 = np.log(p("sigma0"))
+            if m.perturbation == "onset_shift" and d.sigma_a is not None:
+                log_sigma0 = np.log(p("sigma0") + p("k_onset") * d.sigma_a)
+            log_f = -np.exp(p("beta") * (log_sigma0 - d.log_sigma))
+            log_g = 0.0
+            if m.perturbation == "stretched_exp" and d.sigma_a is not None:
+                log_g = -np.power(d.sigma_a / p("sigma_a0"), p("alpha"))
+            if m.anisotropy == "per_phi":
+                C = theta[..., self.c_pos][..., d.index]
+            elif m.anisotropy == "linear":
+                C = p("c1") * d.phi + p("c0")
+            else:
+                C = (p("c2") * d.phi + p("c1")) * d.phi + p("c0")
+            log_C = np.log(np.maximum(C, 1e-300))
+            gap = p("phi0") - d.phi
+            log_gap = np.where(gap > GAP_MIN, np.log(np.maximum(gap, GAP_MIN)), np.log(GAP_MIN) + (gap - GAP_MIN) / GAP_MIN)
+            lx = log_f + log_g + log_C - log_gap
+            lx = np.where(np.isnan(lx), LOG_X_MIN, np.maximum(lx, LOG_X_MIN))
+            log_F = self._log_F(theta, lx)
+        return log_F - 2.0 * log_gap
+
+    def _log_F(self, theta: np.ndarray, lx: np.ndarray) -> np.ndarray:
+        """ln F(x) from ln x, continued linearly in ln x beyond x_max = 1 - X_JAM_EPS."""
+        m, p = self.model, lambda n: self._p(theta, n)  # noqa: E731
+        lx_max = np.log1p(-X_JAM_EPS)
+        lxc = np.minimum(lx, lx_max)
+        x = np.exp(lxc)
+        l1mx = np.log1p(-x)
+        if m.crossover == "wyart_cates":
+            delta = 2.0
+            log_F = np.log(p("F0")) - 2.0 * l1mx
+        elif m.crossover == "asymptote":
+            delta = p("delta")
+            log_F = np.log(p("A")) - delta * l1mx
+        else:
+            delta = p("delta")
+            lA, lF0, w = np.log(p("A")), np.log(p("F0")), p("w")
+            d2 = delta - 2.0
+            d2 = np.where(np.abs(d2) < 1e-9, 1e-9, d2)
+            log_xi = l1mx - lxc
+            u = log_xi - (lA - lF0) / d2
+            log_H = 0.5 * (lA + lF0) - 0.5 * (d2 + 4.0) * log_xi + d2 / (2.0 * w) * np.logaddexp(w * u, -w * u)
+            log_F = log_H - 2.0 * lxc
+        x_max = 1.0 - X_JAM_EPS
+        slope = delta * x_max / X_JAM_EPS
+        return log_F + np.where(lx > lx_max, slope * (lx - lx_max), 0.0)
+
+    def log_eta_grad(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        """d ln eta/d theta, shape (npoints, nparam), for one parameter vector (analytic)."""
+        m, names = self.model, self.names
+        t = {n: theta[self.pos[n]] for n in names}
+        J = np.zeros((d.phi.size, len(names)))
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+            sigma0 = t["sigma0"]
+            if m.perturbation == "onset_shift" and d.sigma_a is not None:
+                sigma0 = t["sigma0"] + t["k_onset"] * d.sigma_a
+            ls0 = np.log(sigma0)
+            q = np.exp(t["beta"] * (ls0 - d.log_sigma))        # (sigma0/sigma)^beta; 0 at sigma = inf
+            log_f = -q
+            dlx = {}                                               # d lx / d parameter
+            dlx["sigma0"] = np.where(q > 0, -t["beta"] * q / sigma0, 0.0)
+            dlx["beta"] = np.where(q > 0, -q * (ls0 - d.log_sigma), 0.0)
+            if m.perturbation == "onset_shift" and d.sigma_a is not None:
+                dlx["k_onset"] = dlx["sigma0"] * d.sigma_a
+            log_g = 0.0
+            if m.perturbation == "stretched_exp" and d.sigma_a is not None:
+                ratio = d.sigma_a / t["sigma_a0"]
+                rg = np.power(ratio, t["alpha"])
+                log_g = -rg
+                dlx["sigma_a0"] = t["alpha"] * rg / t["sigma_a0"]
+                dlx["alpha"] = np.where(rg > 0, -rg * np.log(np.where(ratio > 0, ratio, 1.0)), 0.0)
+            if m.anisotropy == "per_phi":
+                C = theta[self.c_pos][d.index]
+            elif m.anisotropy == "linear":
+                C = t["c1"] * d.phi + t["c0"]
+            else:
+                C = (t["c2"] * d.phi + t["c1"]) * d.phi + t["c0"]
+            inv_C = np.where(C > 1e-300, 1.0 / C, 0.0)
+            log_C = np.log(np.maximum(C, 1e-300))
+            gap = t["phi0"] - d.phi
+            open_gap = gap > GAP_MIN
+            log_gap = np.where(open_gap, np.log(np.maximum(gap, GAP_MIN)), np.log(GAP_MIN) + (gap - GAP_MIN) / GAP_MIN)
+            dlog_gap = np.where(open_gap, 1.0 / np.maximum(gap, GAP_MIN), 1.0 / GAP_MIN)
+            lx_raw = log_f + log_g + log_C - log_gap
+            live = lx_raw > LOG_X_MIN                              # below the clip ln x is flat
+            lx = np.where(live, lx_raw, LOG_X_MIN)
+            D, dF = self._log_F_grad(t, lx)                        # d lnF/d lx and d lnF/d crossover parameter
+            D = np.where(live, D, 0.0)
+            for n, v in dlx.items():
+                J[:, self.pos[n]] = D * v
+            if m.anisotropy == "per_phi":
+                J[np.arange(d.phi.size), self.c_pos[d.index]] = D * inv_C
+            else:
+                J[:, self.pos["c0"]] = D * inv_C
+                J[:, self.pos["c1"]] = D * inv_C * d.phi
+                if m.anisotropy == "quadratic":
+                    J[:, self.pos["c2"]] = D * inv_C * d.phi**2
+            J[:, self.pos["phi0"]] = -(D + 2.0) * dlog_gap
+            for n, v in dF.items():
+                J[:, self.pos[n]] += v
+        return np.nan_to_num(J, nan=0.0, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
+
+    def _log_F_grad(self, t: Mapping[str, float], lx: np.ndarray):
+        m = self.model
+        lx_max = np.log1p(-X_JAM_EPS)
+        beyond = lx > lx_max
+        lxc = np.minimum(lx, lx_max)
+        x = np.exp(lxc)
+        l1mx = np.log1p(-x)
+        x_max = 1.0 - X_JAM_EPS
+        dF = {}
+        if m.crossover == "wyart_cates":
+            delta = 2.0
+            D = 2.0 * x / (1.0 - x)
+            dF["F0"] = np.full(lx.shape, 1.0 / t["F0"])
+        elif m.crossover == "asymptote":
+            delta = t["delta"]
+            D = delta * x / (1.0 - x)
+            dF["A"] = np.full(lx.shape, 1.0 / t["A"])
+            dF["delta"] = -l1mx + np.where(beyond, x_max / X_JAM_EPS * (lx - lx_max), 0.0)
+        else:
+            delta, w = t["delta"], t["w"]
+            lA, lF0 = np.log(t["A"]), np.log(t["F0"])
+            d2 = delta - 2.0
+            if abs(d2) < 1e-9:
+                d2 = 1e-9
+            log_xi = l1mx - lxc
+            u = log_xi - (lA - lF0) / d2
+            th = np.tanh(w * u)
+            bracket = np.logaddexp(w * u, -w * u)
+            D = (-0.5 * (d2 + 4.0) + 0.5 * d2 * th) * (-1.0 / (1.0 - x)) - 2.0
+            dF["A"] = (0.5 - 0.5 * th) / t["A"]
+            dF["F0"] = (0.5 + 0.5 * th) / t["F0"]
+            dF["delta"] = -0.5 * log_xi + bracket / (2.0 * w) + 0.5 * th * (lA - lF0) / d2
+            dF["delta"] = dF["delta"] + np.where(beyond, x_max / X_JAM_EPS * (lx - lx_max), 0.0)
+            dF["w"] = d2 * (-bracket / (2.0 * w * w) + u * th / (2.0 * w))
+        D = np.where(beyond, delta * x_max / X_JAM_EPS, D)
+        return D, dF
+
+    def residual(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        r = (d.y - self.log_eta(theta, d)) / d.s
+        return np.nan_to_num(r, nan=RESIDUAL_GUARD, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
+
+
+# --------------------------------------------------------------------------------------------
+# initial guesses and bounds
+# --------------------------------------------------------------------------------------------
+def _curves(d: _Design, nphi: int) -> list[np.ndarray]:
+    return [np.flatnonzero(d.index == i) for i in range(nphi)]
+
+
+def _guess_phi0_F0(d: _Design, phis: np.ndarray, curves, fixed: Mapping) -> tuple[float, float]:
+    """phi0 and F0 from the lowest viscosity of each curve: eta^(-1/2) = (phi0 - phi)/sqrt(F0)."""
+    eta_lo = np.array([np.exp(d.y[c].min()) for c in curves])
+    max_phi = phis.max()
+    if "phi0" in fixed:
+        phi0 = float(fixed["phi0"])
+    else:
+        phi0 = np.nan
+        if phis.size >= 2:
+            b, a = np.polyfit(phis, eta_lo ** -0.5, 1)
+            if b < 0:
+                phi0 = -a / b
+        if not np.isfinite(phi0) or phi0 <= max_phi + 1e-4 or phi0 > 1:
+            # the finite viscosity at max(phi) says phi0 lies above it, probably close
+            spacing = np.diff(phis).min() if phis.size >= 2 else 0.02
+            phi0 = min(max_phi + max(0.002, 0.5 * spacing), 0.5 * (max_phi + 1))
+    F0 = float(np.median(eta_lo * np.maximum(phi0 - phis, GAP_MIN) ** 2))
+    return float(phi0), F0
+
+
+def _guess_C(d: _Design, curves, phi0: float, F0: float, log_fg: np.ndarray) -> tuple[np.ndarray, float]:
+    """C of each curve by a grid search of the Wyart-Cates residual, and the summed best cost.
+
+    For each curve, 41 values of C spanning x_max = 1e-3 ... 1 - 1e-4 at its most thickened point
+    are tried at once (vectorized); jammed predictions cost as if off by 50 error bars.
+    """
+    fractions = np.concatenate([np.geomspace(1e-3, 0.9, 30), 1.0 - np.geomspace(0.1, 1e-4, 11)])
+    nphi = len(curves)
+    gap = np.maximum(phi0 - d.phi, GAP_MIN)
+    log_fg_gap = log_fg - np.log(gap)
+    if d.sigma_a is not None:
+        # g is only guessed: where a curve has passive points (sigma_a = 0), C comes from them alone
+        passive = d.sigma_a == 0
+        n_passive = np.bincount(d.index, weights=passive.astype(float), minlength=nphi)
+        use = passive | (n_passive[d.index] < 2)
+        log_fg_gap = np.where(use, log_fg_gap, -np.inf)
+    top = np.full(nphi, -np.inf)
+    np.maximum.at(top, d.index, log_fg_gap)
+    has_top = np.isfinite(top)
+    top_pt = np.where(has_top, top, 0.0)[d.index]
+    with np.errstate(invalid="ignore"):
+        lx = np.log(fractions)[:, None] + (log_fg_gap - top_pt)[None, :]           # (trial, point)
+    x = np.exp(np.maximum(np.nan_to_num(lx, nan=LOG_X_MIN), LOG_X_MIN))
+    model = np.log(F0) - GUESS_DELTA * np.log1p(-np.minimum(x, 1 - 1e-12)) - 2.0 * np.log(gap)
+    r2 = np.where(x < 1, ((d.y - model) / d.s) ** 2, 2500.0)
+    if d.sigma_a is not None:
+        r2 = np.where(use[None, :], r2, 0.0)
+    K = fractions.size
+    slot = (np.arange(K)[:, None] * nphi + d.index[None, :]).ravel()
+    cost = np.bincount(slot, weights=r2.ravel(), minlength=K * nphi).reshape(K, nphi)
+    best = np.argmin(cost, axis=0)
+    C = fractions[best] * np.exp(np.minimum(-np.where(has_top, top, 0.0), 700.0))
+    median_gap = np.array([np.median(gap[c]) if c.size else 0.1 for c in curves])
+    C = np.where(has_top, C, 0.1 * median_gap)
+    total = float(np.sum(cost[best, np.arange(nphi)][has_top]))
+    return C, total
+
+
+def _guess_sigma_a0(d: _Design) -> float:
+    """The perturbation at which ln eta has fallen half way to its minimum, over the scans."""
+    if d.sigma_a is None or not np.any(d.sigma_a > 0):
+        return 1.0
+    halves = []
+    scanned = np.flatnonzero(d.sigma_a > 0)
+    keys = np.stack([d.phi[scanned], d.log_sigma[scanned]], axis=1)
+    _, group = np.unique(keys, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    sizes = np.bincount(group)
+    for g in np.flatnonzero(sizes >= 2):
+        # the scan with its passive point (sigma_a = 0 at the same phi and stress), if there is one
+        on = scanned[group == g]
+        passive = np.flatnonzero((d.sigma_a == 0) & (d.phi == d.phi[on[0]]) & (d.log_sigma == d.log_sigma[on[0]]))
+        c = np.concatenate([passive, on])
+        if np.unique(d.sigma_a[c]).size < 3:
+            continue
+        order = c[np.argsort(d.sigma_a[c])]
+        y = d.y[order]
+        if y[0] - y.min() < 0.05:
+            continue
+        below = np.flatnonzero(y <= 0.5 * (y[0] + y.min()))
+        halves.append(d.sigma_a[order][below[0]])
+    if halves:
+        return float(np.median(halves))
+    return float(np.median(d.sigma_a[d.sigma_a > 0]))
+
+
+def _default_bounds(model: ScalingModel, phis: np.ndarray) -> dict[str, tuple[float, float]]:
+    b = {"sigma0": (0.0, np.inf), "beta": (0.05, 10.0), "sigma_a0": (0.0, np.inf), "alpha": (0.05, 20.0),
+         "k_onset": (0.0, np.inf), "phi0": (float(phis.max()), 1.0), "c1": (-np.inf, np.inf),
+         "c0": (-np.inf, np.inf), "c2": (-np.inf, np.inf), "F0": (1e-300, np.inf), "A": (1e-300, np.inf),
+         "delta": (0.05, 10.0), "w": (0.01, 50.0)}
+    for n in model.anisotropy_names:
+        b.setdefault(n, (0.0, np.inf))
+    return {n: b[n] for n in model.parameter_names}
+
+
+def _initial_guess(d: _Design, model: ScalingModel, phis: np.ndarray, known: Mapping[str, float]) -> dict[str, float]:
+    """Starting values from the data alone (x_c = 1 gauge); ``known`` (user initial/fixed) wins."""
+    nphi = phis.size
+    curves = _curves(d, nphi)
+    phi0, F0 = _guess_phi0_F0(d, phis, curves, known)
+    phi0 = float(known.get("phi0", phi0))
+    F0 = float(known.get("F0", F0))
+    guess = {"phi0": phi0, "F0": F0, "beta": float(known.get("beta", 1.0)), "alpha": float(known.get("alpha", 2.0)),
+             "A": F0, "delta": 1.8, "w": 1.0}
+    guess["sigma_a0"] = float(known.get("sigma_a0", _guess_sigma_a0(d)))
+    sa = d.sigma_a if d.sigma_a is not None else np.zeros(d.phi.size)
+    guess["k_onset"] = float(known.get("k_onset", 0.0))
+    log_g = np.zeros(d.phi.size)
+    if model.perturbation == "stretched_exp":
+        log_g = -np.power(sa / guess["sigma_a0"], guess["alpha"])
+
+    finite_sigma = np.exp(d.log_sigma[np.isfinite(d.log_sigma)])
+    if "sigma0" in known:
+        coarse = np.array([float(known["sigma0"])])
+    elif finite_sigma.size:
+        # the onset lies inside the measured stresses; quantiles ignore extreme outliers (1e-300)
+        lo, hi = np.quantile(finite_sigma, [0.05, 0.95])
+        coarse = np.geomspace(lo / 3, hi * 3, 13)
+    else:
+        coarse = np.array([1.0])
+
+    def score(sigma0: float):
+        with np.errstate(over="ignore"):
+            log_f = -np.exp(guess["beta"] * (np.log(sigma0) - d.log_sigma))
+        C, cost = _guess_C(d, curves, phi0, F0, log_f + log_g)
+        return cost, C
+
+    scored = [(score(s0), s0) for s0 in coarse]
+    (cost, C), sigma0 = min(scored, key=lambda t: t[0][0])
+    if coarse.size > 1:
+        # refine between the neighbours of the best coarse value
+        step = np.log(coarse[1] / coarse[0])
+        fine = np.exp(np.log(sigma0) + np.linspace(-step, step, 9))
+        (cost, C), sigma0 = min([(score(s0), s0) for s0 in fine] + [((cost, C), sigma0)], key=lambda t: t[0][0])
+    guess["sigma0"] = float(sigma0)
+    guess.update(_anisotropy_from_C(model, phis, C))
+    return guess
+
+
+def _anisotropy_from_C(model: ScalingModel, phis: np.ndarray, C: np.ndarray) -> dict[str, float]:
+    if model.anisotropy == "per_phi":
+        return {f"C_{i}": float(c) for i, c in enumerate(C)}
+    if phis.size >= 2:
+        c1, c0 = np.polyfit(phis, C, 1)
+    else:
+        c1, c0 = 0.0, float(C[0])
+    out = {"c1": float(c1), "c0": float(c0)}
+    if model.anisotropy == "quadratic":
+        out["c2"] = 0.0
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# one least-squares pass
+# --------------------------------------------------------------------------------------------
+def _make_params(names, values, bounds, fixed) -> lmfit.Parameters:
+    params = lmfit.Parameters()
+    for n in names:
+        lo, hi = bounds[n]
+        v = float(fixed.get(n, values[n]))
+        if n in fixed:
+            lo, hi = min(lo, v), max(hi, v)    # lmfit would clip a fixed value silently
+        else:
+            # a start on a bound stalls the trust region; start just inside
+            span = hi - lo if np.isfinite(hi - lo) else max(abs(v), 1.0)
+            v = float(np.clip(v, lo + 1e-9 * span if np.isfinite(lo) else v, hi - 1e-9 * span if np.isfinite(hi) else v))
+        params.add(n, value=v, min=lo, max=hi, vary=n not in fixed)
+    return params
+
+
+def _least_squares(ev: _Evaluator, d: _Design, params: lmfit.Parameters, loss: str, scale_covar: bool,
+                   max_nfev: int | None = None, analytic: bool = True, tol: float = 1e-8,
+                   x_scale="jac") -> lmfit.minimizer.MinimizerResult:
+    """One scipy least_squares (trust region reflective) pass through lmfit, analytic Jacobian by default."""
+    names = ev.names
+
+    def residual(pars: lmfit.Parameters) -> np.ndarray:
+        theta = np.array([pars[n].value for n in names])
+        return ev.residual(theta, d)
+
+    vary = [i for i, n in enumerate(names) if params[n].vary]
+
+    def jacobian(pars: lmfit.Parameters) -> np.ndarray:
+        theta = np.array([pars[n].value for n in names])
+        return -ev.log_eta_grad(theta, d)[:, vary] / d.s[:, None]
+
+    mini = lmfit.Minimizer(residual, params, scale_covar=scale_covar)
+    # a pass that crawls (a start deep in the jammed continuation) is cut short; a typical pass
+    # with the analytic Jacobian needs 30-150 evaluations
+    return mini.minimize(method="least_squares", loss=loss, x_scale=x_scale, max_nfev=max_nfev or MAX_NFEV,
+                         ftol=tol, xtol=tol, gtol=tol,
+                         jac=jacobian if analytic else "2-point")
+
+
+# --------------------------------------------------------------------------------------------
+# the result
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class CollapseFit:
+    """A fitted scaling collapse. All attributes are read-only.
+
+    Attributes
+    ----------
+    model : ScalingModel
+        The fitted form (x_c = 1 gauge); for ``per_phi`` its ``phis`` are the fitted volume
+        fractions and ``C_i`` belongs to ``model.phis[i]``.
+    params, stderr, stderr_bootstrap, stderr_mcmc : dict
+        Best-fit values and standard errors by name (NaN for fixed parameters;
+        ``stderr_bootstrap``/``stderr_mcmc`` are None when not computed).
+    correlation : pandas.DataFrame
+        Correlation matrix of the parameters (NaN rows/columns for fixed ones).
+    vary : dict of bool; bounds : dict of (lower, upper)
+    mask, reasons : numpy.ndarray
+        Per point of the input dataset: used in the fit, and why not.
+    x, F, residuals : numpy.ndarray
+        Per point of the input dataset: scaling variable, eta_r (phi0 - phi)^2, weighted residual
+        in ln eta (NaN where not used).
+    log_error : numpy.ndarray
+        Per point: the standard error of ln eta from the error model (NaN where not used).
+    chisqr, redchi, aic, bic : float; n_data, n_varys : int; success : bool
+        Fit statistics of the final pass (lmfit definitions).
+    """
+
+    model: ScalingModel
+    params: dict
+    stderr: dict
+    stderr_bootstrap: dict | None
+    stderr_mcmc: dict | None
+    correlation: pd.DataFrame
+    vary: dict
+    bounds: dict
+    selection: Selection
+    mask: np.ndarray
+    reasons: np.ndarray
+    x: np.ndarray
+    F: np.ndarray
+    residuals: np.ndarray
+    log_error: np.ndarray
+    chisqr: float
+    redchi: float
+    aic: float
+    bic: float
+    n_data: int
+    n_varys: int
+    success: bool
+    message: str
+    uncertainty: str
+    error_model: ErrorModel
+    loss: str
+    flow: xr.Dataset = field(repr=False)
+    eta_solvent: float | None = None
+    x_c_report: float | None = None
+    nfev: int = 0
+    bootstrap_samples: np.ndarray | None = field(default=None, repr=False)
+    mcmc_samples: np.ndarray | None = field(default=None, repr=False)
+    mcmc_info: dict | None = None
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return list(self.params)
+
+    def table(self) -> pd.DataFrame:
+        """Parameters as a table: value, stderr, bootstrap, mcmc, relative error, vary, bounds."""
+        names = self.parameter_names
+        df = pd.DataFrame({"value": [self.params[n] for n in names], "stderr": [self.stderr[n] for n in names]}, index=names)
+        df["bootstrap"] = [self.stderr_bootstrap[n] for n in names] if self.stderr_bootstrap else np.nan
+        if self.stderr_mcmc:
+            df["mcmc"] = [self.stderr_mcmc[n] for n in names]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            df["relative error"] = df["stderr"] / df["value"].abs()
+        df["vary"] = [self.vary[n] for n in names]
+        df["lower"] = [self.bounds[n][0] for n in names]
+        df["upper"] = [self.bounds[n][1] for n in names]
+        df.index.name = "parameter"
+        return df
+
+    def predict(self, phi, sigma, sigma_a=None) -> np.ndarray:
+        """Predicted viscosity, in the units of the fitted data.
+
+        Parameters
+        ----------
+        phi : array_like
+            Volume fraction (for ``per_phi``, one of ``model.phis``).
+        sigma : array_like
+            Stress in the units of the data (sigma* or Pa); ``inf`` allowed.
+        sigma_a : array_like, optional
+            Perturbation level (same units as the data); None means none (g = 1).
+
+        Returns
+        -------
+        numpy.ndarray
+            eta_r (or eta in Pa s when the data gave eta) broadcast over the inputs; inf where the
+            model is jammed.
+        """
+        if sigma_a is None or self.model.perturbation is None:
+            phi, sigma = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(sigma, dtype=float))
+            sa = None
+        else:
+            phi, sigma, sa = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(sigma, dtype=float),
+                                                 np.asarray(sigma_a, dtype=float))
+        shape = phi.shape
+        # models.py's crossover assigns into arrays: evaluate on 1-d copies and restore the shape
+        flat = lambda a: None if a is None else np.array(a, dtype=float).reshape(-1)  # noqa: E731
+        eta_r = self.model.eta_r(self.params, flat(phi), flat(sigma), flat(sa)).reshape(shape)
+        return eta_r * (self.eta_solvent or 1.0)
+
+    def parameters_in_gauge(self, x_c: float) -> dict[str, float]:
+        """Parameters in the normalization where the critical scaling variable is ``x_c`` (models.to_gauge)."""
+        return to_gauge(self.params, self.model, x_c)
+
+    def to_dataset(self) -> xr.Dataset:
+        """The fit as a valid ``collapse_result`` dataset (x_c attribute: ``x_c_report`` or 1)."""
+        names = self.parameter_names
+        flow = self.flow
+        data = {
+            "parameter": names, "parameter_b": names,
+            "value": [self.params[n] for n in names],
+            "stderr": [self.stderr[n] for n in names],
+            "vary": [self.vary[n] for n in names],
+            "lower": [self.bounds[n][0] for n in names],
+            "upper": [self.bounds[n][1] for n in names],
+            "correlation": self.correlation.loc[names, names].to_numpy(),
+            "phi": flow["phi"].values,
+            "selected": self.mask, "exclusion": self.reasons,
+            "x": self.x, "F": self.F, "residual": self.residuals,
+        }
+        if self.stderr_bootstrap:
+            data["stderr_bootstrap"] = [self.stderr_bootstrap[n] for n in names]
+        if self.stderr_mcmc:
+            data["stderr_mcmc"] = [self.stderr_mcmc[n] for n in names]
+        variable_attrs = {}
+        for name in (stress_name(flow), viscosity_name(flow), perturbation_name(flow)):
+            if name is not None:
+                data[name] = flow[name].values
+        if "perturbation" in flow:
+            variable_attrs["perturbation"] = {"units": flow["perturbation"].attrs.get("units", "1")}
+        source = flow.encoding.get("source") or f"{flow.attrs.get('origin', 'unknown')} ({flow.attrs.get('created', '')})"
+        attrs = {
+            "model": self.model.to_json(), "selection": self.selection.to_json(), "uncertainty": self.uncertainty,
+            "source_data": str(source), "n_data": int(self.n_data), "n_varys": int(self.n_varys),
+            "chisqr": float(self.chisqr), "redchi": float(self.redchi), "aic": float(self.aic), "bic": float(self.bic),
+            "success": bool(self.success), "x_c": float(self.x_c_report if self.x_c_report is not None else 1.0),
+            "error_model": self.error_model.to_json(), "loss": self.loss,
+        }
+        if self.eta_solvent is not None:
+            attrs["eta_solvent"] = float(self.eta_solvent)
+        if self.mcmc_info:
+            attrs["mcmc"] = json.dumps(self.mcmc_info)
+        return COLLAPSE_RESULT.build(data, attrs, variable_attrs=variable_attrs)
+
+
+# --------------------------------------------------------------------------------------------
+# the collapse transform
+# --------------------------------------------------------------------------------------------
+def to_collapse(params: Mapping[str, float], model: ScalingModel, phi, sigma, eta_r, sigma_a=None) -> tuple[np.ndarray, np.ndarray]:
+    """Map data to the master-curve plane: (phi, sigma, sigma_a, eta_r) -> (x, F).
+
+    Parameters
+    ----------
+    params : mapping
+        Model parameters (x_c = 1 gauge).
+    model : ScalingModel
+    phi, sigma, eta_r : array_like
+        Volume fraction, stress (sigma*, or Pa with sigma0 in Pa; ``inf`` allowed) and relative
+        viscosity.
+    sigma_a : array_like, optional
+        Perturbation level (None: g = 1).
+
+    Returns
+    -------
+    x, F : numpy.ndarray
+        x = f C g/(phi0 - phi) (inf at or above phi0) and F = eta_r (phi0 - phi)^2.
+    """
+    phi = np.asarray(phi, dtype=float)
+    x = model.x(params, phi, sigma, sigma_a)
+    F = np.asarray(eta_r, dtype=float) * (params["phi0"] - phi) ** 2
+    return x, F
+
+
+def from_collapse(params: Mapping[str, float], phi, F) -> np.ndarray:
+    """Inverse of the viscosity part of :func:`to_collapse`: eta_r = F/(phi0 - phi)^2 (inf at or above phi0)."""
+    phi = np.asarray(phi, dtype=float)
+    gap = params["phi0"] - phi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.asarray(F, dtype=float) / gap**2
+    return np.where(gap > 0, out, np.inf)
+
+
+# --------------------------------------------------------------------------------------------
+# the fit
+# --------------------------------------------------------------------------------------------
+def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
+    stress = np.asarray(flow[stress_name(flow)].values, dtype=float)
+    eta_name = viscosity_name(flow)
+    eta = np.asarray(flow[eta_name].values, dtype=float)
+    err_name = f"{eta_name}_err"
+    eta_err = np.asarray(flow[err_name].values, dtype=float) if err_name in flow else None
+    if eta_name == "eta" and eta_solvent is not None:
+        if not eta_solvent > 0:
+            raise CollapseFitError(f"eta_solvent must be a positive viscosity in Pa s, got {eta_solvent!r}")
+        eta = eta / eta_solvent
+        eta_err = None if eta_err is None else eta_err / eta_solvent
+    pert = perturbation_name(flow)
+    sa = np.asarray(flow[pert].values, dtype=float) if pert else None
+    phi_err = np.asarray(flow["phi_err"].values, dtype=float) if "phi_err" in flow else None
+    return stress, eta, eta_err, sa, phi_err
+
+
+@_one_blas_thread
+def fit_collapse(
+    flow: xr.Dataset,
+    model: ScalingModel | None = None,
+    *,
+    crossover: str = "ramaswamy",
+    anisotropy: str = "per_phi",
+    perturbation: str | None = "auto",
+    initial: Mapping[str, float] | None = None,
+    fixed: Mapping[str, float] | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    selection: Selection | None = None,
+    error_model: ErrorModel | None = None,
+    loss: str = "linear",
+    bootstrap: int = 0,
+    mcmc: int | Mapping = 0,
+    seed: int = 0,
+    progress: bool = False,
+    x_c_report: float | None = None,
+    eta_solvent: float | None = None,
+) -> CollapseFit:
+    """Fit the scaling collapse to a flow-curve set.
+
+    Parameters
+    ----------
+    flow : xarray.Dataset
+        A ``flow_curves`` dataset: ``sigma_star``/``eta_r`` or ``sigma`` (Pa)/``eta`` (Pa s),
+        optionally ``sigma_a_star`` or ``perturbation``.
+    model : ScalingModel, optional
+        The form to fit. Default: built from ``crossover``, ``anisotropy`` and ``perturbation``.
+        For ``per_phi`` the volume fractions are always those of the selected points (sorted),
+        so ``C_i`` belongs to the i-th smallest fitted phi.
+    crossover : {"ramaswamy", "asymptote", "wyart_cates"}
+    anisotropy : {"per_phi", "linear", "quadratic"}
+    perturbation : {"auto", None, "stretched_exp", "onset_shift"}
+        "auto": no perturbation variable, or all selected levels zero -> no g (and no g
+        parameters); otherwise "stretched_exp".
+    initial : dict, optional
+        Starting values that replace the data-derived guesses.
+    fixed : dict, optional
+        Parameters held at the given values (e.g. ``{"C_0": 0.05}``, ``{"delta": 1.48}``).
+    bounds : dict of (lower, upper), optional
+        Replace the default bounds (sigma0, sigma_a0, C_i, F0, A >= 0; 0.05 <= beta, delta <= 10;
+        max(phi) <= phi0 <= 1; ...).
+    selection : Selection, optional
+        Which points to fit (default :class:`Selection()`).
+    error_model : ErrorModel, optional
+        Weights of the residuals (default :class:`ErrorModel()`: measurement errors, phi_err).
+    loss : {"linear", "soft_l1", "huber", "cauchy"}
+        scipy least_squares loss on the weighted residuals (f_scale = 1, i.e. one error bar).
+    bootstrap : int
+        Bootstrap replicates over whole phi curves (0: none).
+    mcmc : int or dict
+        emcee steps (0: none), or ``{"steps": ..., "walkers": ..., "burn": ..., "thin": ...}``.
+    seed : int
+        Seed of bootstrap and MCMC.
+    progress : bool
+        tqdm progress bars for bootstrap and MCMC.
+    x_c_report : float, optional
+        x_c of the normalization to report in ``to_dataset()`` (the attribute ``x_c``); the fit
+        itself is always in the x_c = 1 gauge.
+    eta_solvent : float, optional
+        Solvent viscosity in Pa s, for data given as ``eta`` (Pa s): the fit then uses
+        eta_r = eta/eta_solvent. Without it eta is fitted as it is, and F0 and A carry units of
+        Pa s (an overall viscosity scale is exactly degenerate with F0 and A, so a separate free
+        scale would not be identifiable). phi0, C, f, g and delta are the same either way.
+
+    Returns
+    -------
+    CollapseFit
+
+    Raises
+    ------
+    CollapseFitError
+        No usable points, more free parameters than points, or ``per_phi`` with a single volume
+        fraction while neither ``C_0`` nor ``phi0`` is fixed (then C and phi0 are degenerate).
+    lmfit / schema errors
+        For an invalid dataset (:class:`data_schema.SchemaError`).
+
+    Warns
+    -----
+    FewPointsWarning
+        A fitted volume fraction has fewer than :data:`MIN_POINTS_PER_CURVE` points.
+
+    Notes
+    -----
+    The fit runs in stages from guesses computed from the data: (0) phi0 and F0 from the lowest
+    viscosity of each curve (eta^-1/2 linear in phi), sigma_a0 from the half-way drop of the
+    activity scans, and sigma0 from a scan (13 values over the measured stresses, then 9 around
+    the best) in which, for
+    each value, every C_i is chosen by a vectorized grid search of the Wyart-Cates residual;
+    (1, optional, :data:`WC_STAGE`) a Wyart-Cates fit; (2) the requested crossover from three
+    starting values of delta (:data:`DELTA_STARTS`, both sides of the singular delta = 2 of the
+    Ramaswamy form) with a loose tolerance, keeping the lowest chi-square, then polished; if that
+    has not converged (a narrow valley carved by points within ~1e-4 of x_c), up to
+    :data:`RETRIES` more passes alternating unit and Jacobian parameter scaling; (3) when the phi
+    error term is used, one more pass with the weights at the new phi0. Each pass uses the
+    analytic Jacobian (:meth:`_Evaluator.log_eta_grad`) and at most :data:`MAX_NFEV` evaluations.
+    The stages are listed at the end of ``uncertainty``.
+    """
+    FLOW_CURVES.validate(flow)
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+    selection = selection or Selection()
+    error_model = error_model or ErrorModel()
+    initial, fixed = dict(initial or {}), dict(fixed or {})
+    mask, reasons = selection.apply(flow)
+    rows = np.flatnonzero(mask)
+    if rows.size == 0:
+        counts = pd.Series(reasons).value_counts().to_dict()
+        raise CollapseFitError(f"no point is left to fit after the selection (reasons: {counts}); relax the Selection")
+    stress, eta, eta_err, sa_all, phi_err = _prepare(flow, mask, eta_solvent)
+    phi_all = np.asarray(flow["phi"].values, dtype=float)
+    phis = np.unique(np.round(phi_all[rows], 9))
+
+    if model is None:
+        if perturbation == "auto":
+            perturbation = None if sa_all is None or not np.any(sa_all[rows] > 0) else "stretched_exp"
+        model = ScalingModel(crossover, anisotropy, perturbation, phis=tuple(phis) if anisotropy == "per_phi" else ())
+    elif model.anisotropy == "per_phi":
+        model = dataclasses.replace(model, phis=tuple(phis))
+    if model.perturbation is not None and sa_all is None:
+        raise CollapseFitError(f"the model has perturbation {model.perturbation!r} but the dataset has no sigma_a_star or perturbation variable")
+
+    names = model.parameter_names
+    unknown = [k for k in (*initial, *fixed, *(bounds or {})) if k not in names]
+    if unknown:
+        raise CollapseFitError(f"unknown parameter(s) {sorted(set(unknown))} for this model; its parameters are {names}")
+    if phis.size == 1:
+        c_fixed = all(n in fixed for n in model.anisotropy_names)
+        if not (c_fixed or ("phi0" in fixed and model.anisotropy == "per_phi")):
+            raise CollapseFitError(
+                f"only one volume fraction (phi = {phis[0]:g}) is left to fit: C(phi) and phi0 are then degenerate "
+                f"(only C/(phi0 - phi) enters). Fix C (fixed={{'{model.anisotropy_names[0]}': ...}}) or phi0, or fit more volume fractions")
+    index = model.phi_index(phi_all[rows]) if model.anisotropy == "per_phi" else np.searchsorted(phis, np.round(phi_all[rows], 9))
+    counts = np.bincount(index, minlength=phis.size)
+    thin = phis[counts < MIN_POINTS_PER_CURVE]
+    if thin.size:
+        warnings.warn(f"volume fraction(s) {thin.tolist()} have fewer than {MIN_POINTS_PER_CURVE} selected points; "
+                      f"their C is poorly determined. Add points or drop them (Selection(exclude=[{{'phi': ...}}]))",
+                      FewPointsWarning, stacklevel=2)
+
+    sa = None if model.perturbation is None else np.where(np.isfinite(sa_all[rows]), sa_all[rows], 0.0)
+    with np.errstate(divide="ignore"):
+        log_sigma = np.log(stress[rows])
+    err_rows = None if eta_err is None else eta_err[rows]
+    perr_rows = None if phi_err is None else phi_err[rows]
+    d = _Design(phi_all[rows], log_sigma, sa, np.log(eta[rows]), np.ones(rows.size), index, err_rows, perr_rows)
+
+    known = {**initial, **fixed}
+    # provisional weights without the phi term (phi0 is not known yet) for the guesses
+    d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, None, np.inf))
+    guess = _initial_guess(d, model, phis, known)
+    guess.update(known)
+    d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, perr_rows, guess["phi0"]))
+    all_bounds = _default_bounds(model, phis)
+    for k, v in (bounds or {}).items():
+        all_bounds[k] = (float(v[0]), float(v[1]))
+    n_varys = sum(n not in fixed for n in names)
+    if rows.size <= n_varys:
+        raise CollapseFitError(f"{rows.size} points for {n_varys} free parameters; fix parameters or add data")
+    scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
+
+    stages = []
+    values = dict(guess)
+    if model.crossover != "wyart_cates" and WC_STAGE:
+        wc_model = dataclasses.replace(model, crossover="wyart_cates")
+        wc_names = wc_model.parameter_names
+        wc_fixed = {k: v for k, v in fixed.items() if k in wc_names}
+        wc_bounds = {**_default_bounds(wc_model, phis), **{k: v for k, v in all_bounds.items() if k in wc_names}}
+        res = _least_squares(_Evaluator(wc_model, wc_names), d, _make_params(wc_names, values, wc_bounds, wc_fixed),
+                             loss, scale_covar)
+        stages.append("wyart_cates")
+        values.update({n: res.params[n].value for n in wc_names if n not in fixed})
+        if "A" not in known:
+            values["A"] = values["F0"]     # Ramaswamy with A = F0 at delta = 2 is Wyart-Cates
+        values.update(known)
+    ev = _Evaluator(model, names)
+    starts = [values]
+    if "delta" in names and "delta" not in known:
+        # the exponent is the one strongly non-linear direction (several local minima when the data
+        # stay far from x_c): start on both sides of the Wyart-Cates value 2 and keep the best
+        starts = [dict(values, delta=d0) for d0 in DELTA_STARTS]
+    res = None
+    for start in starts:
+        # the starts only choose a basin: a loose tolerance, then the best one is polished
+        trial = _least_squares(ev, d, _make_params(names, start, all_bounds, fixed), loss, scale_covar,
+                               tol=1e-5 if len(starts) > 1 else 1e-8)
+        if res is None or trial.chisqr < res.chisqr:
+            res = trial
+    tried = ", ".join(f"{start['delta']:g}" for start in starts)
+    stages.append(f"{model.crossover} (delta started at {tried})" if len(starts) > 1 else model.crossover)
+    if len(starts) > 1 or not res.success:
+        res = _least_squares(ev, d, res.params, loss, scale_covar)
+        stages.append("polished")
+    for attempt in range(RETRIES):
+        if res.success:
+            break
+        # a stall in a narrow valley (points within ~1e-4 of x_c): Jacobian scaling adapts the
+        # trust region to the steepest directions; alternating with unit scaling lets the others move
+        scale = 1.0 if attempt % 2 == 0 else "jac"
+        retry = _least_squares(ev, d, res.params, loss, scale_covar, x_scale=scale)
+        if retry.chisqr > res.chisqr:
+            break
+        res = retry
+        stages.append(f"retried (x_scale {scale})")
+    uses_dphi = error_model.dphi not in (None, 0) or (error_model.dphi is None and perr_rows is not None and np.any(np.nan_to_num(perr_rows) > 0))
+    if uses_dphi:
+        d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, perr_rows, res.params["phi0"].value))
+        res = _least_squares(ev, d, res.params, loss, scale_covar)
+        stages.append("reweighted")
+
+    best = {n: float(res.params[n].value) for n in names}
+    stderr = {n: (float(res.params[n].stderr) if res.params[n].vary and res.params[n].stderr is not None else np.nan) for n in names}
+    corr_arr = np.full((len(names), len(names)), np.nan)
+    pos = {n: i for i, n in enumerate(names)}
+    for n in names:
+        if res.params[n].vary and (res.covar is not None or res.params[n].correl is not None):
+            corr_arr[pos[n], pos[n]] = 1.0
+            for m2, c in (res.params[n].correl or {}).items():
+                corr_arr[pos[n], pos[m2]] = c
+    corr = pd.DataFrame(corr_arr, index=names, columns=names)
+    uncertainty = [f"covariance: lmfit least_squares Jacobian at the optimum{', scaled by redchi' if scale_covar else ''}"
+                   f" ({'available' if res.covar is not None else 'not available: singular'})"]
+
+    theta = np.array([best[n] for n in names])
+    boot_std, boot_samples = None, None
+    if bootstrap:
+        boot_std, boot_samples, n_ok = _bootstrap(ev, d, res.params, phis.size, int(bootstrap), loss, scale_covar, seed, progress)
+        uncertainty.append(f"bootstrap over whole phi curves (resampled with replacement, refitted from the optimum): "
+                           f"{n_ok} of {bootstrap} replicates converged; std with ddof=1")
+    mcmc_std, mcmc_samples, mcmc_info = None, None, None
+    if mcmc:
+        redchi = res.redchi if scale_covar else 1.0
+        mcmc_std, mcmc_samples, mcmc_info = _mcmc(ev, d, res.params, mcmc, redchi, seed, progress)
+        uncertainty.append(f"MCMC (emcee {mcmc_info['walkers']} walkers x {mcmc_info['steps']} steps, burn {mcmc_info['burn']}, "
+                           f"thin {mcmc_info['thin']}; flat priors within the bounds; Gaussian likelihood of the weighted residuals"
+                           f"{' divided by redchi' if scale_covar else ''}): posterior std")
+
+    # every input point: x, F and residuals
+    x_all, F_all, r_all = _per_point(model, best, phi_all, stress, sa_all, eta, mask, ev.residual(theta, d), rows)
+    s_all = np.full(phi_all.size, np.nan)
+    s_all[rows] = d.s
+    stat = lambda v: float(v) if v is not None and np.isfinite(v) else float("nan")  # noqa: E731
+    return CollapseFit(
+        model=model, params=best, stderr=stderr, stderr_bootstrap=boot_std, stderr_mcmc=mcmc_std, correlation=corr,
+        vary={n: bool(res.params[n].vary) for n in names}, bounds={n: all_bounds[n] for n in names},
+        selection=selection, mask=_readonly(mask), reasons=_readonly(np.asarray(reasons, dtype=str)),
+        x=_readonly(x_all), F=_readonly(F_all), residuals=_readonly(r_all), log_error=_readonly(s_all),
+        chisqr=stat(res.chisqr), redchi=stat(res.redchi), aic=stat(res.aic), bic=stat(res.bic),
+        n_data=int(res.ndata), n_varys=int(res.nvarys), success=bool(res.success), message=str(res.message),
+        uncertainty="; ".join(uncertainty) + f"; stages: {' -> '.join(stages)}", error_model=error_model, loss=loss,
+        flow=flow, eta_solvent=eta_solvent, x_c_report=x_c_report, nfev=int(res.nfev),
+        bootstrap_samples=boot_samples, mcmc_samples=mcmc_samples, mcmc_info=mcmc_info,
+    )
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _per_point(model, p, phi, stress, sa, eta, mask, r_sel, rows):
+    n = phi.size
+    x = np.full(n, np.nan)
+    known = np.ones(n, dtype=bool)
+    if model.anisotropy == "per_phi":
+        known = np.min(np.abs(phi[:, None] - np.asarray(model.phis)[None, :]), axis=1) <= 1e-9
+    sa_use = None if model.perturbation is None else np.where(np.isfinite(sa), np.maximum(sa, 0.0), 0.0)
+    with np.errstate(all="ignore"):
+        x[known] = model.x(p, phi[known], np.where(stress[known] > 0, stress[known], np.nan),
+                           None if sa_use is None else sa_use[known])
+        F = eta * (p["phi0"] - phi) ** 2
+    r = np.full(n, np.nan)
+    r[rows] = r_sel
+    return x, F, r
+
+
+def _bootstrap(ev, d, params, nphi, n_boot, loss, scale_covar, seed, progress):
+    """Refit to whole phi curves resampled with replacement; std over converged replicates."""
+    from tqdm.auto import tqdm
+
+    rng = np.random.default_rng(seed)
+    curves = _curves(d, nphi)
+    names = ev.names
+    samples = np.full((n_boot, len(names)), np.nan)
+    c_names = ev.model.anisotropy_names if ev.model.anisotropy == "per_phi" else []
+    for b in tqdm(range(n_boot), disable=not progress, desc="bootstrap"):
+        pick = rng.integers(0, nphi, size=nphi)
+        if np.unique(pick).size < 2 and params["phi0"].vary:
+            continue
+        rows = np.concatenate([curves[i] for i in pick])
+        pb = params.copy()
+        for i, n in enumerate(c_names):
+            if i not in pick:
+                pb[n].vary = False
+        try:
+            res = _least_squares(ev, d.subset(rows), pb, loss, scale_covar)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if not res.success:
+            continue
+        samples[b] = [res.params[n].value for n in names]
+        for i, n in enumerate(c_names):
+            if i not in pick:
+                samples[b, names.index(n)] = np.nan
+    ok = np.any(np.isfinite(samples), axis=1)
+    std = {}
+    for j, n in enumerate(names):
+        col = samples[ok, j]
+        col = col[np.isfinite(col)]
+        std[n] = float(np.std(col, ddof=1)) if params[n].vary and col.size >= 2 else np.nan
+    return std, samples[ok], int(ok.sum())
+
+
+def _mcmc(ev, d, params, mcmc, redchi, seed, progress):
+    """Posterior standard deviations with emcee (vectorized over walkers)."""
+    import emcee
+
+    opts = {"steps": int(mcmc)} if not isinstance(mcmc, Mapping) else dict(mcmc)
+    names = ev.names
+    var = [n for n in names if params[n].vary]
+    ndim = len(var)
+    steps = int(opts.get("steps", 2000))
+    walkers = int(opts.get("walkers", max(2 * ndim + 2, 32)))
+    walkers += walkers % 2
+    burn = int(opts.get("burn", steps // 2))
+    thin = int(opts.get("thin", 1))
+    theta0 = np.array([params[n].value for n in names])
+    var_pos = np.array([names.index(n) for n in var])
+    lo = np.array([params[n].min for n in var])
+    hi = np.array([params[n].max for n in var])
+    scale = np.array([params[n].stderr if params[n].stderr else 1e-4 * max(abs(params[n].value), 1e-6) for n in var])
+    rng = np.random.default_rng(seed)
+    start = theta0[var_pos] + 1e-2 * scale * rng.standard_normal((walkers, ndim))
+    # keep the walkers strictly inside finite bounds (reflect the few that a bound cuts)
+    start = np.where(start <= lo, 2 * lo - start + 1e-12, start)
+    start = np.where(start >= hi, 2 * hi - start - 1e-12, start)
+    redchi = redchi if np.isfinite(redchi) and redchi > 0 else 1.0
+
+    def log_prob(v: np.ndarray) -> np.ndarray:
+        theta = np.repeat(theta0[None, :], v.shape[0], axis=0)
+        theta[:, var_pos] = v
+        inside = np.all((v >= lo) & (v <= hi), axis=1)
+        r = (d.y - ev.log_eta(theta, d)) / d.s
+        lp = -0.5 * np.sum(r**2, axis=1) / redchi
+        return np.where(inside & np.isfinite(lp), lp, -np.inf)
+
+    sampler = emcee.EnsembleSampler(walkers, ndim, log_prob, vectorize=True)
+    sampler.random_state = np.random.RandomState(seed).get_state()
+    with np.errstate(invalid="ignore"):  # -inf - -inf for walkers proposed outside the bounds
+        sampler.run_mcmc(start, steps, progress=progress)
+    chain = sampler.get_chain(discard=burn, thin=thin, flat=True)
+    std = {n: np.nan for n in names}
+    for j, n in enumerate(var):
+        std[n] = float(np.std(chain[:, j], ddof=1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # emcee warns when the chain is short for tau; we report tau anyway
+        tau = sampler.get_autocorr_time(tol=0, discard=burn) if steps - burn > 50 else np.full(ndim, np.nan)
+    info = {"walkers": walkers, "steps": steps, "burn": burn, "thin": thin,
+            "acceptance": float(np.mean(sampler.acceptance_fraction)),
+            "max_autocorr_steps": float(np.nanmax(tau)) if np.any(np.isfinite(tau)) else float("nan"),
+            "converged_50_tau": bool(np.all(np.isfinite(tau)) and steps - burn > 50 * np.nanmax(tau)),
+            "parameters": var}
+    return std, chain, info
