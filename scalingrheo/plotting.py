@@ -1,4 +1,5 @@
-"""Figures of a scaling collapse: the collapse, the Cardy plot, C, f, g, flow curves, phase diagrams.
+"""Figures of a scaling collapse: the collapse, the Cardy plot, C, f, g, flow curves, contact
+numbers, phase diagrams, and the force-chain picture of one simulated configuration.
 
 Every function takes ``ax=None`` (a new constrained-layout figure is made) and returns the Axes it
 drew on; matplotlib is imported only when a figure is drawn. Volume fractions are coloured with
@@ -27,8 +28,10 @@ __all__ = [
     "plot_anisotropy",
     "plot_cardy",
     "plot_collapse",
+    "plot_contacts",
     "plot_delta_vs_x_c",
     "plot_flow_curves",
+    "plot_force_chains",
     "plot_local_slopes",
     "plot_onset",
     "plot_perturbation",
@@ -183,7 +186,8 @@ def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show
     norm = _phi_norm(phi[ok & selected] if (ok & selected).any() else phi)
     cmap = plt.get_cmap(PHI_CMAP)
     pname, level = _perturbation(result)
-    levels = np.unique(level[ok]) if level is not None else np.array([np.nan])
+    # one pseudo-level without a perturbation (not NaN: a NaN key is never found again in a dict)
+    levels = np.unique(level[ok]) if level is not None else np.array([0.0])
     markers = _marker_map(levels)
     # points deep in the F0 plateau (f underflowing at small stress) would stretch the axis over
     # hundreds of decades; show x >= x_min and say how many are off scale
@@ -309,6 +313,12 @@ def plot_local_slopes(cardy, ax=None):
     if np.isfinite(cardy.delta):
         ax.axhline(-cardy.delta, color="#0072B2", ls=":", lw=1, label=f"$-\\delta$ = {-cardy.delta:.3f} (near fit)")
     ax.set_xscale("log")
+    if len(s) and np.log10(s["xi"].max() / s["xi"].min()) < 1.5:
+        # within about a decade matplotlib labels every minor tick and the labels overlap: keep 2 and 5
+        from matplotlib.ticker import FuncFormatter
+
+        ax.xaxis.set_minor_formatter(FuncFormatter(
+            lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** np.floor(np.log10(v))) in (2, 5) else ""))
     ax.set_xlabel(r"$\xi = |1/x - 1/x_c|$")
     ax.set_ylabel(r"$d\ln H / d\ln\xi$")
     ax.set_title("local slope")
@@ -434,7 +444,7 @@ def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = Non
     ax.set_xlabel(r"$\sigma$ (Pa)" if in_pa else r"$\sigma^*$")
     ax.set_ylabel(r"$f(\sigma)$" if in_pa else r"$f(\sigma^*)$")
     ax.set_title("fraction of frictional contacts")
-    ax.legend(fontsize="small", loc="upper left")
+    ax.legend(fontsize="small", loc="lower right")  # f rises from 0 to 1: the lower right is empty
     return ax
 
 
@@ -705,3 +715,204 @@ def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, 
     notes = textwrap.fill(f"{diagram.crossover_note}; {diagram.anisotropy_note}", width)
     fig.suptitle(f"{title}\n{notes}", fontsize="small")
     return fig
+
+
+# --------------------------------------------------------------------------------------------
+# contact numbers
+# --------------------------------------------------------------------------------------------
+def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a_star: float = 0.0, min_levels: int = 3):
+    """Frictional contacts per particle n_fc against the stress or the perturbation.
+
+    Parameters
+    ----------
+    data : xarray.Dataset
+        A flow_curves dataset with ``n_fc`` (and ``n_fc_err`` for error bars).
+    ax : matplotlib Axes, optional
+    against : {"stress", "perturbation"}
+        ``"stress"``: n_fc(sigma*) for each phi at the perturbation level ``sigma_a_star`` (log
+        stress axis; points at sigma* = inf cannot be placed on it and are counted on the
+        figure). ``"perturbation"``: n_fc against sigma_a* along every scan at fixed (phi,
+        stress) with at least ``min_levels`` levels; the line style tells the stresses apart.
+    sigma_a_star : float
+        Perturbation level of the ``"stress"`` plot (ignored when the data have none).
+    min_levels : int
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValueError
+        Without ``n_fc``, or for ``"perturbation"`` without a perturbation axis or a scan.
+    """
+    if "n_fc" not in data:
+        raise ValueError("the dataset has no n_fc (frictional contacts per particle) to plot")
+    if against not in ("stress", "perturbation"):
+        raise ValueError(f"against must be 'stress' or 'perturbation', got {against!r}")
+    pname, level = _perturbation(data)
+    if against == "perturbation" and pname is None:
+        raise ValueError("the dataset has no perturbation variable (sigma_a_star or perturbation) to plot n_fc against")
+    plt = _pyplot()
+    s_name = "sigma_star" if "sigma_star" in data else "sigma"
+    sigma = np.asarray(data[s_name].values, dtype=float)
+    n_fc = np.asarray(data["n_fc"].values, dtype=float)
+    err = np.asarray(data["n_fc_err"].values, dtype=float) if "n_fc_err" in data else np.full(n_fc.shape, np.nan)
+    phi = np.asarray(data["phi"].values, dtype=float)
+    valid = np.asarray(data["valid"].values, dtype=bool) if "valid" in data else np.ones(phi.size, bool)
+    level = np.zeros(phi.size) if level is None else level
+    ok = valid & np.isfinite(n_fc)
+    norm = _phi_norm(phi[ok] if ok.any() else phi)
+    cmap = plt.get_cmap(PHI_CMAP)
+    ax = _axes(ax, figsize=(5.6, 4.2))
+    symbol = r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$"
+
+    def draw(xs, at, colour, ls="-"):
+        order = np.argsort(xs[at])
+        e = err[at][order]
+        ax.errorbar(xs[at][order], n_fc[at][order], yerr=np.where(np.isfinite(e), e, 0.0), color=colour, ls=ls, lw=1.0,
+                    marker="o", ms=4, mec="k", mew=0.3, capsize=2, zorder=3)
+
+    if against == "stress":
+        on = ok & np.isclose(level, sigma_a_star) & (sigma > 0)
+        shown = on & np.isfinite(sigma)
+        if not shown.any():
+            raise ValueError(f"no finite-stress point with n_fc at {_level_label(pname, sigma_a_star)}")
+        for p_ in np.unique(phi[shown]):
+            draw(sigma, shown & (phi == p_), cmap(norm(p_)))
+        off = int((on & ~np.isfinite(sigma)).sum())
+        if off:
+            ax.text(0.98, 0.02, f"{off} point(s) at {symbol} = inf not shown", transform=ax.transAxes, ha="right",
+                    va="bottom", fontsize="x-small", color="0.3")
+        ax.set_xscale("log")
+        ax.set_xlabel(symbol if s_name == "sigma_star" else r"$\sigma$ (Pa)")
+        title = "frictional contacts" + (f" at {_level_label(pname, sigma_a_star)}" if pname else "")
+    else:
+        scans = [(p_, s_) for p_ in np.unique(phi[ok]) for s_ in np.unique(sigma[ok & (phi == p_)])
+                 if np.unique(level[ok & (phi == p_) & (sigma == s_)]).size >= min_levels]
+        if not scans:
+            raise ValueError(f"no (phi, stress) has {min_levels} or more perturbation levels with n_fc")
+        stresses = sorted({s_ for _, s_ in scans})
+        styles = {s_: ls for s_, ls in zip(stresses, ("-", "--", ":", "-."))}
+        for p_, s_ in scans:
+            draw(level, ok & (phi == p_) & (sigma == s_), cmap(norm(p_)), styles.get(s_, "-"))
+        if len(stresses) > 1:
+            from matplotlib.lines import Line2D
+
+            ax.legend(handles=[Line2D([], [], color="k", ls=styles.get(s_, "-"), label=f"{symbol} = {s_:g}")
+                               for s_ in stresses[:4]], fontsize="small")
+        ax.set_xlabel(r"$\sigma_a^*$" if pname == "sigma_a_star" else f"perturbation ({data[pname].attrs.get('units', '')})")
+        title = "frictional contacts along the scans" + (f" at {symbol} = {stresses[0]:g}" if len(stresses) == 1 else "")
+    ax.set_ylabel(r"$n_{fc}$ (frictional contacts per particle)")
+    ax.set_title(title)
+    ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# force chains
+# --------------------------------------------------------------------------------------------
+def force_chain_segments(run: xr.Dataset) -> tuple[np.ndarray, np.ndarray, int]:
+    """The contact bonds of a run snapshot that can be drawn as straight segments inside the box.
+
+    A bond whose partners sit on opposite sides of a periodic face (or of the Lees-Edwards faces
+    across y) has a separation component larger than L/2 in the stored, wrapped positions; it is
+    a wrapped bond and is left out (its straight segment would cross the whole box). This relies
+    on contacts being shorter than L/2, true for any box of more than a few tens of particles.
+
+    Parameters
+    ----------
+    run : xarray.Dataset
+        A run dataset with ``position`` (a, in the sheared box [0, L)^3), ``bond_i``,
+        ``bond_j``, ``bond_force`` and the attribute ``box_length``.
+
+    Returns
+    -------
+    segments : numpy.ndarray, shape (m, 2, 3)
+        End points of the drawable bonds (a).
+    force : numpy.ndarray, shape (m,)
+        Their contact-force magnitudes (code_force).
+    n_wrapped : int
+        Bonds left out because they cross a boundary.
+    """
+    missing = [n for n in ("position", "bond_i", "bond_j", "bond_force") if n not in run]
+    if missing:
+        raise ValueError(f"the run dataset has no configuration snapshot (missing {', '.join(missing)}); "
+                         "a simulator run written with its final snapshot has them")
+    pos = np.asarray(run["position"].values, dtype=float)
+    bi = np.asarray(run["bond_i"].values, dtype=int)
+    bj = np.asarray(run["bond_j"].values, dtype=int)
+    force = np.asarray(run["bond_force"].values, dtype=float)
+    L = float(run.attrs["box_length"])
+    delta = pos[bj] - pos[bi]
+    direct = np.all(np.abs(delta) < 0.5 * L, axis=1)
+    segments = np.stack([pos[bi[direct]], pos[bj[direct]]], axis=1)
+    return segments, force[direct], int((~direct).sum())
+
+
+def plot_force_chains(run: xr.Dataset, ax=None, *, cmap: str = "plasma", point_size: float = 1.5):
+    """3D picture of one configuration: particles as small points, contacts as segments coloured by force.
+
+    Bonds that cross a periodic or Lees-Edwards boundary are not drawn (see
+    :func:`force_chain_segments`); how many is written on the figure. Line width grows with the
+    force, so the strong chains stand out in grey-scale print too. With 50 bonds or more the colour
+    scale ends at the 98th percentile of the force (the colour bar is extended) so that a few
+    outliers do not wash out the network.
+
+    Parameters
+    ----------
+    run : xarray.Dataset
+        A run dataset with a configuration snapshot (``position``, ``radius``, ``bond_i``,
+        ``bond_j``, ``bond_force``).
+    ax : matplotlib 3D Axes, optional
+    cmap : str
+        Colour map of the force (perceptually uniform by default).
+    point_size : float
+        Marker area of the particles (points^2).
+
+    Returns
+    -------
+    mpl_toolkits.mplot3d.axes3d.Axes3D
+    """
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    plt = _pyplot()
+    segments, force, n_wrapped = force_chain_segments(run)
+    if ax is None:
+        fig = plt.figure(figsize=(6.4, 5.6), layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+    L = float(run.attrs["box_length"])
+    pos = np.asarray(run["position"].values, dtype=float)
+    ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], s=point_size, color="0.45", alpha=0.5, depthshade=False)
+    # a few overlapping outliers would squeeze every other bond into the bottom colour: the scale
+    # ends at the 98th percentile (with 50 bonds or more) and the colour bar says it is clipped
+    f_max = float(np.quantile(force, 0.98) if force.size >= 50 else (force.max() if force.size else 0.0))
+    f_max = f_max if f_max > 0 else 1.0
+    norm = Normalize(0.0, f_max)
+    widths = 0.4 + 2.2 * np.minimum(force / f_max, 1.0)
+    lines = Line3DCollection(segments, cmap=cmap, norm=norm, linewidths=widths)
+    lines.set_array(force)
+    ax.add_collection3d(lines)
+    for corner in ((0, 0), (0, L), (L, 0), (L, L)):   # box edges, for orientation
+        ax.plot([0, L], [corner[0]] * 2, [corner[1]] * 2, color="0.7", lw=0.5)
+        ax.plot([corner[0]] * 2, [0, L], [corner[1]] * 2, color="0.7", lw=0.5)
+        ax.plot([corner[0]] * 2, [corner[1]] * 2, [0, L], color="0.7", lw=0.5)
+    ax.set_xlim(0, L)
+    ax.set_ylim(0, L)
+    ax.set_zlim(0, L)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel(r"$x/a$ (flow)")
+    ax.set_ylabel(r"$y/a$ (gradient)")
+    ax.set_zlabel(r"$z/a$ (vorticity)")
+    attrs = run.attrs
+    sigma_star = float(run["sigma_star"].values[-1]) if "sigma_star" in run else np.nan
+    strain = float(run["strain"].values[-1]) if "strain" in run else np.nan
+    ax.set_title(f"contact network: $\\phi$ = {float(attrs['phi']):.3g}, N = {int(attrs['N'])}, "
+                 f"$\\sigma_a^*$ = {float(attrs.get('sigma_a_star', 0.0)):.3g}\n"
+                 f"{len(force)} contacts drawn, {n_wrapped} across the boundary not drawn; strain {strain:.3g}"
+                 + (f", $\\sigma^*$ = {sigma_star:.3g}" if not np.isnan(sigma_star) else ""), fontsize="small")
+    clipped = bool(force.size and force.max() > f_max)
+    ax.figure.colorbar(lines, ax=ax, shrink=0.7, pad=0.08, extend="max" if clipped else "neither",
+                       label="contact force (code units)" + (", top 2 % clipped" if clipped else ""))
+    return ax

@@ -14,13 +14,14 @@ estimated) and the strings "inf"/"-inf" for open bounds.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from data_schema import atomic_write_bytes, read_dataset, write_dataset
+from data_schema import read_dataset
+from scalingrheo.report import (cardy_figure, close_figure, fit_figures, write_cardy_files, write_fit_files,
+                                write_phase_files)
 
 PAPER_PHI0 = 0.64
 PAPER_PHI_MU = 0.58
@@ -133,39 +134,6 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _jsonable(obj):
-    """NaN -> None, +-inf -> "inf"/"-inf" (open bounds), NumPy scalars -> Python ones, recursively."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        if math.isnan(obj):
-            return None
-        return float(obj) if math.isfinite(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
-
-
-def _write_json(path: Path, payload: dict) -> Path:
-    return atomic_write_bytes(path, (json.dumps(_jsonable(payload), indent=2, allow_nan=False) + "\n").encode())
-
-
-def _write_csv(path: Path, frame, **kwargs) -> Path:
-    return atomic_write_bytes(path, frame.to_csv(**kwargs).encode())
-
-
-def _close(fig) -> None:
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-
-
 # --------------------------------------------------------------------------------------------
 # fit
 # --------------------------------------------------------------------------------------------
@@ -181,26 +149,9 @@ def run_fit(args: argparse.Namespace) -> int:
                        initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
                        bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed,
                        progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
-    quality = _quality(fit)
-    table = fit.table()
     out = Path(args.output)
-    result = fit.to_dataset()
-    write_dataset(result, out)
-    _write_csv(out.with_suffix(".csv"), table)
-    payload = {
-        "data": str(args.data), "model": json.loads(fit.model.to_json()), "x_c_report": args.x_c,
-        "parameters": {n: {"value": fit.params[n], "stderr": fit.stderr[n],
-                           "stderr_bootstrap": (fit.stderr_bootstrap or {}).get(n),
-                           "stderr_mcmc": (fit.stderr_mcmc or {}).get(n), "vary": fit.vary[n],
-                           "lower": fit.bounds[n][0], "upper": fit.bounds[n][1]} for n in fit.parameter_names},
-        "statistics": {"n_data": fit.n_data, "n_varys": fit.n_varys, "chisqr": fit.chisqr, "redchi": fit.redchi,
-                       "aic": fit.aic, "bic": fit.bic, "success": fit.success, "message": fit.message},
-        "uncertainty": fit.uncertainty,
-        "quality": quality,
-    }
-    if args.x_c is not None:
-        payload["parameters_in_gauge"] = fit.parameters_in_gauge(args.x_c)
-    _write_json(out.with_suffix(".json"), payload)
+    result, quality, written = write_fit_files(fit, out, str(args.data), x_c=args.x_c)
+    table = fit.table()
 
     import pandas as pd
 
@@ -217,39 +168,10 @@ def run_fit(args: argparse.Namespace) -> int:
     print("collapse quality:")
     for key, value in quality.items():
         print(f"  {key}: {value}")
-    written = [out, out.with_suffix(".csv"), out.with_suffix(".json")]
     if not args.no_figures:
-        written += _fit_figures(result, Path(args.figures) if args.figures else out.parent / f"{out.stem}_figures")
+        written += fit_figures(result, Path(args.figures) if args.figures else out.parent / f"{out.stem}_figures")
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
-
-
-def _quality(fit) -> dict:
-    """The collapse-quality summary of the fit library, as a flat dict."""
-    from scalingrheo.quality import collapse_quality
-
-    return _jsonable(collapse_quality(fit))
-
-
-def _fit_figures(result, directory: Path) -> list[Path]:
-    from scalingrheo import plotting
-
-    directory.mkdir(parents=True, exist_ok=True)
-    drawers = {"collapse": plotting.plot_collapse, "anisotropy": plotting.plot_anisotropy,
-               "onset_f": plotting.plot_onset, "perturbation_g": plotting.plot_perturbation,
-               "flow_curves": plotting.plot_flow_curves}
-    if "sigma_a_star" in result or "perturbation" in result:
-        drawers["perturbation_scans"] = plotting.plot_perturbation_scans
-    paths = []
-    for name, draw in drawers.items():
-        try:
-            ax = draw(result)
-        except ValueError as err:  # e.g. a perturbation axis without a scan at fixed stress
-            print(f"no {name} figure: {err}")
-            continue
-        paths.append(plotting.save_figure(ax.figure, directory / f"{name}.png"))
-        _close(ax.figure)
-    return paths
 
 
 # --------------------------------------------------------------------------------------------
@@ -265,18 +187,11 @@ def run_cardy(args: argparse.Namespace) -> int:
                            x_c_range=tuple(args.xc_range) if args.xc_range else None, n_x_c=args.n_xc)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    plt = plotting._pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
-    cardy.plot(ax=axes[0])
-    plotting.plot_local_slopes(cardy, ax=axes[1])
-    plotting.plot_delta_vs_x_c(cardy, ax=axes[2])
+    fig = cardy_figure(cardy)
     written = [plotting.save_figure(fig, out / "cardy.png")]
-    _close(fig)
+    close_figure(fig)
+    written += write_cardy_files(cardy, out, str(args.fit))
     summary = cardy.summary()
-    summary["source"] = str(args.fit)
-    written.append(_write_json(out / "cardy.json", summary))
-    written.append(_write_csv(out / "cardy_delta_vs_x_c.csv", cardy.delta_vs_x_c, index=False))
-    written.append(_write_csv(out / "cardy_local_slopes.csv", cardy.slopes, index=False))
     print(f"Cardy analysis of {args.fit} (x_c = {cardy.x_c:.6g}, {summary['n_points']} points, "
           f"{summary['n_above_x_c']} beyond x_c):")
     for which, fit in (("far", cardy.far), ("near", cardy.near)):
@@ -322,16 +237,16 @@ def run_phase_diagram(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     fig = plotting.plot_phase_diagrams(diagram, suptitle=title)
     written = [plotting.save_figure(fig, out / f"{args.name}.png")]
-    _close(fig)
+    close_figure(fig)
     if len(diagram.sigma_a_star) > 1 and not args.figure_only:  # and one figure per level, for slides
         for sa in diagram.sigma_a_star:
             ax = diagram.plot(sigma_a_star=sa)
             ax.figure.suptitle(title, fontsize="small")
             written.append(plotting.save_figure(ax.figure, out / f"{args.name}_sigma_a_{sa:g}.png"))
-            _close(ax.figure)
+            close_figure(ax.figure)
     fractions = diagram.fractions()
     if not args.figure_only:
-        written += _phase_files(diagram, out, args.name, origin, assumed, fractions)
+        written += write_phase_files(diagram, out, args.name, origin, assumed)
     print(f"phase diagram ({origin}): phi0 = {diagram.phi0:.4g}, phi_mu = {diagram.phi_mu:.4g}, x_c = {diagram.x_c:.4g}")
     if assumed:
         print("  " + assumed.replace("\n", " "))
@@ -339,22 +254,3 @@ def run_phase_diagram(args: argparse.Namespace) -> int:
     print(fractions.to_string(float_format="{:.3f}".format))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
-
-
-def _phase_files(diagram, out: Path, name: str, origin: str, assumed: str, fractions) -> list[Path]:
-    ds = diagram.to_dataset()
-    ds.attrs["source"] = origin
-    written = []
-    # not one of the three schema'd kinds: written atomically without schema validation
-    written.append(write_dataset(ds, out / f"{name}.nc", validate=False))
-    written.append(_write_csv(out / f"{name}_lines.csv", diagram.lines_frame(), index=False))
-    written.append(_write_json(out / f"{name}.json", {
-        "source": origin, "phi0": diagram.phi0, "phi_mu": diagram.phi_mu, "x_c": diagram.x_c,
-        "assumed": assumed, "anisotropy_note": diagram.anisotropy_note, "crossover_note": diagram.crossover_note,
-        "grid": {diagram.stress_name: [float(diagram.stress.min()), float(diagram.stress.max()), int(diagram.stress.size)],
-                 "phi": [float(diagram.regions["phi"].min()), float(diagram.regions["phi"].max()), diagram.regions.sizes["phi"]]},
-        "perturbation_name": diagram.perturbation_name,
-        "region_fractions": {str(k): v for k, v in fractions.to_dict(orient="index").items()},
-        "phi_J_at_largest_stress": {str(sa): float(v) for sa, v in zip(diagram.sigma_a_star, diagram.lines["phi_J"].values[:, -1])},
-    }))
-    return written

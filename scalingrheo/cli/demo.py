@@ -1,0 +1,72 @@
+"""``scalingrheo demo [DATA] [-o DIR]``: from a flow-curve set to the paper's figures and a report.
+
+Without DATA the flow-curve set shipped with the package is used. The command fits the collapse,
+prints the parameter table with errors and the collapse quality, runs the Cardy analysis,
+computes the phase diagrams at sigma_a* = 0 and 150 and writes figures, result files and
+``report.md`` into DIR (see :func:`scalingrheo.report.make_report`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID
+
+    p = sub.add_parser("demo", help="fit, analyse and draw a flow-curve set (default: the shipped data); write a report",
+                       description="The whole story on one data set: collapse fit with errors, collapse quality, Cardy "
+                                   "analysis, phase diagrams at two activities, the paper's figures and report.md.")
+    p.add_argument("data", nargs="?", default=None,
+                   help="flow_curves dataset (.nc); default the set shipped with scalingrheo (SYNTHETIC for now, see "
+                        "scalingrheo/data/README.md)")
+    p.add_argument("-o", "--output", default="scalingrheo_demo", metavar="DIR", help="output directory (default scalingrheo_demo)")
+    p.add_argument("--bootstrap", type=int, default=None, metavar="N",
+                   help=f"bootstrap replicates over phi curves (default {DEFAULT_BOOTSTRAP}; 0 with --quick)")
+    p.add_argument("--sigma-a", type=float, nargs="+", default=[0.0, 150.0], metavar="SIGMA_A",
+                   help="sigma_a* of the phase diagrams (default 0 150; only 0 without a perturbation)")
+    p.add_argument("--run", default=None, metavar="RUN.nc",
+                   help="run dataset with a configuration snapshot, for the force-chain picture (default with the shipped "
+                        "data: the shipped snapshot run; with your DATA: none)")
+    p.add_argument("--grid", type=int, default=None, help=f"phase-diagram grid points per axis (default {DEFAULT_GRID}; 60 with --quick)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    p.add_argument("--quick", action="store_true", help="no bootstrap and a coarse phase-diagram grid (for tests and a first look)")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.set_defaults(func=run_demo)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID, load_flow_curves, load_run, make_report, num
+
+    start = time.perf_counter()
+    flow, label = load_flow_curves(args.data)
+    run, run_label = load_run(args.run) if (args.run or args.data is None) else (None, None)
+    bootstrap = args.bootstrap if args.bootstrap is not None else (0 if args.quick else DEFAULT_BOOTSTRAP)
+    grid = args.grid if args.grid is not None else (60 if args.quick else DEFAULT_GRID)
+    report = make_report(flow, args.output, bootstrap=bootstrap, sigma_a_levels=args.sigma_a, progress=not args.quiet,
+                         run=run, data_label=label, run_label=run_label, grid=grid, seed=args.seed)
+    fit = report.fit
+    table = fit.table()
+    columns = ["value", "stderr"] + (["bootstrap"] if fit.stderr_bootstrap else []) + ["vary"]
+    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.6g}".format):
+        print(f"\ncollapse fit of {label}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, perturbation "
+              f"{fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters (x_c = 1 gauge)")
+        print(table[columns].to_string())
+    q = report.quality
+    print(f"reduced chi-square {num(fit.redchi, 4)}; collapse quality: Houdayer-Hartmann S = {num(q['houdayer_hartmann'], 4)}, "
+          f"Bhattacharjee-Seno P = {num(q['bhattacharjee_seno'], 4)}")
+    c = report.cardy
+    print(f"Cardy: far exponent {num(-c.far.slope, 4)} +- {num(c.far.slope_stderr, 2)}, delta = {num(c.delta, 4)} +- "
+          f"{num(c.delta_stderr, 2)} (x_c = {num(c.x_c, 4)})")
+    d = report.phase_diagram
+    print(f"phase diagrams at sigma_a* = {', '.join(num(s, 4) for s in d.sigma_a_star)}: phi0 = {num(d.phi0, 4)}, "
+          f"phi_mu = {num(d.phi_mu, 4)}")
+    for note in report.notes:
+        print(f"note: {note}")
+    print(f"wrote {report.report_path}, {len(report.figures)} figures in {report.report_path.parent / 'figures'} and "
+          f"{len(report.files)} result files ({time.perf_counter() - start:.1f} s)")
+    return 0

@@ -1,0 +1,625 @@
+"""From a flow-curve set to the paper's figures and a Markdown report, in one call.
+
+:func:`make_report` fits the scaling collapse (Ramaswamy crossover, one C per phi, the
+perturbation factor g when the data have a non-zero perturbation), runs the Cardy analysis,
+computes the sigma*-phi phase diagrams at the requested sigma_a*, draws every figure and writes
+the result files and ``report.md``. Every number of the report is formatted from the fit, Cardy
+and phase-diagram objects it returns (:class:`Report`); nothing is typed in.
+
+The writers of the result files (``FIT.nc``/``.csv``/``.json``, ``cardy.json``, the phase-diagram
+files) live here too, and the ``fit``, ``cardy`` and ``phase-diagram`` commands use the same ones,
+so a file means the same thing whichever command wrote it.
+
+Numbers in JSON are plain floats, with null for NaN (not estimated) and the strings "inf"/"-inf"
+for open bounds. Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_name, read_dataset, write_dataset
+
+#: Name of the flow-curve set shipped in ``scalingrheo/data``.
+DEFAULT_DATA = "flow_curves_default.nc"
+#: Name of the shipped run with a configuration snapshot (for the force-chain picture).
+DEFAULT_RUN = "run_snapshot_default.nc"
+#: Bootstrap replicates over whole phi curves in the default report (a fit takes ~0.1-0.5 s).
+DEFAULT_BOOTSTRAP = 100
+#: Grid points per axis of the phase diagrams.
+DEFAULT_GRID = 300
+#: Resolution of the PNG figures: readable on screen, small enough to commit.
+FIGURE_DPI = 110
+#: A parameter whose error bar exceeds this fraction of its value is reported as not determined.
+POORLY_DETERMINED = 0.5
+
+_FIT_STEM = "FIT"
+_PHASE_STEM = "phase_diagram"
+
+
+# --------------------------------------------------------------------------------------------
+# data
+# --------------------------------------------------------------------------------------------
+def default_data_path():
+    """The shipped default flow-curve set, as an :mod:`importlib.resources` Traversable.
+
+    Use it with ``importlib.resources.as_file`` (or :func:`load_flow_curves`) to get a path; it
+    works from an installed package as well as from a source checkout.
+    """
+    return resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)
+
+
+def load_run(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
+    """Read and validate a run dataset: ``path``, or the shipped snapshot run when None.
+
+    Returns
+    -------
+    (xarray.Dataset, str)
+        The dataset and a label for the report.
+    """
+    if path is not None:
+        return read_dataset(path, "run"), str(path)
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_RUN)) as real:
+        run = read_dataset(real, "run")
+    return run, f"scalingrheo/data/{DEFAULT_RUN} (shipped with the package)"
+
+
+def load_flow_curves(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
+    """Read and validate a flow-curve set: ``path``, or the shipped default when None.
+
+    Returns
+    -------
+    (xarray.Dataset, str)
+        The dataset and a label for the report (the path, or the package resource).
+    """
+    if path is not None:
+        return read_dataset(path, "flow_curves"), str(path)
+    with resources.as_file(default_data_path()) as real:
+        flow = read_dataset(real, "flow_curves")
+    return flow, f"scalingrheo/data/{DEFAULT_DATA} (shipped with the package)"
+
+
+# --------------------------------------------------------------------------------------------
+# writers shared with the fit / cardy / phase-diagram commands
+# --------------------------------------------------------------------------------------------
+def jsonable(obj):
+    """NaN -> None, +-inf -> "inf"/"-inf" (open bounds), NumPy scalars -> Python ones, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        if math.isnan(obj):
+            return None
+        return float(obj) if math.isfinite(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    return obj
+
+
+def write_json(path: str | os.PathLike, payload: dict) -> Path:
+    """Write ``payload`` as indented JSON (through :func:`jsonable`), atomically."""
+    return atomic_write_bytes(path, (json.dumps(jsonable(payload), indent=2, allow_nan=False) + "\n").encode())
+
+
+def write_csv(path: str | os.PathLike, frame: pd.DataFrame, **kwargs) -> Path:
+    """Write a table as CSV, atomically (``kwargs`` go to :meth:`pandas.DataFrame.to_csv`)."""
+    return atomic_write_bytes(path, frame.to_csv(**kwargs).encode())
+
+
+def fit_quality(fit) -> dict:
+    """The model-free collapse-quality measures of a fit (:func:`scalingrheo.quality.collapse_quality`), JSON-ready."""
+    from scalingrheo.quality import collapse_quality
+
+    return jsonable(collapse_quality(fit))
+
+
+def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -> dict:
+    """Everything about a collapse fit as one JSON-ready dict (the content of ``FIT.json``)."""
+    payload = {
+        "data": data_label, "model": json.loads(fit.model.to_json()), "x_c_report": x_c,
+        "parameters": {n: {"value": fit.params[n], "stderr": fit.stderr[n],
+                           "stderr_bootstrap": (fit.stderr_bootstrap or {}).get(n),
+                           "stderr_mcmc": (fit.stderr_mcmc or {}).get(n), "vary": fit.vary[n],
+                           "lower": fit.bounds[n][0], "upper": fit.bounds[n][1]} for n in fit.parameter_names},
+        "statistics": {"n_data": fit.n_data, "n_varys": fit.n_varys, "chisqr": fit.chisqr, "redchi": fit.redchi,
+                       "aic": fit.aic, "bic": fit.bic, "success": fit.success, "message": fit.message},
+        "uncertainty": fit.uncertainty,
+        "quality": quality,
+    }
+    if x_c is not None:
+        payload["parameters_in_gauge"] = fit.parameters_in_gauge(x_c)
+    return jsonable(payload)
+
+
+def write_fit_files(fit, path: str | os.PathLike, data_label: str, *, x_c: float | None = None) -> tuple[xr.Dataset, dict, list[Path]]:
+    """Write FIT.nc (collapse_result), FIT.csv (parameter table) and FIT.json beside each other.
+
+    Returns
+    -------
+    (xarray.Dataset, dict, list of Path)
+        The collapse_result dataset, the collapse quality and the files written.
+    """
+    path = Path(path)
+    result = fit.to_dataset()
+    quality = fit_quality(fit)
+    written = [write_dataset(result, path), write_csv(path.with_suffix(".csv"), fit.table())]
+    written.append(write_json(path.with_suffix(".json"), fit_payload(fit, data_label, quality, x_c)))
+    return result, quality, written
+
+
+def fit_figures(result: xr.Dataset, directory: str | os.PathLike, *, dpi: int = 150) -> list[Path]:
+    """The figures of a collapse result: collapse, C, f, g, flow curves and (with a perturbation) its scans."""
+    from scalingrheo import plotting
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    drawers = {"collapse": plotting.plot_collapse, "anisotropy": plotting.plot_anisotropy,
+               "onset_f": plotting.plot_onset, "perturbation_g": plotting.plot_perturbation,
+               "flow_curves": plotting.plot_flow_curves}
+    if "sigma_a_star" in result or "perturbation" in result:
+        drawers["perturbation_scans"] = plotting.plot_perturbation_scans
+    paths = []
+    for name, draw in drawers.items():
+        try:
+            ax = draw(result)
+        except ValueError as err:  # e.g. a perturbation axis without a scan at fixed stress
+            print(f"no {name} figure: {err}")
+            continue
+        paths.append(plotting.save_figure(ax.figure, directory / f"{name}.png", dpi=dpi))
+        close_figure(ax.figure)
+    return paths
+
+
+def cardy_figure(cardy):
+    """The Cardy plot, its local slopes and delta(x_c), side by side; returns the Figure."""
+    from scalingrheo import plotting
+
+    plt = plotting._pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
+    cardy.plot(ax=axes[0])
+    plotting.plot_local_slopes(cardy, ax=axes[1])
+    plotting.plot_delta_vs_x_c(cardy, ax=axes[2])
+    return fig
+
+
+def write_cardy_files(cardy, directory: str | os.PathLike, source: str) -> list[Path]:
+    """cardy.json (exponents, ranges, delta(x_c)) and the two CSV tables of a Cardy analysis."""
+    directory = Path(directory)
+    summary = cardy.summary()
+    summary["source"] = source
+    return [write_json(directory / "cardy.json", summary),
+            write_csv(directory / "cardy_delta_vs_x_c.csv", cardy.delta_vs_x_c, index=False),
+            write_csv(directory / "cardy_local_slopes.csv", cardy.slopes, index=False)]
+
+
+def phase_payload(diagram, origin: str, assumed: str) -> dict:
+    """The phase diagram's numbers as one JSON-ready dict (the content of ``phase_diagram.json``)."""
+    fractions = diagram.fractions()
+    return jsonable({
+        "source": origin, "phi0": diagram.phi0, "phi_mu": diagram.phi_mu, "x_c": diagram.x_c,
+        "assumed": assumed, "anisotropy_note": diagram.anisotropy_note, "crossover_note": diagram.crossover_note,
+        "grid": {diagram.stress_name: [float(diagram.stress.min()), float(diagram.stress.max()), int(diagram.stress.size)],
+                 "phi": [float(diagram.regions["phi"].min()), float(diagram.regions["phi"].max()), diagram.regions.sizes["phi"]]},
+        "perturbation_name": diagram.perturbation_name,
+        "region_fractions": {str(k): v for k, v in fractions.to_dict(orient="index").items()},
+        "phi_J_at_largest_stress": {str(sa): float(v) for sa, v in zip(diagram.sigma_a_star, diagram.lines["phi_J"].values[:, -1])},
+    })
+
+
+def write_phase_files(diagram, directory: str | os.PathLike, name: str, origin: str, assumed: str) -> list[Path]:
+    """NAME.nc (regions and lines), NAME_lines.csv and NAME.json of a phase diagram."""
+    directory = Path(directory)
+    ds = diagram.to_dataset()
+    ds.attrs["source"] = origin
+    # not one of the three schema'd kinds: written atomically without schema validation
+    return [write_dataset(ds, directory / f"{name}.nc", validate=False),
+            write_csv(directory / f"{name}_lines.csv", diagram.lines_frame(), index=False),
+            write_json(directory / f"{name}.json", phase_payload(diagram, origin, assumed))]
+
+
+def close_figure(fig) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# the report
+# --------------------------------------------------------------------------------------------
+class Report:
+    """What :func:`make_report` made. All attributes are read-only.
+
+    Attributes
+    ----------
+    fit : scalingrheo.collapse.CollapseFit
+    result : xarray.Dataset
+        The fit as a collapse_result dataset (as written to FIT.nc).
+    quality : dict
+        Model-free collapse quality (Houdayer-Hartmann S, Bhattacharjee-Seno P).
+    cardy : scalingrheo.cardy.CardyAnalysis
+    phase_diagram : scalingrheo.phase.PhaseDiagram
+        All requested sigma_a* levels (only 0 when the data have no perturbation).
+    figures : tuple of pathlib.Path
+        The PNG figures, in the order of the report.
+    files : tuple of pathlib.Path
+        The result files (FIT.nc/csv/json, cardy.json and tables, phase-diagram files).
+    report_path : pathlib.Path
+        ``report.md``.
+    notes : tuple of str
+        What was skipped and why (no n_fc, no perturbation, no run snapshot, ...).
+    """
+
+    def __init__(self, *, fit, result, quality, cardy, phase_diagram, figures, files, report_path, notes):
+        self._fit, self._result, self._quality = fit, result, dict(quality)
+        self._cardy, self._phase = cardy, phase_diagram
+        self._figures, self._files = tuple(figures), tuple(files)
+        self._report_path, self._notes = Path(report_path), tuple(notes)
+
+    fit = property(lambda self: self._fit)
+    result = property(lambda self: self._result)
+    quality = property(lambda self: dict(self._quality))
+    cardy = property(lambda self: self._cardy)
+    phase_diagram = property(lambda self: self._phase)
+    figures = property(lambda self: self._figures)
+    files = property(lambda self: self._files)
+    report_path = property(lambda self: self._report_path)
+    notes = property(lambda self: self._notes)
+
+    def __repr__(self) -> str:
+        return (f"Report({self._report_path}, {len(self._figures)} figures, {len(self._files)} files, "
+                f"phi0={self._fit.params['phi0']:.4g}, delta={self._cardy.delta:.3g})")
+
+
+def make_report(
+    flow: xr.Dataset,
+    out_dir: str | os.PathLike,
+    *,
+    bootstrap: int = DEFAULT_BOOTSTRAP,
+    sigma_a_levels: Sequence[float] = (0.0, 150.0),
+    progress: bool = True,
+    run: xr.Dataset | None = None,
+    data_label: str | None = None,
+    run_label: str | None = None,
+    grid: int = DEFAULT_GRID,
+    seed: int = 0,
+    dpi: int = FIGURE_DPI,
+) -> Report:
+    """Fit, analyse and draw a flow-curve set; write the result files, figures and ``report.md``.
+
+    Parameters
+    ----------
+    flow : xarray.Dataset
+        A valid ``flow_curves`` dataset (sigma* or sigma in Pa; with or without a perturbation).
+    out_dir : path-like
+        Directory for ``report.md``, the result files and ``figures/``.
+    bootstrap : int
+        Bootstrap replicates over whole phi curves for the parameter errors (0: covariance only).
+    sigma_a_levels : sequence of float
+        sigma_a* of the phase diagrams. Without a perturbation in the fit only 0 is drawn.
+    progress : bool
+        Print the steps and show the bootstrap progress bar.
+    run : xarray.Dataset, optional
+        A ``run`` dataset with a configuration snapshot, for the force-chain picture.
+    data_label, run_label : str, optional
+        How the report names the data (default: the dataset's ``source`` encoding or origin).
+    grid : int
+        Grid points per axis of the phase diagrams.
+    seed : int
+        Seed of the bootstrap.
+    dpi : int
+        Resolution of the PNGs.
+
+    Returns
+    -------
+    Report
+    """
+    import warnings
+
+    from scalingrheo import plotting
+    from scalingrheo.cardy import cardy_analysis
+    from scalingrheo.collapse import FewPointsWarning, fit_collapse
+    from scalingrheo.phase import phase_diagram
+
+    FLOW_CURVES.validate(flow)
+    out = Path(out_dir)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    data_label = data_label or str(flow.encoding.get("source") or flow.attrs.get("origin", "flow-curve set"))
+    say = print if progress else (lambda *a, **k: None)
+    notes: list[str] = []
+
+    say(f"fitting the collapse to {data_label} ({flow.sizes['point']} points)"
+        + (f", {bootstrap} bootstrap replicates" if bootstrap else ""))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FewPointsWarning)
+        fit = fit_collapse(flow, crossover="ramaswamy", anisotropy="per_phi", perturbation="auto",
+                           bootstrap=int(bootstrap), seed=seed, progress=progress and bootstrap > 0)
+    notes += [str(w.message) for w in caught if issubclass(w.category, FewPointsWarning)]
+    result, quality, files = write_fit_files(fit, out / f"{_FIT_STEM}.nc", data_label)
+
+    say("Cardy analysis")
+    cardy = cardy_analysis(result)
+    files += write_cardy_files(cardy, out, f"{_FIT_STEM}.nc")
+
+    levels = [float(s) for s in sigma_a_levels]
+    if fit.model.perturbation is None:
+        if any(s != 0 for s in levels):
+            notes.append("the fit has no perturbation factor g (no non-zero sigma_a* in the data): "
+                         "only the sigma_a* = 0 phase diagram is drawn, and no g figure")
+        levels = [0.0]
+    say(f"phase diagrams at sigma_a* = {', '.join(f'{s:g}' for s in levels)}")
+    diagram = phase_diagram(result, levels, grid=grid)
+    files += write_phase_files(diagram, out, _PHASE_STEM, f"{_FIT_STEM}.nc", "")
+
+    say("drawing")
+    figures = _draw(flow, result, cardy, diagram, fig_dir, run, notes, dpi, plotting)
+    report_path = out / "report.md"
+    text = report_markdown(fit=fit, quality=quality, cardy=cardy, diagram=diagram, flow=flow, data_label=data_label,
+                           figures=figures, files=files, base=out, notes=notes, run=run, run_label=run_label)
+    atomic_write_bytes(report_path, text.encode())
+    return Report(fit=fit, result=result, quality=quality, cardy=cardy, phase_diagram=diagram, figures=figures,
+                  files=files, report_path=report_path, notes=notes)
+
+
+#: (file stem, caption) of every figure, in report order.
+FIGURE_CAPTIONS = {
+    "flow_curves": "Flow curves eta_r(sigma*) at sigma_a* = 0, with the fitted model (paper Fig. 1a)",
+    "activity_scans": "eta_r against sigma_a* at fixed sigma*, with the fitted model (paper Fig. 1b)",
+    "contacts_sigma": "Frictional contacts per particle n_fc against sigma* at sigma_a* = 0",
+    "contacts_sigma_a": "Frictional contacts per particle n_fc against sigma_a* at fixed sigma*",
+    "force_chains": "Contact network of one configuration, bonds coloured by force",
+    "collapse": "The scaling collapse F = eta_r (phi0 - phi)^2 against x",
+    "cardy": "Cardy plot H = x^2 F against |1/x - 1/x_c|, local slopes and delta(x_c)",
+    "anisotropy": "Anisotropy factor C(phi), one value per phi",
+    "onset_f": "Onset function f(sigma*) of frictional contacts",
+    "perturbation_g": "Perturbation factor g(sigma_a*)",
+    "phase_diagrams": "sigma*-phi phase diagrams",
+}
+
+
+def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dpi: int, plotting) -> list[Path]:
+    figures = []
+
+    def save(fig, stem):
+        figures.append(plotting.save_figure(fig, fig_dir / f"{stem}.png", dpi=dpi))
+        close_figure(fig)
+
+    has_pert = perturbation_name(flow) is not None and np.any(np.asarray(flow[perturbation_name(flow)].values) > 0)
+    levels = np.asarray(flow[perturbation_name(flow)].values, dtype=float) if perturbation_name(flow) else None
+    passive = 0.0 if levels is not None and np.any(levels == 0) else None
+    ax = plotting.plot_flow_curves(result, sigma_a_star=passive)
+    if passive is not None:
+        ax.set_title(r"flow curves at $\sigma_a^*$ = 0")
+    save(ax.figure, "flow_curves")
+    if has_pert:
+        try:
+            save(plotting.plot_perturbation_scans(result).figure, "activity_scans")
+        except ValueError as err:
+            notes.append(f"no activity-scan figure: {err}")
+    if "n_fc" in flow and np.any(np.isfinite(np.asarray(flow["n_fc"].values, dtype=float))):
+        save(plotting.plot_contacts(flow, against="stress").figure, "contacts_sigma")
+        if has_pert:
+            try:
+                save(plotting.plot_contacts(flow, against="perturbation").figure, "contacts_sigma_a")
+            except ValueError as err:
+                notes.append(f"no n_fc(sigma_a*) figure: {err}")
+    else:
+        notes.append("the data carry no n_fc (frictional contacts per particle): no contact-number figures")
+    if run is not None:
+        save(plotting.plot_force_chains(run).figure, "force_chains")
+    else:
+        notes.append("no run dataset with a configuration snapshot was given (--run RUN.nc): no force-chain picture")
+    save(plotting.plot_collapse(result).figure, "collapse")
+    save(cardy_figure(cardy), "cardy")
+    save(plotting.plot_anisotropy(result).figure, "anisotropy")
+    save(plotting.plot_onset(result).figure, "onset_f")
+    model_has_g = "sigma_a0" in [str(n) for n in result["parameter"].values]
+    if model_has_g:
+        save(plotting.plot_perturbation(result).figure, "perturbation_g")
+    save(plotting.plot_phase_diagrams(diagram, suptitle="phase diagrams from the collapse fit"), "phase_diagrams")
+    return figures
+
+
+# --------------------------------------------------------------------------------------------
+# Markdown
+# --------------------------------------------------------------------------------------------
+def num(value, digits: int = 6) -> str:
+    """A number as the report writes it: ``digits`` significant digits, "—" for NaN/None, inf as "inf"."""
+    if value is None:
+        return "—"
+    value = float(value)
+    if math.isnan(value):
+        return "—"
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return f"{value:.{digits}g}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _data_section(flow: xr.Dataset, data_label: str) -> list[str]:
+    phi = np.asarray(flow["phi"].values, dtype=float)
+    stress = "sigma_star" if "sigma_star" in flow else "sigma"
+    s = np.asarray(flow[stress].values, dtype=float)
+    pert = perturbation_name(flow)
+    lines = ["## Data", "", f"* File: {data_label}", f"* Origin: {flow.attrs.get('origin', 'not recorded')}",
+             f"* Created: {flow.attrs.get('created', 'not recorded')}",
+             f"* {flow.sizes['point']} points ({int(np.asarray(flow['valid'].values, bool).sum())} valid) at "
+             f"{np.unique(phi).size} volume fractions: phi = {', '.join(num(p, 4) for p in np.unique(phi))}",
+             f"* {stress} from {num(np.nanmin(s[s > 0]), 3)} to {num(np.nanmax(s), 3)}"
+             + (f"; {pert} from {num(np.nanmin(flow[pert].values), 3)} to {num(np.nanmax(flow[pert].values), 3)}" if pert else
+                "; no perturbation axis")]
+    lines.append(f"* Contact numbers n_fc: {'present' if 'n_fc' in flow else 'not in the data'}")
+    try:
+        prov = json.loads(flow.attrs.get("provenance", ""))
+    except (TypeError, ValueError):
+        prov = None
+    if isinstance(prov, dict):
+        if prov.get("synthetic"):
+            lines += ["", "**These data are SYNTHETIC**, not simulator or experimental output:", "", f"> {prov.get('what', '')}"]
+        if prov.get("command"):
+            lines.append(f"\nMade by `{prov['command']}`.")
+    elif flow.attrs.get("provenance"):
+        lines.append(f"* Provenance: {flow.attrs['provenance']}")
+    return lines
+
+
+def synthetic_truth(flow: xr.Dataset, fit) -> dict[str, float] | None:
+    """The parameters a synthetic flow-curve set was made from, if they are comparable with the fit.
+
+    Read from the ``provenance`` attribute that :func:`scalingrheo.synthetic.make_flow_curves`
+    writes. Returned only when the generating model has the fit's form (crossover, anisotropy,
+    perturbation and, for per-phi C, the same volume fractions), so that every name means the same.
+    """
+    try:
+        prov = json.loads(flow.attrs.get("provenance", ""))
+    except (TypeError, ValueError):
+        return None
+    if not isinstance(prov, dict) or "params" not in prov or "model" not in prov:
+        return None
+    gen, m = prov["model"], fit.model
+    same = (gen.get("crossover") == m.crossover and gen.get("anisotropy") == m.anisotropy
+            and gen.get("perturbation") == m.perturbation
+            and (m.anisotropy != "per_phi" or np.allclose(gen.get("phis", []), m.phis) and len(gen.get("phis", [])) == len(m.phis)))
+    if not same or set(prov["params"]) != set(fit.parameter_names):
+        return None
+    return {k: float(v) for k, v in prov["params"].items()}
+
+
+def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[str]:
+    table = fit.table()
+    has_boot = fit.stderr_bootstrap is not None
+    header = (["parameter", "value", "stderr (covariance)"] + (["stderr (bootstrap)"] if has_boot else []) + ["free"]
+              + (["used to make the data"] if truth else []))
+    rows = []
+    for name, row in table.iterrows():
+        cells = [name, num(row["value"]), num(row["stderr"])]
+        if has_boot:
+            cells.append(num(row["bootstrap"]))
+        cells.append("yes" if row["vary"] else "fixed")
+        if truth:
+            cells.append(num(truth[name]))
+        rows.append(cells)
+    reasons = pd.Series(np.asarray(fit.reasons)[np.asarray(fit.reasons) != ""]).value_counts()
+    left_out = ", ".join(f"{n} {r}" for r, n in reasons.items()) or "none"
+    m = fit.model
+    lines = ["## Collapse fit", "",
+             f"eta_r (phi0 - phi)^2 = F(x), x = f(sigma*) C(phi) g(sigma_a*)/(phi0 - phi); crossover `{m.crossover}`, "
+             f"C `{m.anisotropy}`, perturbation `{m.perturbation}`. Values in the x_c = 1 gauge.", "",
+             f"* Points fitted: {fit.n_data}; free parameters: {fit.n_varys}; left out: {left_out}",
+             f"* chi-square {num(fit.chisqr, 4)}, reduced chi-square {num(fit.redchi, 4)}, AIC {num(fit.aic, 4)}, "
+             f"BIC {num(fit.bic, 4)}; converged: {'yes' if fit.success else 'no'}",
+             f"* Uncertainty: {fit.uncertainty}", "", _table(header, rows), ""]
+    weak = []
+    for name in fit.parameter_names:
+        if not fit.vary[name]:
+            continue
+        errs = [e for e in (fit.stderr[name], (fit.stderr_bootstrap or {}).get(name)) if e is not None and np.isfinite(e)]
+        value = fit.params[name]
+        at_bound = any(np.isfinite(b) and np.isclose(value, b, rtol=1e-6, atol=0) for b in fit.bounds[name])
+        if at_bound or (errs and max(errs) > POORLY_DETERMINED * abs(value)):
+            weak.append(f"{name} = {num(value, 3)}" + (" (at its bound)" if at_bound else f" (error up to {num(max(errs), 2)})"))
+    if weak:
+        lines += [f"Not determined by these data (error above {POORLY_DETERMINED:.0%} of the value, or at a bound): "
+                  + "; ".join(weak) + ".", ""]
+    lines += ["Collapse quality (model-free, on the fitted points grouped by phi):", "",
+              f"* Houdayer-Hartmann S = {num(quality['houdayer_hartmann'], 4)} ({quality['n_overlap_hh']} overlapping points; "
+              "about 1 for a perfect collapse with correct error bars)",
+              f"* Bhattacharjee-Seno P = {num(quality['bhattacharjee_seno'], 4)} (mean distance between curves in ln F, "
+              f"{quality['n_overlap_bs']} pairs; 0 is perfect)"]
+    return lines
+
+
+def _cardy_section(cardy) -> list[str]:
+    s = cardy.summary()
+    d = cardy.delta_vs_x_c.dropna(subset=["delta"])
+    lines = ["## Cardy analysis", "",
+             f"H = x^2 F against xi = |1/x - 1/x_c| with x_c = {num(cardy.x_c, 4)} ({s['n_points']} points, "
+             f"{s['n_above_x_c']} beyond x_c):", "",
+             _table(["power law", "exponent", "stderr", "xi range", "points"], [
+                 ["far from x_c (expected 2)", num(-cardy.far.slope, 4), num(cardy.far.slope_stderr, 2),
+                  f"{num(cardy.far.xi_range[0], 3)} – {num(cardy.far.xi_range[1], 3)}", cardy.far.n_points],
+                 ["near x_c (delta)", num(cardy.delta, 4), num(cardy.delta_stderr, 2),
+                  f"{num(cardy.near.xi_range[0], 3)} – {num(cardy.near.xi_range[1], 3)}", cardy.near.n_points]]), ""]
+    below = np.isfinite(cardy.xi) & ~cardy.above_x_c & (cardy.xi > 0)
+    if below.any():
+        closest = int(np.argmin(np.where(below, cardy.xi, np.inf)))
+        lines.append(f"* Closest point to x_c: x = {num(cardy.x[closest], 4)}, xi = {num(cardy.xi[closest], 3)} "
+                     "(the near-x_c power law is that of frictional jamming only where xi << 1)")
+    if "collapse_delta" in s:
+        lines.append(f"* delta of the collapse fit: {num(s['collapse_delta'], 4)}")
+    if len(d):
+        lines.append(f"* delta refitted for x_c from {num(d['x_c'].min(), 4)} to {num(d['x_c'].max(), 4)}: "
+                     f"{num(d['delta'].min(), 3)} ... {num(d['delta'].max(), 3)} (how sensitive delta is to x_c)")
+    return lines
+
+
+def _phase_section(diagram) -> list[str]:
+    fractions = diagram.fractions()
+    phi_J = diagram.lines["phi_J"].values[:, -1]
+    rows = [[num(sa, 4), num(pj, 4)] + [num(fractions.loc[sa, c], 3) for c in fractions.columns]
+            for sa, pj in zip(diagram.sigma_a_star, phi_J)]
+    top = num(diagram.stress.max(), 3)
+    return ["## Phase diagrams", "",
+            f"phi0 = {num(diagram.phi0, 4)}, phi_mu = phi_J(sigma* -> inf, sigma_a* = 0) = {num(diagram.phi_mu, 4)}, "
+            f"x_c = {num(diagram.x_c, 4)}. {diagram.crossover_note}; {diagram.anisotropy_note}.", "",
+            _table(["sigma_a*", f"phi_J at sigma* = {top}"] + [f"share: {c}" for c in fractions.columns], rows)]
+
+
+def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, files, base: Path, notes,
+                    run=None, run_label=None) -> str:
+    """The text of ``report.md``: data, fit table, quality, Cardy, phase diagrams, figures, assumptions."""
+    from datetime import datetime, timezone
+
+    base = Path(base)
+    lines = ["# scalingrheo report", "",
+             f"Made {datetime.now(timezone.utc).isoformat(timespec='seconds')} by `scalingrheo demo` "
+             "(scalingrheo.report.make_report). Every number below is computed from the data by the fit, the Cardy "
+             "analysis and the phase-diagram calculation.", ""]
+    lines += _data_section(flow, data_label) + [""]
+    truth = synthetic_truth(flow, fit)
+    lines += _fit_section(fit, quality, truth) + [""]
+    if truth:
+        lines += ["The last column holds the parameters the synthetic data were made from (the file's provenance), "
+                  "for comparison; they did not enter the fit.", ""]
+    lines += _cardy_section(cardy) + [""]
+    lines += _phase_section(diagram) + [""]
+    lines += ["## Figures", ""]
+    for path in figures:
+        stem = Path(path).stem
+        caption = FIGURE_CAPTIONS.get(stem, stem)
+        if stem == "force_chains" and run is not None:
+            caption += f" (run {run_label or run.attrs.get('code_version', '')}: phi = {num(run.attrs['phi'], 4)}, N = {run.attrs['N']})"
+        lines += [f"### {caption}", "", f"![{caption}]({Path(path).relative_to(base).as_posix()})", ""]
+    lines += ["## What was assumed", "",
+              "* The scaling form of PHYSICS.md section 4 with the Ramaswamy crossover; C(phi) free per volume fraction "
+              "(no parametric form); g = exp[-(sigma_a*/sigma_a0)^alpha] when the data have a non-zero perturbation.",
+              "* The gauge x_c = 1: C and x are reported relative to the critical scaling variable (multiply by the "
+              "paper's x_c to compare with its C = 7.51 phi - 2.85).",
+              "* The selection: invalid and jammed points left out; along each activity scan only the branch where "
+              "eta_r stays constant or falls (Selection(), 5 % tolerance).",
+              f"* Phase diagrams: {diagram.anisotropy_note}; {diagram.crossover_note}.",
+              "* Errors: from the covariance of the least-squares fit"
+              + (", and from a bootstrap over whole phi curves" if fit.stderr_bootstrap else "") + "."]
+    if notes:
+        lines += ["", "## Notes", ""] + [f"* {n}" for n in notes]
+    lines += ["", "## Files", ""] + [f"* `{Path(p).relative_to(base).as_posix()}`" for p in files]
+    return "\n".join(lines) + "\n"
