@@ -1022,16 +1022,7 @@ def dask_executor(
     if local_cluster:
         cluster = LocalCluster(n_workers=n_workers or (os.cpu_count() or 1), threads_per_worker=1, processes=processes, dashboard_address=None)
     elif jobqueue is not None:
-        options = dict(jobqueue)
-        kind = options.pop("kind", "slurm")
-        try:
-            import dask_jobqueue
-        except ImportError:
-            raise RuntimeError("dask-jobqueue is not installed: pip install dask-jobqueue") from None
-        classes = {"slurm": "SLURMCluster", "pbs": "PBSCluster"}
-        if kind not in classes:
-            raise ValueError(f"jobqueue kind {kind!r}: expected one of {sorted(classes)}")
-        cluster = getattr(dask_jobqueue, classes[kind])(**options)
+        cluster = jobqueue_cluster(jobqueue)
         cluster.scale(jobs=n_workers or 1)
     client = Client(cluster if cluster is not None else scheduler)
     try:
@@ -1040,6 +1031,25 @@ def dask_executor(
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def jobqueue_cluster(jobqueue: Mapping[str, Any]):
+    """A dask-jobqueue cluster (not yet scaled) from ``{"kind": "slurm" | "pbs", **cluster_kwargs}``.
+
+    ``cluster_kwargs`` go to ``SLURMCluster``/``PBSCluster`` (``cores``, ``memory``,
+    ``walltime``, ``queue``...); ``cluster.job_script()`` shows the batch script its jobs will use.
+    """
+    options = dict(jobqueue)
+    kind = options.pop("kind", "slurm")
+    classes = {"slurm": "SLURMCluster", "pbs": "PBSCluster"}
+    if kind not in classes:
+        raise ValueError(f"jobqueue kind {kind!r}: expected one of {sorted(classes)}")
+    try:
+        import dask_jobqueue
+    except ImportError:
+        raise RuntimeError("dask-jobqueue is not installed: pip install 'scalingrheo[distributed]'") from None
+    options.setdefault("scheduler_options", {"dashboard_address": None})
+    return getattr(dask_jobqueue, classes[kind])(**options)
 
 
 # ---------------------------------------------------------------------------------------------

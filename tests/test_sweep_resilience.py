@@ -102,3 +102,31 @@ def test_process_pool_and_dask_give_identical_flow_curves(tmp_path):
     manifest = json.loads((tmp_path / "dask" / "manifest.json").read_text())
     assert manifest["runner"] == "test_sweep_runners:ar1_runner"
     xr.testing.assert_identical(strip(collect_runs(tmp_path / "pool")), strip(collect_runs(tmp_path / "dask")))
+
+
+def test_a_sweep_runs_on_an_existing_scheduler_by_address(tmp_path):
+    from distributed import LocalCluster
+
+    sweep = Sweep(phi=(0.53,), gamma_dot_star=(0.1, 1.0), N=(20,), strain=(1.5,), replicas=1,
+                  settings={"sample_every": 0.01}, name="by-address")
+    reference = run_sweep(sweep, tmp_path / "pool", runner=ar1_runner, progress=False, max_workers=1)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with dask_executor(cluster.scheduler_address) as executor:
+            remote = run_sweep(sweep, tmp_path / "remote", executor, runner=ar1_runner, progress=False)
+    assert reference.ok and remote.ok and len(remote.done) == 2
+    xr.testing.assert_identical(strip(collect_runs(tmp_path / "pool")), strip(collect_runs(tmp_path / "remote")))
+
+
+def test_jobqueue_configuration_becomes_a_slurm_job_script():
+    from simulator.sweep import jobqueue_cluster
+
+    cluster = jobqueue_cluster({"kind": "slurm", "cores": 2, "memory": "4GB", "walltime": "02:00:00", "queue": "short"})
+    try:
+        script = cluster.job_script()
+    finally:
+        cluster.close()
+    assert "#SBATCH -p short" in script
+    assert "#SBATCH -t 02:00:00" in script
+    assert "--nthreads" in script or "--nworkers" in script
+    with pytest.raises(ValueError, match="jobqueue kind 'lsf'"):
+        jobqueue_cluster({"kind": "lsf"})
