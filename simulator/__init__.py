@@ -1,5 +1,16 @@
-"""A Numba DEM of active, frictional, non-Brownian suspensions under shear (Bhowmik & Ness)."""
+"""A Numba DEM of active, frictional, non-Brownian suspensions under shear (Bhowmik & Ness).
+
+Public API: :func:`simulate` (config → RUN dataset, with checkpoints and restart),
+:class:`SimulationConfig`, :class:`SimulationError`, :func:`make_packing`.
+"""
 
 from simulator.config import ConfigError, SimulationConfig
+from simulator.packing import Packing, PackingError, make_packing
+from simulator.run import CODE_VERSION, SimulationError, simulate
 
-__all__ = ["ConfigError", "SimulationConfig"]
+__version__ = "0.1.0"
+
+__all__ = [
+    "CODE_VERSION", "ConfigError", "Packing", "PackingError", "SimulationConfig", "SimulationError",
+    "make_packing", "simulate",
+]

@@ -16,6 +16,32 @@ from typing import Any
 
 INTEGRATORS = ("inertial", "overdamped")
 
+OVERLAP_TARGET = 0.001
+"""Typical contact overlap aimed at by the default k_n: force_scale / k_n, in a (PHYSICS.md 2.3)."""
+
+FREE_STIFFNESS_MARGIN = 0.98
+"""The default k_n is at least the stiffest spring that the lubrication-limited explicit step still
+resolves (DT_SPRING sqrt(m_red/k_n) = dt_lubrication), times this margin: stiffer contacts cost
+nothing there and keep overlaps small. Force chains carry many times the typical force: at
+phi = 0.56, sigma* = inf (eta_r ~ 1700) the stress rule alone (k_n = 1e7) let overlaps reach 4 % of a."""
+
+ETA_R_GUESS_PHI_FRICTIONAL = 0.585
+ETA_R_GUESS_PHI_FRICTIONLESS = 0.64
+ETA_R_GUESS_MAX = 2000.0
+"""The default k_n sizes the hydrodynamic force with eta_r ~ (1 - phi/phi_m)^-2, capped at 2000, with
+phi_m near the frictional (mu_p > 0) or frictionless jamming point of this mixture (PHYSICS.md 3):
+the rate-controlled stress is not known beforehand, so the guess is that of the thickened state."""
+
+DT_LUBRICATION = 0.25
+"""Explicit dt <= 0.25 m / zeta_n(clamped gap) for two small spheres: the alternating mode of a chain
+of clamped pairs relaxes at 4 zeta/m, and forward stepping needs dt < 2/rate (half of that, safety)."""
+
+DT_SPRING = 0.1
+"""dt <= 0.1 sqrt(m_red / k) for the contact spring k_n and the repulsion's f_r/lambda (period/63)."""
+
+DT_DRAG = 0.1
+"""dt <= 0.1 m / (6 pi eta_f a): the one-body drag relaxation."""
+
 
 class ConfigError(ValueError):
     """A simulation configuration is invalid; the message lists every bad field."""
@@ -46,7 +72,7 @@ class SimulationConfig:
     radius_ratio : float
         Large / small radius (1.4).
     k_n : float or None
-        Normal stiffness; None picks one from the largest expected force (see ``stiffness``).
+        Normal stiffness; None picks one from the largest expected force (see ``normal_stiffness``).
     k_t : float or None
         Tangential stiffness; None means 2/7 k_n.
     debye_length : float
@@ -57,7 +83,8 @@ class SimulationConfig:
         St = rho shear_rate a^2/eta_f for the inertial integrator.
     integrator : {"inertial", "overdamped"}
     dt : float or None
-        Time step; None derives it from the stiffness and lubrication limits.
+        Time step; None derives it from the stiffness and lubrication limits (``max_time_step``).
+        Either way the step used (``time_step``) is rounded down to divide ``sample_every``.
     lubrication_cutoff : float
         Lubrication acts for h < lubrication_cutoff * a' (0.5).
     gap_clamp : float
@@ -147,6 +174,85 @@ class SimulationConfig:
     def density(self) -> float:
         """rho from St = rho shear_rate a^2 / eta_f."""
         return self.stokes_number * self.eta_f / (self.shear_rate * self.a**2)
+
+    @property
+    def expected_eta_r(self) -> float:
+        """A rough eta_r, used only to size the default k_n: (1 - phi/phi_m)^-2, at most 2000.
+
+        phi_m = 0.585 with friction and 0.64 without (see ETA_R_GUESS_PHI_*).
+        """
+        phi_m = ETA_R_GUESS_PHI_FRICTIONAL if self.mu_p > 0 else ETA_R_GUESS_PHI_FRICTIONLESS
+        gap = max(1.0 - self.phi / phi_m, ETA_R_GUESS_MAX**-0.5)
+        return gap**-2
+
+    @property
+    def force_scale(self) -> float:
+        """The largest expected typical pair force: max(f_r, f_a, 6 pi eta_f shear_rate a^2 eta_r_guess)."""
+        hydro = 6 * math.pi * self.eta_f * self.shear_rate * self.a**2 * self.expected_eta_r
+        return max(self.f_r, self.f_a, hydro)
+
+    @property
+    def small_mass(self) -> float:
+        """m = (4/3) pi rho a^3 of a small sphere."""
+        return 4.0 / 3.0 * math.pi * self.density * self.a**3
+
+    @property
+    def lubrication_time_step(self) -> float:
+        """DT_LUBRICATION m / zeta_n for two small spheres at the clamped gap (explicit stability)."""
+        zeta_n = 6 * math.pi * self.eta_f * (self.a / 2) ** 2 / (self.gap_clamp * self.a)
+        return DT_LUBRICATION * self.small_mass / zeta_n
+
+    @property
+    def normal_stiffness(self) -> float:
+        """k_n: the given value, or the larger of two rules.
+
+        * the stress rule, force_scale / (OVERLAP_TARGET a): stiffness scales with the stress;
+        * the free stiffness, FREE_STIFFNESS_MARGIN 0.5 m (DT_SPRING / lubrication_time_step)^2:
+          the stiffest spring the lubrication-limited explicit step resolves (4e7 at St = 0.01);
+          inertial integrator only (an overdamped one has no such step).
+        """
+        if self.k_n is not None:
+            return self.k_n
+        if self.integrator == "overdamped":  # no explicit step to resolve: the stress rule alone
+            return self.force_scale / (OVERLAP_TARGET * self.a)
+        free = FREE_STIFFNESS_MARGIN * 0.5 * self.small_mass * (DT_SPRING / self.lubrication_time_step) ** 2
+        return max(self.force_scale / (OVERLAP_TARGET * self.a), free)
+
+    @property
+    def tangential_stiffness(self) -> float:
+        """k_t: the given value, or (2/7) k_n."""
+        return self.k_t if self.k_t is not None else 2.0 / 7.0 * self.normal_stiffness
+
+    @property
+    def max_time_step(self) -> float:
+        """The largest stable step of the explicit inertial scheme (the given dt if set).
+
+        (An overdamped integrator has no inertial limits and should define its own rule.)
+
+        The smallest of: DT_LUBRICATION m / zeta_n for two small spheres at the clamped gap
+        (zeta_n = 6 pi eta_f a_hat^2 / (gap_clamp a)); DT_SPRING sqrt(m_red / k_n) and
+        sqrt(m_red lambda / f_r) with m_red = m/2; DT_DRAG m / (6 pi eta_f a); m the small mass.
+        """
+        if self.dt is not None:
+            return self.dt
+        if self.integrator == "overdamped":  # one outer step per sample; simulator.overdamped substeps adaptively
+            return self.sample_every / self.shear_rate
+        m = self.small_mass
+        limits = [self.lubrication_time_step, DT_SPRING * math.sqrt(0.5 * m / self.normal_stiffness),
+                  DT_DRAG * m / (6 * math.pi * self.eta_f * self.a)]
+        if self.f_r > 0:
+            limits.append(DT_SPRING * math.sqrt(0.5 * m * self.debye_length / self.f_r))
+        return min(limits)
+
+    @property
+    def steps_per_sample(self) -> int:
+        """Steps between samples: sample_every / (shear_rate max_time_step), rounded up."""
+        return max(1, math.ceil(self.sample_every / (self.shear_rate * self.max_time_step) * (1 - 1e-12)))
+
+    @property
+    def time_step(self) -> float:
+        """dt used: the largest step <= max_time_step that divides sample_every exactly."""
+        return self.sample_every / self.shear_rate / self.steps_per_sample
 
     # -- conversion -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -13,6 +13,11 @@ import sys
 # Modules of scalingrheo.cli, each contributing one or more subcommands.
 COMMANDS: tuple[str, ...] = (
     "scalingrheo.cli.info",
+    "scalingrheo.cli.importing",
+    "scalingrheo.cli.sweeping",
+    "scalingrheo.cli.fitting",
+    "scalingrheo.cli.simulate",
+    "scalingrheo.cli.demo",
 )
 
 

@@ -1,0 +1,84 @@
+"""``scalingrheo simulate``: run one DEM state point and write its RUN dataset."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from data_schema import write_dataset
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run the DEM at one state point and write a run dataset (.nc)",
+                       description="Run the simulator (simulator.simulate) at one state point. Settings come from "
+                                   "CONFIG.toml (SimulationConfig fields) and are overridden by the options.")
+    p.add_argument("config", nargs="?", help="TOML file of SimulationConfig fields (phi, N, f_r, ...)")
+    p.add_argument("--phi", type=float, help="volume fraction")
+    p.add_argument("--N", type=int, help="number of particles")
+    p.add_argument("--f-r", type=float, help="repulsion amplitude f^r in code force (0: sigma* = inf)")
+    p.add_argument("--gamma-dot-star", type=float, help="6 pi eta_f a^2 shear_rate / f_r instead of --f-r ('inf' allowed)")
+    p.add_argument("--sigma-a-star", type=float, help="active stress f^a/(6 pi eta_f shear_rate a^2)")
+    p.add_argument("--mu-p", type=float, help="friction coefficient")
+    p.add_argument("--strain", type=float, help="total strain")
+    p.add_argument("--seed", type=int, help="seed of packing and activity")
+    p.add_argument("--dt", type=float, help="time step (default: from the stiffness and lubrication limits)")
+    p.add_argument("--stokes-number", type=float, help="St = rho shear_rate a^2/eta_f")
+    p.add_argument("--sample-every", type=float, help="strain between samples")
+    p.add_argument("--checkpoint-every", type=float, help="strain between checkpoints")
+    p.add_argument("-o", "--output", required=True, help="run dataset to write (.nc)")
+    p.add_argument("--checkpoint", help="checkpoint file (.npz), written every checkpoint_every strain")
+    p.add_argument("--resume", action="store_true", help="continue from --checkpoint if it exists")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_simulate)
+
+
+def config_from_args(args: argparse.Namespace):
+    """The SimulationConfig of the command line: the TOML file, then the options on top."""
+    from simulator import SimulationConfig
+    from simulator.config import ConfigError
+
+    settings = {}
+    if args.config:
+        if not Path(args.config).exists():
+            raise FileNotFoundError(f"{args.config}: no such configuration file")
+        settings = _toml(args.config)
+    for option, field in (("phi", "phi"), ("N", "N"), ("f_r", "f_r"), ("mu_p", "mu_p"), ("strain", "strain"),
+                          ("seed", "seed"), ("dt", "dt"), ("stokes_number", "stokes_number"),
+                          ("sample_every", "sample_every"), ("checkpoint_every", "checkpoint_every")):
+        value = getattr(args, option)
+        if value is not None:
+            settings[field] = value
+    if "phi" not in settings:
+        raise ConfigError("no volume fraction: give --phi or phi in the configuration file")
+    if args.gamma_dot_star is not None:
+        if args.f_r is not None:
+            raise ConfigError("give --f-r or --gamma-dot-star, not both")
+        settings["f_r"] = 0.0 if math.isinf(args.gamma_dot_star) else (
+            6 * math.pi * settings.get("eta_f", 1.0) * settings.get("a", 1.0) ** 2 * settings.get("shear_rate", 1.0) / args.gamma_dot_star)
+    config = SimulationConfig.from_dict(settings)
+    if args.sigma_a_star is not None:
+        config = config.replace(f_a=args.sigma_a_star * 6 * math.pi * config.eta_f * config.shear_rate * config.a**2)
+    return config
+
+
+def _toml(path):
+    import tomllib
+
+    with open(path, "rb") as fh:
+        return tomllib.load(fh)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from simulator import simulate
+
+    config = config_from_args(args)
+    if args.checkpoint and Path(args.checkpoint).exists() and not args.resume:
+        raise ValueError(f"{args.checkpoint} exists: pass --resume to continue from it, or delete it to start afresh")
+    ds = simulate(config, checkpoint_path=args.checkpoint, progress=not args.no_progress)
+    write_dataset(ds, args.output)
+    eta = ds["eta_r"].values
+    tail = eta[len(eta) // 2:]
+    print(f"{args.output}: {len(eta)} samples to strain {float(ds['strain'][-1]):g}; "
+          f"eta_r over the second half {tail.mean():.4g} (dt = {ds.attrs['dt']:.3g}, k_n = {ds.attrs['k_n']:.3g})")
+    return 0

@@ -1,0 +1,95 @@
+"""Checkpoints: the whole :class:`~simulator.state.System` and the time series so far, in one .npz.
+
+Written atomically (temporary file + rename, :func:`data_schema.atomic_write_bytes`), so a crash
+or Ctrl-C leaves the previous checkpoint intact. A checkpoint records the configuration it belongs
+to; resuming with a different configuration is refused, except for ``strain`` (a run may be
+extended) and ``checkpoint_every`` (which does not change the trajectory).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from data_schema import atomic_write_bytes
+from simulator.config import SimulationConfig
+from simulator.neighbours import allocate_arrays
+from simulator.state import System
+
+FORMAT = "scalingrheo-simulator-checkpoint-1"
+FREE_FIELDS = ("strain", "checkpoint_every")
+"""Configuration fields that may differ between a checkpoint and the run resuming from it."""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file cannot be used for this run."""
+
+
+def _trajectory_fields(config: SimulationConfig) -> dict:
+    d = config.to_dict()
+    for name in FREE_FIELDS:
+        d.pop(name)
+    return d
+
+
+def save_checkpoint(path: str | Path, system: System, series: dict[str, list], config: SimulationConfig, code_version: str) -> Path:
+    """Write ``system`` and ``series`` to ``path`` atomically."""
+    arrays = {name: getattr(system, name) for name in System.STATE_ARRAYS}
+    arrays.update({name: getattr(system, name) for name in ("radius", "mass", "inertia", "stress", "stats")})
+    nl = system.nlist
+    n = int(nl.n_pairs[0])
+    arrays.update({"nl_pair_i": nl.pair_i[:n], "nl_pair_j": nl.pair_j[:n], "nl_xi": nl.xi[:n],
+                   "nl_sliding": nl.sliding[:n], "nl_capacity": np.array([nl.capacity])})
+    arrays.update({f"series_{k}": np.asarray(v) for k, v in series.items()})
+    meta = {"format": FORMAT, "config": _trajectory_fields(config), "code_version": code_version,
+            "box_length": system.box_length, "seed": system.seed, "tumble_steps": system.tumble_steps,
+            "n_cells": nl.n_cells, "skin": nl.skin, "reach": nl.reach, "series": list(series)}
+    arrays["meta"] = np.array(json.dumps(meta))
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path: str | Path, config: SimulationConfig) -> tuple[System, dict[str, list]]:
+    """Read a checkpoint written by :func:`save_checkpoint` for ``config``.
+
+    Raises
+    ------
+    CheckpointError
+        If the file is not a checkpoint or belongs to another configuration (the message lists
+        the differing settings).
+    """
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+        meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError) as err:
+        raise CheckpointError(f"{path}: not a readable simulator checkpoint ({err}); delete it or choose another path") from None
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, expected {FORMAT!r}")
+    want = _trajectory_fields(config)
+    have = meta["config"]
+    differ = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
+    if differ:
+        details = ", ".join(f"{k}: checkpoint {have.get(k)!r} vs run {want.get(k)!r}" for k in differ)
+        raise CheckpointError(
+            f"{path}: the checkpoint belongs to another configuration ({details}); "
+            "use another checkpoint path or delete this one to start afresh"
+        )
+    n_pairs = data["nl_pair_i"].shape[0]
+    capacity = int(data["nl_capacity"][0])
+    nl = allocate_arrays(capacity, data["pos"].shape[0], int(meta["n_cells"]), float(meta["skin"]), float(meta["reach"]))
+    nl.pair_i[:n_pairs] = data["nl_pair_i"]
+    nl.pair_j[:n_pairs] = data["nl_pair_j"]
+    nl.xi[:n_pairs] = data["nl_xi"]
+    nl.sliding[:n_pairs] = data["nl_sliding"]
+    nl.n_pairs[0] = n_pairs
+    kwargs = {name: np.array(data[name]) for name in System.STATE_ARRAYS}
+    kwargs.update({name: np.array(data[name]) for name in ("radius", "mass", "inertia", "stress", "stats")})
+    system = System(nlist=nl, box_length=float(meta["box_length"]), seed=int(meta["seed"]),
+                    tumble_steps=int(meta["tumble_steps"]), **kwargs)
+    series = {k: data[f"series_{k}"].tolist() for k in meta["series"]}
+    return system, series

@@ -1,0 +1,327 @@
+"""Numba kernels for the forces and torques of PHYSICS.md section 2, in code units.
+
+Pair geometry (PHYSICS.md 2): r_ij = r_j − r_i (nearest Lees–Edwards image), n = r_ij/|r_ij|,
+h = |r_ij| − a_i − a_j, a' = min(a_i, a_j), ā = (a_i + a_j)/2, â = a_i a_j/(a_i + a_j), and the
+surface velocity of j relative to i, Δv = u_j − u_i − (a_i ω_i + a_j ω_j) × n (with the
+Lees–Edwards velocity jump of j's image).
+
+Every pair is visited once; its force on i, F_i, is added to i and −F_i to j, so pair forces are
+exactly antisymmetric. A tangential pair force F_i^t acts at the surfaces, giving
+T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n × F_j with n the
+unit vector seen from j, n_ji = −n; both are the same torque. With one n for the pair the two torques
+have the same sign: the couple spins both spheres so as to reduce the slip.)
+
+Stress: each kernel adds Σ r_ij ⊗ F_i = −Σ r_ij ⊗ F_(j←i) per force type into ``stress`` (not yet
+divided by the volume), components (xx, yy, zz, xy, xz, yz) with r first.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from simulator.box import minimum_image
+
+# Indices into the float parameter vector ``params``.
+P_L = 0          # box side L (a)
+P_SHIFT = 1      # Lees–Edwards x offset (a)
+P_SHEAR = 2      # shear rate
+P_ETA = 3        # solvent viscosity eta_f
+P_KN = 4         # normal stiffness k_n
+P_KT = 5         # tangential stiffness k_t
+P_MU = 6         # friction coefficient mu_p
+P_FR = 7         # repulsion amplitude f_r
+P_DEBYE = 8      # Debye length lambda (a)
+P_FA = 9         # active force f_a
+P_REACH = 10     # lubrication (and list) cutoff, in units of a'
+P_CLAMP = 11     # gap clamp, in units of a'
+P_DT = 12        # time step
+N_PARAMS = 13
+
+# Indices into the integer flag vector ``flags``: which force types to compute.
+F_LUBRICATION = 0
+F_FRICTION = 1
+F_REPULSION = 2
+F_ACTIVITY = 3
+N_FLAGS = 4
+
+# Rows of the stress accumulator (3, 6).
+S_CONTACT = 0
+S_LUBRICATION = 1
+S_REPULSION = 2
+STRESS_COMPONENTS = ("xx", "yy", "zz", "xy", "xz", "yz")
+
+# Entries of the statistics vector ``stats`` (running maxima since the last reset).
+STAT_MAX_OVERLAP = 0      # largest overlap −h (a)
+STAT_MAX_REL_OVERLAP = 1  # largest −h / a'
+STAT_WORST_I = 2          # the pair with the largest −h / a'
+STAT_WORST_J = 3
+N_STATS = 4
+
+
+@njit(cache=True)
+def resistance_coefficients(a_i, a_j, h, eta_f, clamp):
+    """Squeeze and shear lubrication coefficients of a pair (PHYSICS.md 2.2), symmetric in i ↔ j.
+
+    Returns
+    -------
+    zeta_n : float
+        6 π η_f â² / h_eff (code_force per velocity).
+    zeta_t : float
+        6 π η_f Y ln(ā / h_eff), Y = (4/15) a_i a_j (2a_i² + a_i a_j + 2a_j²)/(a_i + a_j)³.
+    """
+    a_min = min(a_i, a_j)
+    h_eff = max(h, clamp * a_min)
+    a_sum = a_i + a_j
+    a_hat = a_i * a_j / a_sum
+    a_bar = 0.5 * a_sum
+    y = (4.0 / 15.0) * a_i * a_j * (2.0 * a_i * a_i + a_i * a_j + 2.0 * a_j * a_j) / (a_sum * a_sum * a_sum)
+    zeta_n = 6.0 * math.pi * eta_f * a_hat * a_hat / h_eff
+    zeta_t = 6.0 * math.pi * eta_f * y * math.log(a_bar / h_eff)
+    return zeta_n, zeta_t
+
+
+@njit(cache=True)
+def _add_stress(stress, row, dx, dy, dz, fx, fy, fz):
+    stress[row, 0] += dx * fx
+    stress[row, 1] += dy * fy
+    stress[row, 2] += dz * fz
+    stress[row, 3] += dx * fy
+    stress[row, 4] += dx * fz
+    stress[row, 5] += dy * fz
+
+
+@njit(cache=True)
+def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, force, torque, stress, stats):
+    """Add the pair forces and torques (lubrication, contact, repulsion) of the list.
+
+    Parameters
+    ----------
+    pos, vel, omega : (N, 3) float arrays
+        Positions (a), velocities and angular velocities (lab frame).
+    radius : (N,) float array
+    pair_i, pair_j, n_pairs : the neighbour list (see :mod:`simulator.neighbours`).
+    xi : (capacity, 3) float array
+        Tangential displacements, updated in place (only if the friction flag is set):
+        re-projected onto the current tangent plane at constant length, advanced by Δv_t dt,
+        capped at the Coulomb limit |k_t ξ| <= mu_p k_n |h|, zeroed when h >= 0.
+    sliding : (capacity,) int8 array
+        Set to 1 for pairs at the Coulomb limit, 0 otherwise (friction flag only).
+    params, flags : see the P_* and F_* indices of this module.
+    force, torque : (N, 3) float arrays, added to.
+    stress : (3, 6) float array, added to (rows S_CONTACT, S_LUBRICATION, S_REPULSION).
+    stats : float array (N_STATS,)
+        Running maxima: the largest overlap −h and −h/a' seen, and that pair (NaN gaps count).
+    """
+    box_length = params[P_L]
+    shift = params[P_SHIFT]
+    shear_rate = params[P_SHEAR]
+    eta_f = params[P_ETA]
+    k_n = params[P_KN]
+    k_t = params[P_KT]
+    mu_p = params[P_MU]
+    f_r = params[P_FR]
+    debye = params[P_DEBYE]
+    reach = params[P_REACH]
+    clamp = params[P_CLAMP]
+    dt = params[P_DT]
+    use_lubrication = flags[F_LUBRICATION] != 0
+    use_friction = flags[F_FRICTION] != 0
+    use_repulsion = flags[F_REPULSION] != 0
+    jump = shear_rate * box_length
+    for p in range(n_pairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx, dy, dz, k = minimum_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], box_length, shift)
+        r2 = dx * dx + dy * dy + dz * dz
+        a_i = radius[i]
+        a_j = radius[j]
+        a_min = min(a_i, a_j)
+        touch = a_i + a_j
+        if use_friction and r2 >= touch * touch:
+            # not in contact: the history is forgotten
+            xi[p, 0] = 0.0
+            xi[p, 1] = 0.0
+            xi[p, 2] = 0.0
+            sliding[p] = 0
+        # most list pairs are in the skin, beyond every interaction: leave before the square root
+        reach_r = touch + reach * a_min
+        if r2 >= reach_r * reach_r:
+            continue
+        r = math.sqrt(r2)
+        h = r - touch
+        if -h > stats[STAT_MAX_OVERLAP]:
+            stats[STAT_MAX_OVERLAP] = -h
+        if -h > stats[STAT_MAX_REL_OVERLAP] * a_min or h != h:
+            stats[STAT_MAX_REL_OVERLAP] = -h / a_min
+            stats[STAT_WORST_I] = i
+            stats[STAT_WORST_J] = j
+        nx = dx / r
+        ny = dy / r
+        nz = dz / r
+        # centre velocity of j's image relative to i
+        ux = vel[j, 0] - vel[i, 0] - k * jump
+        uy = vel[j, 1] - vel[i, 1]
+        uz = vel[j, 2] - vel[i, 2]
+        # surface slip Δv = u_ij − (a_i ω_i + a_j ω_j) × n
+        wx = a_i * omega[i, 0] + a_j * omega[j, 0]
+        wy = a_i * omega[i, 1] + a_j * omega[j, 1]
+        wz = a_i * omega[i, 2] + a_j * omega[j, 2]
+        sx = ux - (wy * nz - wz * ny)
+        sy = uy - (wz * nx - wx * nz)
+        sz = uz - (wx * ny - wy * nx)
+        s_n = sx * nx + sy * ny + sz * nz
+        stx = sx - s_n * nx
+        sty = sy - s_n * ny
+        stz = sz - s_n * nz
+        # force on i, and its tangential part (which makes torques)
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        if use_lubrication:
+            zeta_n, zeta_t = resistance_coefficients(a_i, a_j, h, eta_f, clamp)
+            u_n = ux * nx + uy * ny + uz * nz
+            lx = zeta_n * u_n * nx + zeta_t * stx
+            ly = zeta_n * u_n * ny + zeta_t * sty
+            lz = zeta_n * u_n * nz + zeta_t * stz
+            _add_stress(stress, S_LUBRICATION, dx, dy, dz, lx, ly, lz)
+            fx += lx
+            fy += ly
+            fz += lz
+            tx += zeta_t * stx
+            ty += zeta_t * sty
+            tz += zeta_t * stz
+        if h < 0.0:
+            f_n = k_n * h
+            cx = f_n * nx
+            cy = f_n * ny
+            cz = f_n * nz
+            if use_friction:
+                # rotate the stored displacement into the current tangent plane, keeping its length
+                x0 = xi[p, 0]
+                x1 = xi[p, 1]
+                x2 = xi[p, 2]
+                old = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                along = x0 * nx + x1 * ny + x2 * nz
+                x0 -= along * nx
+                x1 -= along * ny
+                x2 -= along * nz
+                new = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                if new > 0.0:
+                    scale = old / new
+                    x0 *= scale
+                    x1 *= scale
+                    x2 *= scale
+                x0 += stx * dt
+                x1 += sty * dt
+                x2 += stz * dt
+                ftx = k_t * x0
+                fty = k_t * x1
+                ftz = k_t * x2
+                f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+                cap = mu_p * abs(f_n)
+                if f_t > cap:
+                    scale = cap / f_t
+                    x0 *= scale
+                    x1 *= scale
+                    x2 *= scale
+                    ftx *= scale
+                    fty *= scale
+                    ftz *= scale
+                    sliding[p] = 1
+                else:
+                    sliding[p] = 0
+                xi[p, 0] = x0
+                xi[p, 1] = x1
+                xi[p, 2] = x2
+                cx += ftx
+                cy += fty
+                cz += ftz
+                tx += ftx
+                ty += fty
+                tz += ftz
+            _add_stress(stress, S_CONTACT, dx, dy, dz, cx, cy, cz)
+            fx += cx
+            fy += cy
+            fz += cz
+        if use_repulsion:
+            f = -f_r * math.exp(-h / debye) if h > 0.0 else -f_r
+            _add_stress(stress, S_REPULSION, dx, dy, dz, f * nx, f * ny, f * nz)
+            fx += f * nx
+            fy += f * ny
+            fz += f * nz
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        force[j, 2] -= fz
+        # n × F^t, shared by both spheres with their own radius
+        mx = ny * tz - nz * ty
+        my = nz * tx - nx * tz
+        mz = nx * ty - ny * tx
+        torque[i, 0] += a_i * mx
+        torque[i, 1] += a_i * my
+        torque[i, 2] += a_i * mz
+        torque[j, 0] += a_j * mx
+        torque[j, 1] += a_j * my
+        torque[j, 2] += a_j * mz
+
+
+@njit(cache=True)
+def drag_forces(pos, vel, omega, radius, params, force, torque):
+    """Add the one-body Stokes drag: F = 6π η_f a_i (U∞(y_i) − u_i), T = 8π η_f a_i³ (Ω∞ − ω_i)."""
+    shear_rate = params[P_SHEAR]
+    eta_f = params[P_ETA]
+    for i in range(pos.shape[0]):
+        a = radius[i]
+        zeta = 6.0 * math.pi * eta_f * a
+        zeta_r = 8.0 * math.pi * eta_f * a * a * a
+        force[i, 0] += zeta * (shear_rate * pos[i, 1] - vel[i, 0])
+        force[i, 1] -= zeta * vel[i, 1]
+        force[i, 2] -= zeta * vel[i, 2]
+        torque[i, 0] -= zeta_r * omega[i, 0]
+        torque[i, 1] -= zeta_r * omega[i, 1]
+        torque[i, 2] += zeta_r * (-0.5 * shear_rate - omega[i, 2])
+
+
+@njit(cache=True)
+def _splitmix64(x):
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+@njit(cache=True)
+def draw_orientations(seed, tumble, orientation):
+    """Run-and-tumble directions for tumble number ``tumble``: each component ±1 (PHYSICS.md 2.5).
+
+    A counter-based hash of (seed, tumble, particle, component), so a restart needs no generator
+    state and the draw does not depend on how the run was split into chunks.
+    """
+    base = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(tumble))
+    n = orientation.shape[0]
+    for i in range(n):
+        for c in range(3):
+            bits = _splitmix64(base ^ np.uint64(3 * i + c + 1))
+            orientation[i, c] = 1.0 if (bits >> np.uint64(63)) == np.uint64(1) else -1.0
+
+
+@njit(cache=True)
+def active_forces(orientation, params, force):
+    """Add F_i^a = f_a (e_i − mean e): zero net force, so the centre of mass does not drift."""
+    f_a = params[P_FA]
+    n = orientation.shape[0]
+    for c in range(3):
+        mean = 0.0
+        for i in range(n):
+            mean += orientation[i, c]
+        mean /= n
+        for i in range(n):
+            force[i, c] += f_a * (orientation[i, c] - mean)

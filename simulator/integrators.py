@@ -1,0 +1,202 @@
+"""Time integrators behind one interface, :class:`Integrator`.
+
+:class:`InertialVerlet` is the paper's scheme (as LAMMPS ``fix nve/sphere``): velocity Verlet for
+Newton's equations with m_i = (4/3)πρ a_i³ and I_i = (2/5) m_i a_i² at Stokes number
+St = ρ shear_rate a²/η_f. Velocity-dependent forces (drag, lubrication, the Cundall–Strack
+increment) use the half-step velocities. Everything is explicit, so the time step must resolve the
+lubrication relaxation at the clamped gap, m/(6π η_f â²/h_clamp) (see
+:attr:`SimulationConfig.time_step`).
+
+An integrator advances a :class:`~simulator.state.System` by whole steps and never allocates per
+step. Another integrator (for instance an overdamped, implicit one) implements the same three
+methods and registers itself in :data:`INTEGRATORS`; the driver (:mod:`simulator.run`) only uses
+this interface.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+
+import numpy as np
+from numba import njit
+
+from simulator import forces as fk
+from simulator.box import wrap_particle
+from simulator.neighbours import NeighbourList, needs_rebuild, rebuild
+from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+
+# Status codes returned by the step kernels.
+OK = 0
+OVERFLOW = 1
+OVERLAP = 2
+
+
+class Integrator(abc.ABC):
+    """How a :class:`System` moves forward in time.
+
+    Implementations must be deterministic (the same state and step count give bitwise the same
+    result however the steps are split into calls), keep all evolving state inside the
+    :class:`System` arrays (so checkpoints are complete), and fill ``system.stress`` /
+    ``system.stats`` / ``counters[C_STRESS_STEPS]`` for :mod:`simulator.measure`.
+    """
+
+    name: str = ""
+
+    @abc.abstractmethod
+    def prepare(self, system: System) -> None:
+        """Build the neighbour list and evaluate the forces of the initial state (strain 0)."""
+
+    @abc.abstractmethod
+    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        """Advance by up to ``n_steps`` steps.
+
+        Returns
+        -------
+        status : int
+            ``OK``; ``OVERFLOW`` (the neighbour list needs more room: grow it and call again; the
+            state is consistent); or ``OVERLAP`` (a pair overlapped by more than
+            ``overlap_abort`` times its smaller radius: the state is not trustworthy).
+        steps_done : int
+        """
+
+
+def _list_args(nl: NeighbourList):
+    return (nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
+            nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
+
+
+@njit(cache=True)
+def _rebuild_now(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
+                 old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
+    count = rebuild(pos, radius, params[fk.P_L], params[fk.P_SHIFT], reach, skin, n_cells, cell_head,
+                    cell_next, pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
+                    flags[fk.F_FRICTION] != 0)
+    if count > pair_i.shape[0]:
+        return False
+    counters[C_STEP_AT_BUILD] = counters[C_STEP]
+    counters[C_BUILDS] += 1
+    disp[:, :] = 0.0
+    return True
+
+
+@njit(cache=True)
+def evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
+                    sliding, params, flags, stress, stats):
+    """Total force and torque of the current state (pairs, drag, activity), overwriting ``force``/``torque``."""
+    force[:, :] = 0.0
+    torque[:, :] = 0.0
+    fk.pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs[0], xi, sliding, params, flags, force, torque, stress, stats)
+    fk.drag_forces(pos, vel, omega, radius, params, force, torque)
+    if flags[fk.F_ACTIVITY] != 0:
+        fk.active_forces(orientation, params, force)
+
+
+@njit(cache=True)
+def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque,
+                    pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
+                    cell_head, cell_next, n_cells, skin, reach, max_range,
+                    params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort):
+    n = pos.shape[0]
+    dt = params[fk.P_DT]
+    shear_rate = params[fk.P_SHEAR]
+    box_length = params[fk.P_L]
+    half = 0.5 * dt
+    for s in range(n_steps):
+        step = counters[C_STEP]
+        since = (step - counters[C_STEP_AT_BUILD]) * dt
+        if needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
+            if not _rebuild_now(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
+                                n_pairs, old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
+                return OVERFLOW, s
+        for i in range(n):
+            inv_m = half / mass[i]
+            inv_i = half / inertia[i]
+            for c in range(3):
+                vel[i, c] += force[i, c] * inv_m
+                omega[i, c] += torque[i, c] * inv_i
+            disp[i, 0] += dt * (vel[i, 0] - shear_rate * pos[i, 1])
+            disp[i, 1] += dt * vel[i, 1]
+            disp[i, 2] += dt * vel[i, 2]
+            for c in range(3):
+                pos[i, c] += dt * vel[i, c]
+        step += 1
+        counters[C_STEP] = step
+        shift = le_shift_at(step, dt, shear_rate, box_length)
+        params[fk.P_SHIFT] = shift
+        for i in range(n):
+            wrap_particle(pos, vel, i, box_length, shift, shear_rate)
+        if flags[fk.F_ACTIVITY] != 0 and step % tumble_steps == 0:
+            fk.draw_orientations(seed, step // tumble_steps, orientation)
+        evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
+                        sliding, params, flags, stress, stats)
+        counters[C_STRESS_STEPS] += 1
+        for i in range(n):
+            inv_m = half / mass[i]
+            inv_i = half / inertia[i]
+            for c in range(3):
+                vel[i, c] += force[i, c] * inv_m
+                omega[i, c] += torque[i, c] * inv_i
+        worst = stats[fk.STAT_MAX_REL_OVERLAP]
+        if worst > overlap_abort or not math.isfinite(worst):
+            return OVERLAP, s + 1
+    return OK, n_steps
+
+
+class InertialVerlet(Integrator):
+    """Explicit velocity Verlet at finite Stokes number (the paper's DEM; LAMMPS ``nve/sphere``)."""
+
+    name = "inertial"
+
+    def prepare(self, system: System) -> None:
+        nl = system.nlist
+        system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
+        while True:
+            ok = _rebuild_now(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
+                              nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
+                              nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
+            if ok:
+                break
+            nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+        if system.flags[fk.F_ACTIVITY]:
+            fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
+        evaluate_forces(system.pos, system.vel, system.omega, system.radius, system.orientation, system.force,
+                        system.torque, nl.pair_i, nl.pair_j, nl.n_pairs, nl.xi, nl.sliding, system.params,
+                        system.flags, np.zeros((3, 6)), np.zeros(fk.N_STATS))
+
+    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        done = 0
+        while done < n_steps:
+            nl = system.nlist
+            status, steps = _advance_verlet(
+                system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
+                system.orientation, system.disp, system.force, system.torque,
+                nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi, nl.old_sliding,
+                nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach, system.max_range,
+                system.params, system.flags, system.counters, system.stress, system.stats,
+                system.seed, system.tumble_steps, n_steps - done, overlap_abort)
+            done += steps
+            if status == OVERFLOW:
+                system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+                continue
+            if status != OK:
+                return status, done
+        return OK, done
+
+
+INTEGRATORS: dict[str, type[Integrator]] = {"inertial": InertialVerlet}
+"""Integrator classes by :attr:`SimulationConfig.integrator` name."""
+
+
+def integrator_for(name: str) -> Integrator:
+    """An integrator instance by name; a clear error for one not written yet."""
+    try:
+        return INTEGRATORS[name]()
+    except KeyError:
+        raise NotImplementedError(
+            f"integrator {name!r} is not implemented yet (available: {sorted(INTEGRATORS)}); "
+            "set integrator = 'inertial' in the configuration"
+        ) from None
+
+# The overdamped integrator lives in its own module and registers itself in INTEGRATORS.
+from simulator import overdamped as _overdamped  # noqa: E402,F401

@@ -1,0 +1,174 @@
+"""The simulation state: plain NumPy arrays that the kernels mutate and the checkpoint saves.
+
+A :class:`System` holds everything that evolves (positions, velocities, spins, forces of the last
+evaluation, the neighbour list and its tangential history, the run-and-tumble directions, the step
+counter) and the fixed parameters in the vectors the kernels read (``params``, ``flags``). Time is
+an integer step count: t = step · dt and strain = shear_rate · t exactly, so chunked and resumed
+runs see the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from simulator import forces as fk
+from simulator.config import SimulationConfig
+from simulator.neighbours import NeighbourList, allocate, max_pair_range
+
+SKIN = 0.3
+"""Verlet skin (a). It changes only the summation order of the pair forces, not the physics."""
+
+
+@njit(cache=True)
+def le_shift_at(step, dt, shear_rate, box_length):
+    """Lees–Edwards x offset after ``step`` steps: ((shear_rate · step · dt) mod 1) · L (a)."""
+    strain = shear_rate * (step * dt)
+    return (strain - math.floor(strain)) * box_length
+
+
+# Entries of the integer counter vector.
+C_STEP = 0          # steps done since strain 0
+C_STEP_AT_BUILD = 1  # step of the last neighbour-list build
+C_BUILDS = 2        # number of builds
+C_STRESS_STEPS = 3  # force evaluations added into the stress accumulator since its reset
+N_COUNTERS = 4
+
+
+@dataclass
+class System:
+    """State of one simulation, in code units.
+
+    Attributes
+    ----------
+    pos, vel, omega : (N, 3) float arrays
+        Positions in [0, L)³ (a), lab-frame velocities and angular velocities.
+    radius, mass, inertia : (N,) float arrays
+        a_i, m_i = (4/3) π ρ a_i³ and I_i = (2/5) m_i a_i².
+    force, torque : (N, 3) float arrays
+        Total force and torque of the last evaluation (needed by the next half kick).
+    orientation : (N, 3) float array
+        Run-and-tumble directions e_i (components ±1).
+    disp : (N, 3) float array
+        Non-affine displacement since the last list build (a).
+    nlist : NeighbourList
+    params : float array (forces.N_PARAMS,); flags : int64 array (forces.N_FLAGS,)
+    counters : int64 array (N_COUNTERS,)
+    stress : (3, 6) float array
+        Σ r ⊗ F_i per pair force type, summed over ``counters[C_STRESS_STEPS]`` evaluations.
+    stats : float array (forces.N_STATS,)
+        Largest overlap since the last reset.
+    box_length : float
+    seed : int
+    tumble_steps : int
+        Steps between run-and-tumble redraws.
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    omega: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    orientation: np.ndarray
+    disp: np.ndarray
+    nlist: NeighbourList
+    params: np.ndarray
+    flags: np.ndarray
+    counters: np.ndarray
+    stress: np.ndarray
+    stats: np.ndarray
+    box_length: float
+    seed: int
+    tumble_steps: int
+
+    @property
+    def n(self) -> int:
+        return self.pos.shape[0]
+
+    @property
+    def dt(self) -> float:
+        return float(self.params[fk.P_DT])
+
+    @property
+    def shear_rate(self) -> float:
+        return float(self.params[fk.P_SHEAR])
+
+    @property
+    def step(self) -> int:
+        return int(self.counters[C_STEP])
+
+    @property
+    def strain(self) -> float:
+        return self.shear_rate * (self.step * self.dt)
+
+    @property
+    def volume(self) -> float:
+        return self.box_length**3
+
+    @property
+    def max_range(self) -> float:
+        return max_pair_range(self.radius, self.nlist.reach)
+
+    # arrays that define the state, for checkpoints and comparisons
+    STATE_ARRAYS = ("pos", "vel", "omega", "force", "torque", "orientation", "disp", "counters", "params", "flags")
+    LIST_ARRAYS = ("pair_i", "pair_j", "xi", "sliding", "n_pairs")
+
+
+def make_params(config: SimulationConfig, box_length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The kernels' parameter and flag vectors for a configuration."""
+    params = np.zeros(fk.N_PARAMS)
+    params[fk.P_L] = box_length
+    params[fk.P_SHIFT] = 0.0
+    params[fk.P_SHEAR] = config.shear_rate
+    params[fk.P_ETA] = config.eta_f
+    params[fk.P_KN] = config.normal_stiffness
+    params[fk.P_KT] = config.tangential_stiffness
+    params[fk.P_MU] = config.mu_p
+    params[fk.P_FR] = config.f_r
+    params[fk.P_DEBYE] = config.debye_length
+    params[fk.P_FA] = config.f_a
+    params[fk.P_REACH] = config.lubrication_cutoff
+    params[fk.P_CLAMP] = config.gap_clamp
+    params[fk.P_DT] = config.time_step
+    flags = np.zeros(fk.N_FLAGS, np.int64)
+    flags[fk.F_LUBRICATION] = 1
+    flags[fk.F_FRICTION] = int(config.frictional)
+    flags[fk.F_REPULSION] = int(config.repulsive)
+    flags[fk.F_ACTIVITY] = int(not config.passive)
+    return params, flags
+
+
+def make_system(config: SimulationConfig, pos: np.ndarray, radius: np.ndarray, box_length: float) -> System:
+    """A system at strain 0 from a configuration and particle positions and radii (in a).
+
+    Velocities start on the affine flow, u = U∞(y), ω = Ω∞. Forces are not yet computed
+    (the integrator's ``prepare`` does that).
+    """
+    pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
+    radius = np.ascontiguousarray(radius, dtype=np.float64).copy()
+    n = pos.shape[0]
+    rho = config.density
+    mass = (4.0 / 3.0) * math.pi * rho * radius**3
+    inertia = 0.4 * mass * radius**2
+    vel = np.zeros((n, 3))
+    vel[:, 0] = config.shear_rate * pos[:, 1]
+    omega = np.zeros((n, 3))
+    omega[:, 2] = -0.5 * config.shear_rate
+    params, flags = make_params(config, box_length)
+    dt = float(params[fk.P_DT])
+    tumble_steps = max(1, int(round(config.persistence_time / dt)))
+    return System(
+        pos=pos, vel=vel, omega=omega, radius=radius, mass=mass, inertia=inertia,
+        force=np.zeros((n, 3)), torque=np.zeros((n, 3)), orientation=np.zeros((n, 3)),
+        disp=np.zeros((n, 3)),
+        nlist=allocate(radius, box_length, config.lubrication_cutoff * 1.0, SKIN),
+        params=params, flags=flags, counters=np.zeros(N_COUNTERS, np.int64),
+        stress=np.zeros((3, 6)), stats=np.zeros(fk.N_STATS),
+        box_length=float(box_length), seed=int(config.seed), tumble_steps=tumble_steps,
+    )

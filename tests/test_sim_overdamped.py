@@ -1,0 +1,367 @@
+"""The overdamped integrator: its resistance matrix against a dense brute force and the explicit
+kernels, CG against a dense solve, analytic one- and two-body motion, and agreement with the
+inertial integrator at small Stokes number."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from simulator import forces as fk
+from simulator import measure
+from simulator.box import minimum_image_array
+from simulator.config import SimulationConfig
+from simulator.integrators import InertialVerlet
+from simulator.neighbours import allocate, rebuild
+from simulator.overdamped import (
+    OverdampedImplicit,
+    apply_resistance,
+    background_forces,
+    block_jacobi,
+    pair_coefficients,
+    pair_geometry,
+    solve_resistance,
+)
+from simulator.packing import make_packing
+from simulator.state import make_system
+
+BOX = 20.0
+
+
+def _params(box=BOX, shift=0.0, shear=1.0, k_n=1e4, f_r=0.0, mu_p=1.0, dt=1e-3):
+    params = np.zeros(fk.N_PARAMS)
+    values = dict(L=box, SHIFT=shift, SHEAR=shear, ETA=1.0, KN=k_n, KT=2.0 / 7.0 * k_n, MU=mu_p, FR=f_r,
+                  DEBYE=0.02, FA=0.0, REACH=0.5, CLAMP=0.001, DT=dt)
+    for key, value in values.items():
+        params[getattr(fk, f"P_{key}")] = value
+    return params
+
+
+def _flags(lubrication=1, friction=1, repulsion=1):
+    flags = np.zeros(fk.N_FLAGS, np.int64)
+    flags[fk.F_LUBRICATION] = lubrication
+    flags[fk.F_FRICTION] = friction
+    flags[fk.F_REPULSION] = repulsion
+    return flags
+
+
+def _random_scene(seed):
+    """A dense random configuration (overlaps allowed) in a small box, with a random Lees–Edwards
+    shift, and its pair list; some contacts are flagged as sliding."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(20, 40))
+    radius = np.where(np.arange(n) < n // 2, 1.0, 1.4)
+    box = 8.0
+    pos = rng.uniform(0, box, (n, 3))
+    shift = float(rng.uniform(0, box))
+    nl = allocate(radius, box, 0.5, 0.3)
+    nl = nl.grown(n * n)
+    rebuild(pos, radius, box, shift, 0.5, 0.3, nl.n_cells, nl.cell_head, nl.cell_next, nl.pair_i, nl.pair_j, nl.xi,
+            nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi, nl.old_sliding, False)
+    m = int(nl.n_pairs[0])
+    nl.sliding[:m] = rng.integers(0, 2, m)
+    params = _params(box=box, shift=shift, shear=float(rng.uniform(0.5, 2.0)), k_n=float(rng.uniform(1e2, 1e4)),
+                     f_r=float(rng.uniform(0, 50)))
+    return pos, radius, nl, m, params, rng
+
+
+def _coefficients(pos, radius, nl, m, params, flags, dt):
+    cap = nl.capacity
+    normal = np.zeros((cap, 3))
+    arrays = [np.zeros(cap) for _ in range(7)]
+    distance, zeta_n, zeta_t, stiff_n, stiff_t, coef_n, coef_t = arrays
+    pair_geometry(pos, radius, nl.pair_i, nl.pair_j, m, nl.sliding, params, flags, normal, distance,
+                  zeta_n, zeta_t, stiff_n, stiff_t)
+    pair_coefficients(m, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t)
+    return normal, distance, zeta_n, zeta_t, coef_n, coef_t
+
+
+def _cross_matrix(n):
+    """[n]× with [n]× w = n × w."""
+    return np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+
+
+def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt):
+    """R assembled from PHYSICS.md 2 directly, in NumPy: drag + Σ Bᵀ C B, unknowns (u_0, ω_0, u_1, ...)."""
+    n = len(radius)
+    L, shift, eta = params[fk.P_L], params[fk.P_SHIFT], params[fk.P_ETA]
+    R = np.zeros((6 * n, 6 * n))
+    for i in range(n):
+        R[6 * i:6 * i + 3, 6 * i:6 * i + 3] = 6 * math.pi * eta * radius[i] * np.eye(3)
+        R[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = 8 * math.pi * eta * radius[i] ** 3 * np.eye(3)
+    for p, (i, j) in enumerate(pairs):
+        dr, _ = minimum_image_array((pos[j] - pos[i])[None, :], L, shift)
+        r = np.linalg.norm(dr[0])
+        nv = dr[0] / r
+        a_i, a_j = radius[i], radius[j]
+        a_min = min(a_i, a_j)
+        h = r - a_i - a_j
+        if h >= 0.5 * a_min:
+            continue
+        h_eff = max(h, 0.001 * a_min)
+        cn = ct = 0.0
+        if flags[fk.F_LUBRICATION]:
+            a_hat = a_i * a_j / (a_i + a_j)
+            y = 4 / 15 * a_i * a_j * (2 * a_i**2 + a_i * a_j + 2 * a_j**2) / (a_i + a_j) ** 3
+            cn += 6 * math.pi * eta * a_hat**2 / h_eff
+            ct += 6 * math.pi * eta * y * math.log((a_i + a_j) / 2 / h_eff)
+        if h < 0:
+            cn += dt * params[fk.P_KN]
+            if flags[fk.F_FRICTION] and sliding[p] == 0:
+                ct += dt * params[fk.P_KT]
+        elif flags[fk.F_REPULSION]:
+            cn += dt * params[fk.P_FR] / params[fk.P_DEBYE] * math.exp(-h / params[fk.P_DEBYE])
+        C = ct * np.eye(3) + (cn - ct) * np.outer(nv, nv)
+        B = np.zeros((3, 6 * n))
+        N = _cross_matrix(nv)
+        B[:, 6 * i:6 * i + 3] = -np.eye(3)
+        B[:, 6 * j:6 * j + 3] = np.eye(3)
+        B[:, 6 * i + 3:6 * i + 6] = a_i * N   # −a ω × n = a n × ω
+        B[:, 6 * j + 3:6 * j + 6] = a_j * N
+        R += B.T @ C @ B
+    return R
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_matrix_free_resistance_equals_dense_assembly_and_is_spd(seed):
+    pos, radius, nl, m, params, rng = _random_scene(seed)
+    flags = _flags(lubrication=1, friction=int(seed % 3 != 0), repulsion=int(seed % 2))
+    dt = float(rng.uniform(0, 1e-3))
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, dt)
+    n = len(radius)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt)
+    assert (coef_n[:m] > 0).sum() > n // 2  # a dense scene: many interacting pairs, some in contact
+    assert ((distance[:m] < radius[nl.pair_i[:m]] + radius[nl.pair_j[:m]])).any()
+    # columns of the matrix-free operator
+    matrix = np.zeros((6 * n, 6 * n))
+    x = np.zeros((n, 6))
+    out = np.zeros((n, 6))
+    for col in range(6 * n):
+        x[:] = 0.0
+        x.flat[col] = 1.0
+        apply_resistance(x, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, out)
+        matrix[:, col] = out.ravel()
+    scale = np.abs(dense).max()
+    np.testing.assert_allclose(matrix, dense, rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(matrix, matrix.T, rtol=0, atol=1e-11 * scale)
+    assert np.linalg.eigvalsh(matrix).min() > 0
+    # the block-Jacobi factors are those of the diagonal blocks
+    factor = np.zeros((n, 6, 6))
+    block_jacobi(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor)
+    for i in rng.choice(n, 5, replace=False):
+        block = dense[6 * i:6 * i + 6, 6 * i:6 * i + 6]
+        np.testing.assert_allclose(factor[i] @ factor[i].T, block, rtol=0, atol=1e-11 * np.abs(block).max())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_cg_converges_to_the_dense_solution(seed):
+    pos, radius, nl, m, params, rng = _random_scene(100 + seed)
+    flags = _flags()
+    dt = 1e-3
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, dt)
+    n = len(radius)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt)
+    b = rng.normal(size=(n, 6))
+    exact = np.linalg.solve(dense, b.ravel()).reshape(n, 6)
+    factor = np.zeros((n, 6, 6))
+    block_jacobi(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor)
+    x = rng.normal(size=(n, 6))  # a poor start
+    scratch = [np.zeros((n, 6)) for _ in range(4)]
+    its = solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor, *scratch, 1e-12, 5000)
+    assert its > 0
+    np.testing.assert_allclose(x, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+    # a warm start at the answer needs (almost) no iterations
+    its_warm = solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor, *scratch, 1e-6, 5000)
+    assert its_warm <= 1
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_same_forces_as_the_explicit_kernels_and_pair_forces_sum_to_zero(seed):
+    """At any velocities U = U∞ + W, drag + lubrication of ``forces`` equal −R W + G(Δv∞)."""
+    pos, radius, nl, m, params, rng = _random_scene(200 + seed)
+    flags = _flags(lubrication=1, friction=0, repulsion=0)
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, 0.0)
+    n = len(radius)
+    shear = params[fk.P_SHEAR]
+    w = rng.normal(size=(n, 6))
+    vel = w[:, :3].copy()
+    vel[:, 0] += shear * pos[:, 1]
+    omega = w[:, 3:].copy()
+    omega[:, 2] -= 0.5 * shear
+    force = np.zeros((n, 3))
+    torque = np.zeros((n, 3))
+    fk.pair_forces(pos, vel, omega, radius, nl.pair_i, nl.pair_j, m, nl.xi, nl.sliding, params, flags, force, torque,
+                   np.zeros((3, 6)), np.zeros(fk.N_STATS))
+    fk.drag_forces(pos, vel, omega, radius, params, force, torque)
+    # pair_forces always adds the normal contact spring of overlapping pairs: take it out again
+    contact_force = np.zeros((n, 3))
+    contact_torque = np.zeros((n, 3))
+    fk.pair_forces(pos, vel, omega, radius, nl.pair_i, nl.pair_j, m, nl.xi, nl.sliding, params,
+                   _flags(lubrication=0, friction=0, repulsion=0), contact_force, contact_torque,
+                   np.zeros((3, 6)), np.zeros(fk.N_STATS))
+    assert np.abs(contact_force).max() > 0
+    force -= contact_force
+    torque -= contact_torque
+    rw = np.zeros((n, 6))
+    apply_resistance(w, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, rw)
+    mine = -rw
+    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, shear, mine)
+    scale = np.abs(mine).max()
+    np.testing.assert_allclose(mine[:, :3], force, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(mine[:, 3:], torque, rtol=0, atol=1e-10 * scale)
+    # momentum: the pair part of R W (R W minus drag) sums to zero, as does the background force
+    drag = np.concatenate([6 * math.pi * radius[:, None] * w[:, :3], 8 * math.pi * radius[:, None] ** 3 * w[:, 3:]], axis=1)
+    pair_part = rw - drag
+    np.testing.assert_allclose(pair_part[:, :3].sum(axis=0), 0.0, atol=1e-10 * scale)
+    bg = np.zeros((n, 6))
+    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, shear, bg)
+    np.testing.assert_allclose(bg[:, :3].sum(axis=0), 0.0, atol=1e-10 * scale)
+
+
+def _overdamped_config(**kw):
+    base = dict(phi=0.01, N=2, f_r=0.0, mu_p=0.0, stokes_number=0.0, integrator="overdamped", dt=0.01, strain=0.1)
+    base.update(kw)
+    return SimulationConfig(**base)
+
+
+def test_lone_spheres_move_with_the_flow_and_spin_with_the_vorticity():
+    config = _overdamped_config(shear_rate=1.7)
+    system = make_system(config, np.array([[5.0, 3.0, 5.0], [15.0, 16.0, 15.0]]), np.array([1.0, 1.4]), BOX)
+    integrator = OverdampedImplicit()
+    integrator.prepare(system)
+    start = system.pos.copy()
+    status, done = integrator.advance(system, 10, 0.1)
+    assert (status, done) == (0, 10)
+    np.testing.assert_allclose(system.vel[:, 0], 1.7 * start[:, 1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(system.vel[:, 1:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(system.omega, [[0, 0, -0.85]] * 2, atol=1e-12)
+    np.testing.assert_allclose(system.pos[:, 0], start[:, 0] + 1.7 * start[:, 1] * 10 * system.dt, rtol=1e-12)
+
+
+@pytest.mark.parametrize("a_i,a_j", [(1.0, 1.0), (1.0, 1.4)])
+def test_two_spheres_pushed_together_approach_at_the_lubrication_rate(a_i, a_j):
+    """dh/dt = −F/(6π η_f â²/h + ζ_i ζ_j/(ζ_i + ζ_j)) with ζ = 6π η_f a (solve the 2-body system by hand),
+    so ζ_red (h − h0) + 6π â² ln(h/h0) = −F t."""
+    h0, push = 0.4, 5.0
+    z_j = 10.0 + a_i + a_j + h0
+    config = _overdamped_config(dt=0.02)
+    system = make_system(config, np.array([[10.0, 10.0, 10.0], [10.0, 10.0, z_j]]), np.array([a_i, a_j]), BOX)
+    external = np.zeros((2, 6))
+    external[0, 2] = push
+    external[1, 2] = -push
+    integrator = OverdampedImplicit(tolerance=1e-12, max_displacement=1e-3, external=external)
+    integrator.prepare(system)
+    a_hat = a_i * a_j / (a_i + a_j)
+    z_i, z_k = 6 * math.pi * a_i, 6 * math.pi * a_j
+    reduced = z_i * z_k / (z_i + z_k)
+
+    def analytic(t):
+        return brentq(lambda h: reduced * (h - h0) + 6 * math.pi * a_hat**2 * math.log(h / h0) + push * t, 1e-6, h0)
+
+    for _ in range(10):
+        integrator.advance(system, 25, 0.1)
+        t = system.step * system.dt
+        gap = system.pos[1, 2] - system.pos[0, 2] - a_i - a_j
+        assert gap == pytest.approx(analytic(t), rel=2e-3)
+    assert gap < 0.1  # the squeeze got into the strongly lubricated regime
+    # the pair stays on the z axis: it moves with the flow and does not rotate relative to it
+    np.testing.assert_allclose(system.pos[:, 0] - system.pos[0, 0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(system.omega, [[0, 0, -0.5]] * 2, atol=1e-9)
+
+
+def test_runs_are_deterministic_and_split_independent():
+    config = _overdamped_config(phi=0.5, N=40, f_r=2.0, mu_p=1.0, f_a=3.0, dt=1e-3, seed=3)
+    packing = make_packing(config.N, config.phi, config.radius_ratio, config.seed, config.a)
+
+    def run(chunks):
+        system = make_system(config, packing.position, packing.radius, packing.box_length)
+        integrator = OverdampedImplicit()
+        integrator.prepare(system)
+        for c in chunks:
+            assert integrator.advance(system, c, 0.1)[0] == 0
+        return system
+
+    one = run([20])
+    two = run([7, 13])
+    np.testing.assert_array_equal(one.pos, two.pos)
+    np.testing.assert_array_equal(one.nlist.xi, two.nlist.xi)
+    np.testing.assert_array_equal(one.stress, two.stress)
+    assert np.abs(one.vel[:, 1]).max() > 0  # the particles did interact
+
+
+def _block_mean(values, blocks=5):
+    chunks = np.array_split(np.asarray(values), blocks)
+    means = np.array([c.mean() for c in chunks])
+    return means.mean(), means.std(ddof=1) / math.sqrt(blocks)
+
+
+def _eta_series(integrator, config, strain):
+    packing = make_packing(config.N, config.phi, config.radius_ratio, config.seed, config.a)
+    system = make_system(config, packing.position, packing.radius, packing.box_length)
+    integrator.prepare(system)
+    steps = config.steps_per_sample
+    eta, n_fc = [], []
+    for _ in range(int(round(strain / config.sample_every))):
+        measure.reset_accumulators(system)
+        assert integrator.advance(system, steps, config.max_overlap_abort)[0] == 0
+        row = measure.sample(system, config)
+        eta.append(row["eta_r"])
+        n_fc.append(row["n_fc"])
+    return np.array(eta), np.array(n_fc)
+
+
+def test_overdamped_and_inertial_agree_on_eta_r_at_small_stokes_number():
+    common = dict(phi=0.5, N=40, f_r=2.0, mu_p=1.0, seed=5, sample_every=0.02)
+    strain, skip = 0.6, 0.2
+    inertial = SimulationConfig(**common, stokes_number=0.02)
+    overdamped = SimulationConfig(**common, stokes_number=0.0, integrator="overdamped", dt=2e-3)
+    eta_i, _ = _eta_series(InertialVerlet(), inertial, strain)
+    eta_o, _ = _eta_series(OverdampedImplicit(), overdamped, strain)
+    keep = int(round(skip / common["sample_every"]))
+    mean_i, err_i = _block_mean(eta_i[keep:])
+    mean_o, err_o = _block_mean(eta_o[keep:])
+    assert mean_o > 5  # a dense, strongly lubricated suspension
+    assert abs(mean_i - mean_o) < 3 * math.hypot(err_i, err_o) + 0.05 * mean_i
+
+
+def test_simulate_with_the_overdamped_integrator_gives_a_valid_resumable_run(tmp_path):
+    from data_schema import RUN
+    from simulator import simulate
+
+    config = SimulationConfig(phi=0.5, N=40, f_r=2.0, f_a=5.0, strain=0.04, sample_every=0.01, seed=4,
+                              integrator="overdamped", stokes_number=0.0, checkpoint_every=0.02)
+    whole = simulate(config, progress=False)
+    RUN.validate(whole)
+    assert whole.attrs["integrator"] == "overdamped"
+    parts = whole["sigma_xy_contact"] + whole["sigma_xy_lubrication"] + whole["sigma_xy_repulsion"] + whole["sigma_xy_solvent"]
+    np.testing.assert_allclose(whole["sigma_xy"], parts, rtol=1e-12)
+    assert (whole["sigma_xy_lubrication"] > 0).all() and (whole["pressure"] > 0).all()
+    path = tmp_path / "run.npz"
+    simulate(config.replace(strain=0.02), checkpoint_path=path, progress=False)
+    resumed = simulate(config, checkpoint_path=path, progress=False)
+    np.testing.assert_array_equal(whole["sigma_xy"].values, resumed["sigma_xy"].values)
+    np.testing.assert_array_equal(whole["position"].values, resumed["position"].values)
+
+
+def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
+    from simulator.overdamped import restick
+
+    radius = np.array([1.0, 1.0])
+    pair_i, pair_j = np.array([0]), np.array([1])
+    normal = np.array([[0.0, 0.0, 1.0]])
+    distance = np.array([1.99])           # in contact, along the vorticity axis (no affine slip)
+    xi = np.array([[1e-4, 0.0, 0.0]])     # friction on 0 along +x: 1 has been sliding along +x relative to 0
+    sliding = np.array([1], np.int8)
+    for slip, expected in ((+1.0, 0), (-1.0, 1)):
+        x = np.zeros((2, 6))
+        x[1, 0] = slip
+        stiff_t = np.zeros(1)
+        assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, 7.0, 1.0) == expected
+        assert stiff_t[0] == (7.0 if expected else 0.0)
+    # a sticking contact or a pair out of contact is left alone
+    stiff_t = np.zeros(1)
+    assert restick(x, radius, pair_i, pair_j, 1, normal, np.array([2.01]), xi, sliding, stiff_t, 7.0, 1.0) == 0
+    assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, np.array([0], np.int8), stiff_t, 7.0, 1.0) == 0

@@ -1,0 +1,149 @@
+"""The simulation driver: datasets, determinism, restarts, the blow-up guard and skipped force types."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from data_schema import RUN
+from simulator import SimulationConfig, SimulationError, make_packing, simulate
+from simulator import forces as fk
+from simulator.checkpoint import CheckpointError
+from simulator.integrators import InertialVerlet
+from simulator.state import make_system
+
+SMALL = dict(N=40, phi=0.5, f_r=2.0, strain=0.02, sample_every=0.01, seed=4)
+
+
+def test_simulate_returns_a_valid_run_dataset_with_consistent_parts():
+    config = SimulationConfig(**SMALL, f_a=5.0)
+    ds = simulate(config, progress=False)
+    RUN.validate(ds)
+    assert ds.sizes["time"] == 2
+    np.testing.assert_allclose(ds["strain"], [0.01, 0.02], rtol=1e-12)
+    parts = ds["sigma_xy_contact"] + ds["sigma_xy_lubrication"] + ds["sigma_xy_repulsion"] + ds["sigma_xy_solvent"]
+    np.testing.assert_allclose(ds["sigma_xy"], parts, rtol=1e-12)
+    np.testing.assert_allclose(ds["eta_r"], ds["sigma_xy"], rtol=1e-12)  # eta_f = shear_rate = 1
+    np.testing.assert_allclose(ds["sigma_star"], ds["sigma_xy"] / 2.0, rtol=1e-12)
+    assert (ds["sigma_xy_lubrication"] > 0).all()  # shear makes positive shear stress
+    assert (ds["pressure"] > 0).all()              # and compression
+    assert ds.attrs["stress_parts"] == "contact,lubrication,repulsion,solvent"
+    assert (ds["n_sticking"] + ds["n_sliding"] == ds["n_contacts"]).all()
+    np.testing.assert_allclose(ds["contact_number"], 2 * ds["n_contacts"] / 40)
+    assert ds.sizes["bond"] == int(ds["n_contacts"][-1])
+    assert ds.attrs["sigma_a_star"] == pytest.approx(5.0 / (6 * math.pi))
+
+
+def test_same_seed_gives_identical_runs_and_another_seed_does_not():
+    config = SimulationConfig(**SMALL, f_a=20.0)
+    a = simulate(config, progress=False)
+    b = simulate(config, progress=False)
+    xr.testing.assert_identical(a, b)
+    c = simulate(config.replace(seed=5), progress=False)
+    assert not np.array_equal(a["sigma_xy"].values, c["sigma_xy"].values)
+
+
+def test_resumed_run_is_bitwise_identical_to_an_uninterrupted_one(tmp_path):
+    config = SimulationConfig(**{**SMALL, "strain": 0.04}, f_a=20.0, checkpoint_every=0.02)
+    whole = simulate(config, progress=False)
+    path = tmp_path / "run.npz"
+    first = simulate(config.replace(strain=0.02), checkpoint_path=path, progress=False)
+    assert path.exists() and first.sizes["time"] == 2
+    resumed = simulate(config, checkpoint_path=path, progress=False)
+    xr.testing.assert_identical(whole, resumed)
+    # a checkpoint of another state point is refused, with the differing settings named
+    with pytest.raises(CheckpointError, match="f_a"):
+        simulate(config.replace(f_a=1.0), checkpoint_path=path, progress=False)
+
+
+@pytest.mark.parametrize("case", ["dense_no_repulsion", "strong_activity", "overlapping_start"])
+def test_hard_cases_run_without_blowing_up(case):
+    if case == "dense_no_repulsion":
+        config = SimulationConfig(N=60, phi=0.60, f_r=0.0, strain=0.02, seed=1)
+        ds = simulate(config, progress=False)
+    elif case == "strong_activity":
+        config = SimulationConfig.from_sigma_a_star(200.0, N=40, phi=0.56, f_r=1.0, strain=0.02, seed=2)
+        ds = simulate(config, progress=False)
+    else:
+        config = SimulationConfig(N=40, phi=0.56, f_r=1.0, strain=0.02, seed=3)
+        packing = make_packing(40, 0.56, seed=3, tolerance=0.05)
+        system = make_system(config, packing.position, packing.radius, packing.box_length)
+        integrator = InertialVerlet()
+        integrator.prepare(system)
+        assert packing.max_overlap > 0.02
+        status, _ = integrator.advance(system, config.steps_per_sample // 10, config.max_overlap_abort)
+        early = system.stats[fk.STAT_MAX_OVERLAP]
+        integrator.advance(system, 3 * config.steps_per_sample, config.max_overlap_abort)
+        system.stats[:] = 0.0
+        status2, _ = integrator.advance(system, config.steps_per_sample, config.max_overlap_abort)
+        assert status == status2 == 0 and np.isfinite(system.vel).all()
+        # the initial overlaps are pushed apart (slowly: the clamped lubrication resists)
+        assert system.stats[fk.STAT_MAX_OVERLAP] < 0.6 * early
+        return
+    RUN.validate(ds)
+    assert np.isfinite(ds["eta_r"]).all() and (ds["eta_r"] > 1).all()
+    assert float(ds["max_overlap"].max()) < 0.02  # the default k_n keeps overlaps near 1 % of a
+
+
+def test_too_large_time_step_raises_a_clear_error():
+    config = SimulationConfig(**SMALL, dt=2e-4)
+    with pytest.raises(SimulationError) as err:
+        simulate(config, progress=False)
+    text = str(err.value)
+    for needed in ("strain", "phi = 0.5", "f_r = 2", "dt = ", "smaller dt", "k_n", "particle"):
+        assert needed in text
+
+
+def _advance_pair(config, flag, param, value):
+    """Two identical systems, the second with one force type switched on at a zero amplitude."""
+    systems = []
+    packing = make_packing(config.N, config.phi, seed=config.seed)
+    for switched in (False, True):
+        system = make_system(config, packing.position, packing.radius, packing.box_length)
+        if switched:
+            system.flags[flag] = 1
+            system.params[param] = value
+        InertialVerlet().prepare(system)
+        InertialVerlet().advance(system, 3000, 0.1)
+        systems.append(system)
+    return systems
+
+
+@pytest.mark.parametrize("flag,param,setting", [
+    (fk.F_REPULSION, fk.P_FR, {"f_r": 0.0}),
+    (fk.F_FRICTION, fk.P_MU, {"mu_p": 0.0}),
+    (fk.F_ACTIVITY, fk.P_FA, {"f_a": 0.0}),
+])
+def test_skipping_a_force_type_changes_nothing_else(flag, param, setting):
+    config = SimulationConfig(**{**SMALL, "phi": 0.56, **setting})
+    skipped, general = _advance_pair(config, flag, param, 0.0)
+    assert skipped.flags[flag] == 0 and general.flags[flag] == 1
+    for name in ("pos", "vel", "omega", "force", "torque"):
+        np.testing.assert_array_equal(getattr(skipped, name), getattr(general, name))
+    np.testing.assert_array_equal(skipped.stress, general.stress)
+    if flag == fk.F_FRICTION:
+        # the frictionless run never touched the history arrays
+        assert not skipped.nlist.xi.any() and not skipped.nlist.sliding.any()
+
+
+def test_cli_simulate_writes_a_valid_run_file(tmp_path, capsys):
+    from data_schema import read_dataset
+    from scalingrheo.cli import main
+
+    toml = tmp_path / "run.toml"
+    toml.write_text("N = 40\nseed = 4\nsample_every = 0.01\n")
+    out = tmp_path / "run.nc"
+    code = main(["simulate", str(toml), "--phi", "0.5", "--f-r", "2", "--sigma-a-star", "0.1", "--strain", "0.01",
+                 "-o", str(out), "--checkpoint", str(tmp_path / "c.npz"), "--no-progress"])
+    assert code == 0
+    ds = read_dataset(out)
+    assert ds.attrs["N"] == 40 and ds.attrs["f_r"] == 2.0
+    assert ds.attrs["sigma_a_star"] == pytest.approx(0.1)
+    assert "eta_r" in capsys.readouterr().out
+    # an existing checkpoint without --resume is an error that says what to do
+    code = main(["simulate", str(toml), "--phi", "0.5", "--f-r", "2", "--strain", "0.01", "-o", str(out),
+                 "--checkpoint", str(tmp_path / "c.npz"), "--no-progress"])
+    assert code == 2 and "--resume" in capsys.readouterr().err
