@@ -1,6 +1,6 @@
 """Benchmarks of the collapse fit: speed, error against data size and noise, and error-bar coverage.
 
-Run (from the repository root; single-threaded BLAS, see docs/benchmarks.md)::
+Run (from the repository root; single-threaded BLAS, see docs/benchmarks/collapse.md)::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collapse.py timing
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collapse.py scaling

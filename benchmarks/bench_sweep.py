@@ -1,7 +1,7 @@
 """Sweep machinery costs: per-point overhead, skip cost on rerun, steady-state estimator speed,
 and a tiny real-simulator sweep on 1 and 2 workers.
 
-Run: python benchmarks/bench_sweep.py   (prints a Markdown table; results in docs/benchmarks.md)
+Run: python benchmarks/bench_sweep.py   (prints a Markdown table; results in docs/benchmarks/sweeps.md)
 """
 
 from __future__ import annotations

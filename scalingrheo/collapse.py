@@ -27,7 +27,7 @@ Residuals that are still not finite (which would need infinite parameters) are r
 +-1e10 as a last guard, so a result never holds a silent NaN.
 
 The fit runs with single-threaded OpenBLAS (restored afterwards): its matrices are tall and thin,
-and threaded BLAS on a busy machine made it 30-40 times slower (docs/benchmarks.md).
+and threaded BLAS on a busy machine made it 30-40 times slower (docs/benchmarks/collapse.md).
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def _one_blas_thread(func):
 
     The fit's linear algebra is on tall, thin matrices (points x parameters): threaded OpenBLAS
     gains nothing there and, on a busy machine, made a 1400-point fit 30-40 times slower
-    (docs/benchmarks.md).
+    (docs/benchmarks/collapse.md).
     """
     @functools.wraps(func)
     def wrapper(*args, **kwargs):

@@ -31,7 +31,7 @@ so its stiffness enters R as extra pair resistance (δ k_n, δ k_t) of the same 
 force explicit, except that a sliding contact whose solved slip turns back against its friction
 force is made sticking again and the system solved again (:func:`restick`); without that, explicit
 Coulomb forces chatter between ± the cap once δ k_t exceeds the pair's tangential resistance, which
-biased eta_r by up to −75 % at phi = 0.56 (docs/benchmarks.md). Then the step is limited only by
+biased eta_r by up to −75 % at phi = 0.56 (docs/benchmarks/integrators.md). Then the step is limited only by
 the displacement per step. (The linearised stiffnesses act on the whole relative motion, so G(Δv∞)
 above then also carries their affine part, δ k Δv∞.) With ``implicit_contacts=False`` everything but the hydrodynamics is explicit and the step is also
 bounded by ``spring_safety`` · ζ / k over the contacts (ζ the pair's clamped lubrication plus the
@@ -70,11 +70,11 @@ from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, S
 
 TOLERANCE = 1e-4
 """Default CG stopping rule: |b − R W| <= TOLERANCE |b| (Euclidean norm over the 6N force/torque entries).
-At phi = 0.56 the window means of eta_r and n_fc do not change between 1e-3 and 1e-6 (docs/benchmarks.md)."""
+At phi = 0.56 the window means of eta_r and n_fc do not change between 1e-3 and 1e-6 (docs/benchmarks/integrators.md)."""
 
 MAX_DISPLACEMENT = 5e-4
 """Default largest relative displacement of a near pair per substep, in units of a. At phi = 0.56,
-sigma* ~ 7 (docs/benchmarks.md) it is both the cheapest and within 1.5 % of the converged eta_r:
+sigma* ~ 7 (docs/benchmarks/integrators.md) it is both the cheapest and within 1.5 % of the converged eta_r:
 larger substeps need disproportionately more CG iterations (the contact stiffness δ k grows)."""
 
 SPRING_SAFETY = 0.5
