@@ -67,8 +67,12 @@ def _list_args(nl: NeighbourList):
 
 
 @njit(cache=True)
-def _rebuild_now(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
+def rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
                  old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
+    """Rebuild the neighbour list (carrying the tangential history) and reset the skin displacement.
+
+    Returns False, with the old list intact, when the list needs more room (OVERFLOW).
+    """
     count = rebuild(pos, radius, params[fk.P_L], params[fk.P_SHIFT], reach, skin, n_cells, cell_head,
                     cell_next, pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
                     flags[fk.F_FRICTION] != 0)
@@ -106,7 +110,7 @@ def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, f
         step = counters[C_STEP]
         since = (step - counters[C_STEP_AT_BUILD]) * dt
         if needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
-            if not _rebuild_now(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
+            if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
                                 n_pairs, old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
                 return OVERFLOW, s
         for i in range(n):
@@ -152,7 +156,7 @@ class InertialVerlet(Integrator):
         nl = system.nlist
         system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
         while True:
-            ok = _rebuild_now(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
+            ok = rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
                               nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
                               nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
             if ok:

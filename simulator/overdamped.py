@@ -64,9 +64,9 @@ from numba import njit
 
 from simulator import forces as fk
 from simulator.box import minimum_image, wrap_particle
-from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator
-from simulator.neighbours import needs_rebuild, rebuild
-from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, rebuild_list
+from simulator.neighbours import needs_rebuild
+from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
 TOLERANCE = 1e-4
 """Default CG stopping rule: |b − R W| <= TOLERANCE |b| (Euclidean norm over the 6N force/torque entries).
@@ -523,20 +523,6 @@ def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, s
 # the step
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
-def _rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
-                  old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
-    count = rebuild(pos, radius, params[fk.P_L], params[fk.P_SHIFT], reach, skin, n_cells, cell_head,
-                    cell_next, pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
-                    flags[fk.F_FRICTION] != 0)
-    if count > pair_i.shape[0]:
-        return False
-    counters[C_STEP_AT_BUILD] = counters[C_STEP]
-    counters[C_BUILDS] += 1
-    disp[:, :] = 0.0
-    return True
-
-
-@njit(cache=True)
 def explicit_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, sub_params, params, flags,
                     explicit_flags, dt, force, torque, scratch_stress, stress, weight, stats):
     """Contact and repulsion forces of the current state into ``force``/``torque`` (overwritten).
@@ -589,7 +575,7 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
         since = (step - counters[C_STEP_AT_BUILD]) * big_dt
         # look ahead over the whole outer step so that a rebuild mid-step is rare
         if needs_rebuild(pos, vel, disp, shear_rate, since, big_dt, max_range, skin):
-            if not _rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
+            if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
                                  old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
                 return OVERFLOW, s
         # disturbance velocities of the last solve: the warm start
@@ -698,7 +684,7 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
             # a list that might miss a pair during the next substep is rebuilt now
             since = (step - counters[C_STEP_AT_BUILD]) * big_dt + elapsed
             if elapsed < big_dt and needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
-                if not _rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
+                if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
                                      old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
                     # keep the old list for the rest of this outer step and grow it before the next
                     pending_overflow = True
@@ -795,7 +781,7 @@ class OverdampedImplicit(Integrator):
         nl = system.nlist
         system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
         while True:
-            ok = _rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
+            ok = rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
                                nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
                                nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
             if ok:
