@@ -19,6 +19,9 @@ INTEGRATORS = ("inertial", "overdamped")
 OVERLAP_TARGET = 0.001
 """Typical contact overlap aimed at by the default k_n: force_scale / k_n, in a (PHYSICS.md 2.3)."""
 
+REFERENCE_STOKES_NUMBER = 0.01
+"""St at which an overdamped run takes its default k_n (the inertial default; 4.16e7)."""
+
 FREE_STIFFNESS_MARGIN = 0.98
 """The default k_n is at least the stiffest spring that the lubrication-limited explicit step still
 resolves (DT_SPRING sqrt(m_red/k_n) = dt_lubrication), times this margin: stiffer contacts cost
@@ -208,13 +211,17 @@ class SimulationConfig:
 
         * the stress rule, force_scale / (OVERLAP_TARGET a): stiffness scales with the stress;
         * the free stiffness, FREE_STIFFNESS_MARGIN 0.5 m (DT_SPRING / lubrication_time_step)^2:
-          the stiffest spring the lubrication-limited explicit step resolves (4e7 at St = 0.01);
-          inertial integrator only (an overdamped one has no such step).
+          the stiffest spring the lubrication-limited explicit step resolves (4e7 at St = 0.01).
+          An overdamped run has no such step and takes the inertial default at
+          St = REFERENCE_STOKES_NUMBER, so that both integrators model the same contacts.
         """
         if self.k_n is not None:
             return self.k_n
-        if self.integrator == "overdamped":  # no explicit step to resolve: the stress rule alone
-            return self.force_scale / (OVERLAP_TARGET * self.a)
+        if self.integrator == "overdamped":
+            # No explicit step to resolve, but the same contacts as the default inertial run, so that
+            # both integrators model the same system: the stress rule alone left 5-7 % overlaps at
+            # phi = 0.56 and large sigma*, where soft contacts inflate eta_r (docs/validation.md 3.3).
+            return self.replace(integrator="inertial", stokes_number=REFERENCE_STOKES_NUMBER).normal_stiffness
         free = FREE_STIFFNESS_MARGIN * 0.5 * self.small_mass * (DT_SPRING / self.lubrication_time_step) ** 2
         return max(self.force_scale / (OVERLAP_TARGET * self.a), free)
 
