@@ -147,23 +147,28 @@ def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, f
     return OK, n_steps
 
 
+def start_list(system: System) -> NeighbourList:
+    """Start (or restart) a run: set the Lees–Edwards shift of the current step, build the neighbour
+    list (growing it until it fits, history carried over) and draw the current run-and-tumble
+    directions. Shared by every integrator's ``prepare``; returns the list."""
+    nl = system.nlist
+    system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
+    while not rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
+                           nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
+                           nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach):
+        nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+    if system.flags[fk.F_ACTIVITY]:
+        fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
+    return nl
+
+
 class InertialVerlet(Integrator):
     """Explicit velocity Verlet at finite Stokes number (the paper's DEM; LAMMPS ``nve/sphere``)."""
 
     name = "inertial"
 
     def prepare(self, system: System) -> None:
-        nl = system.nlist
-        system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
-        while True:
-            ok = rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
-                              nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
-                              nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
-            if ok:
-                break
-            nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
-        if system.flags[fk.F_ACTIVITY]:
-            fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
+        nl = start_list(system)
         evaluate_forces(system.pos, system.vel, system.omega, system.radius, system.orientation, system.force,
                         system.torque, nl.pair_i, nl.pair_j, nl.n_pairs, nl.xi, nl.sliding, system.params,
                         system.flags, np.zeros((3, 6)), np.zeros(fk.N_STATS))

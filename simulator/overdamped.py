@@ -64,7 +64,7 @@ from numba import njit
 
 from simulator import forces as fk
 from simulator.box import minimum_image, wrap_particle
-from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, rebuild_list
+from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, rebuild_list, start_list
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
@@ -778,17 +778,7 @@ class OverdampedImplicit(Integrator):
         return s
 
     def prepare(self, system: System) -> None:
-        nl = system.nlist
-        system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
-        while True:
-            ok = rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
-                               nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
-                               nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
-            if ok:
-                break
-            nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
-        if system.flags[fk.F_ACTIVITY]:
-            fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
+        nl = start_list(system)
         s = self._arrays(system)
         # contact forces of the initial state; dt = 0 leaves the history as it is
         explicit_forces(system.pos, system.vel, system.omega, system.radius, nl.pair_i, nl.pair_j, nl.n_pairs,
