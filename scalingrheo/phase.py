@@ -245,8 +245,11 @@ def phi_at_x(
         c1, c0 = params["c1"], params["c0"]
         with np.errstate(divide="ignore", invalid="ignore"):
             root = (x_target * phi0 - c0 * q) / (x_target + c1 * q)
-        # a "root" above phi0 (C(phi0) <= 0, both C and phi0 - phi negative) is no jamming point
-        return np.where(q == 0, phi0, np.where(root <= phi0, root, np.nan))
+        # The residual q C(phi) - x (phi0 - phi) is linear in phi and equals q C(phi0) at phi0: a
+        # jamming point below phi0 needs C(phi0) > 0 and a rising residual. Decide on that, not on
+        # the root itself, which round-off puts a few ulp above phi0 when f g is tiny.
+        has_root = (c1 * phi0 + c0 > 0) & (x_target + c1 * q > 0)
+        return np.where(q == 0, phi0, np.where(has_root, np.minimum(root, phi0), np.nan))
     if method != "bisection":
         raise ValueError(f"method must be 'auto', 'closed_form' or 'bisection', got {method!r}")
     C = anisotropy_function(model, params)[0] if C is None else C

@@ -333,3 +333,15 @@ def test_dimensional_data_keep_their_names_and_units(tmp_path):
 
     plt.close(ax.figure)
     assert list(d.lines_frame().columns[:2]) == ["sigma_a_star", "sigma"]
+
+
+def test_closed_form_phi_J_at_tiny_f_is_phi0_not_nan():
+    """f g ~ 1e-16: the closed form lands a few ulp above phi0 and must still give phi0 (found by hypothesis)."""
+    phi0, gap, c1 = 0.625, 0.0625, 2.0
+    p = {"sigma0": 4.25, "beta": 2.50390625, "sigma_a0": 10.0, "alpha": 1.0, "phi0": phi0, "c1": c1,
+         "c0": gap - c1 * (phi0 - gap), "A": 0.3, "delta": 1.5}
+    closed = phi_J(LINEAR, p, 1.0, 0.0, method="closed_form")
+    root = phi_J(LINEAR, p, 1.0, 0.0, method="bisection", phi_min=0.0)
+    assert np.isfinite(closed)
+    assert closed == pytest.approx(root, abs=1e-11)
+    assert closed <= phi0
