@@ -10,8 +10,15 @@ matplotlib.use("Agg")  # tests draw figures without a screen
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, RUN
+
+# CI runs the property tests with a fixed example sequence, so that a landing is decided by the code,
+# not by which examples a run happened to draw; local runs keep exploring new ones.
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".numba_cache"))
 
