@@ -147,6 +147,12 @@ def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, f
     return OK, n_steps
 
 
+def grow_list(system: System) -> NeighbourList:
+    """Replace the system's neighbour list by one with 1.5x the room (after an OVERFLOW); returns it."""
+    system.nlist = system.nlist.grown(int(system.nlist.capacity * 1.5) + 16)
+    return system.nlist
+
+
 def start_list(system: System) -> NeighbourList:
     """Start (or restart) a run: set the Lees–Edwards shift of the current step, build the neighbour
     list (growing it until it fits, history carried over) and draw the current run-and-tumble
@@ -156,7 +162,7 @@ def start_list(system: System) -> NeighbourList:
     while not rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
                            nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
                            nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach):
-        nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+        nl = grow_list(system)
     if system.flags[fk.F_ACTIVITY]:
         fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
     return nl
@@ -186,7 +192,7 @@ class InertialVerlet(Integrator):
                 system.seed, system.tumble_steps, n_steps - done, overlap_abort)
             done += steps
             if status == OVERFLOW:
-                system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+                grow_list(system)
                 continue
             if status != OK:
                 return status, done

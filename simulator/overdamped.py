@@ -64,7 +64,7 @@ from numba import njit
 
 from simulator import forces as fk
 from simulator.box import minimum_image, wrap_particle
-from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, rebuild_list, start_list
+from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, grow_list, rebuild_list, start_list
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
@@ -292,39 +292,28 @@ def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n,
 
 
 @njit(cache=True)
+def _b_column(c, s, a, nx, ny, nz):
+    """Column c of B_s = [s I, a [n]x]: a translation s e_c (c < 3) or a rotation a (n x e_(c-3))."""
+    if c < 3:
+        return (s if c == 0 else 0.0), (s if c == 1 else 0.0), (s if c == 2 else 0.0)
+    e = c - 3
+    ex = 1.0 if e == 0 else 0.0
+    ey = 1.0 if e == 1 else 0.0
+    ez = 1.0 if e == 2 else 0.0
+    return a * (ny * ez - nz * ey), a * (nz * ex - nx * ez), a * (nx * ey - ny * ex)
+
+
+@njit(cache=True)
 def _add_block(block, s, a, cn, ct, nx, ny, nz):
     """block += B_sᵀ C B_s for one end of a pair, B_s = [s I, a [n]×] (s = −1 for i, +1 for j)."""
-    # columns of B: translations s e_c; rotations a (n × e_c)
     for c1 in range(6):
-        if c1 < 3:
-            b1x = s if c1 == 0 else 0.0
-            b1y = s if c1 == 1 else 0.0
-            b1z = s if c1 == 2 else 0.0
-        else:
-            e = c1 - 3
-            ex = 1.0 if e == 0 else 0.0
-            ey = 1.0 if e == 1 else 0.0
-            ez = 1.0 if e == 2 else 0.0
-            b1x = a * (ny * ez - nz * ey)
-            b1y = a * (nz * ex - nx * ez)
-            b1z = a * (nx * ey - ny * ex)
+        b1x, b1y, b1z = _b_column(c1, s, a, nx, ny, nz)
         dn = b1x * nx + b1y * ny + b1z * nz
         cx = ct * b1x + (cn - ct) * dn * nx
         cy = ct * b1y + (cn - ct) * dn * ny
         cz = ct * b1z + (cn - ct) * dn * nz
         for c2 in range(6):
-            if c2 < 3:
-                b2x = s if c2 == 0 else 0.0
-                b2y = s if c2 == 1 else 0.0
-                b2z = s if c2 == 2 else 0.0
-            else:
-                e = c2 - 3
-                ex = 1.0 if e == 0 else 0.0
-                ey = 1.0 if e == 1 else 0.0
-                ez = 1.0 if e == 2 else 0.0
-                b2x = a * (ny * ez - nz * ey)
-                b2y = a * (nz * ex - nx * ez)
-                b2z = a * (nx * ey - ny * ex)
+            b2x, b2y, b2z = _b_column(c2, s, a, nx, ny, nz)
             block[c1, c2] += cx * b2x + cy * b2y + cz * b2z
 
 
@@ -791,7 +780,7 @@ class OverdampedImplicit(Integrator):
             nl = system.nlist
             # headroom, so that a rebuild in the middle of an outer step practically never overflows
             if nl.n_pairs[0] > 0.8 * nl.capacity:
-                nl = system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+                nl = grow_list(system)
             s = self._arrays(system)
             status, steps = _advance_overdamped(
                 system.pos, system.vel, system.omega, system.radius, system.orientation, system.disp,
@@ -807,7 +796,7 @@ class OverdampedImplicit(Integrator):
                 self.spring_safety, self.work)
             done += steps
             if status == OVERFLOW:
-                system.nlist = nl.grown(int(nl.capacity * 1.5) + 16)
+                grow_list(system)
                 continue
             if status != OK:
                 return status, done
