@@ -166,6 +166,10 @@ class Sweep:
         Explicit seeds, one per replica.
     settings : mapping
         Other :class:`SimulationConfig` fields, shared by every run (``mu_p``, ``stokes_number``…).
+    zip : sequence of str, optional
+        Grid axes taken together instead of crossed (TOML: ``zip = ["phi", "f_r"]`` in
+        ``[grid]``): they must have equal lengths, and their k-th values form one combination.
+        For state points chosen per phi, such as the f_r that puts each phi at a target sigma*.
     name : str
         A label for logs, manifests and Slurm job names.
     source_text : str, optional
@@ -183,6 +187,7 @@ class Sweep:
     base_seed: int = 0
     seeds: tuple[int, ...] | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
+    zip: tuple[str, ...] = ()
     name: str = "sweep"
     source_text: str | None = field(default=None, compare=False, repr=False)
 
@@ -195,6 +200,7 @@ class Sweep:
             object.__setattr__(self, "seeds", tuple(self.seeds))
             object.__setattr__(self, "replicas", len(self.seeds))
         object.__setattr__(self, "settings", dict(self.settings))
+        object.__setattr__(self, "zip", (self.zip,) if isinstance(self.zip, str) else tuple(self.zip))
         problems = self.problems()
         if problems:
             raise SweepError(f"{self.name!r}", problems)
@@ -242,7 +248,13 @@ class Sweep:
         if not isinstance(grid, Mapping):
             problems.append(Problem(f"{source} [grid]", "is missing" if grid is None else "is not a table", "a [grid] table with at least phi"))
             grid = {}
-        for key in sorted(set(grid) - set(GRID_KEYS)):
+        if "zip" in grid:
+            value = grid["zip"]
+            if isinstance(value, list) and all(isinstance(v, str) for v in value):
+                kwargs["zip"] = tuple(value)
+            else:
+                problems.append(Problem(where("grid", "zip"), f"is {value!r}", 'a list of axis names, e.g. zip = ["phi", "f_r"]'))
+        for key in sorted(set(grid) - set(GRID_KEYS) - {"zip"}):
             hint = " (a shared setting goes in [config])" if key in _CONFIG_FIELDS else ""
             problems.append(Problem(where("grid", key), f"is not a grid axis{hint}", f"one of {list(GRID_KEYS)}"))
         for key in GRID_KEYS:
@@ -301,6 +313,8 @@ class Sweep:
             value = getattr(self, key)
             if value is not None:
                 lines.append(f"{key} = {_toml_value(list(value))}")
+        if self.zip:
+            lines.append("zip = [" + ", ".join(f'"{k}"' for k in self.zip) + "]")
         lines += ["", "[replicas]"]
         if self.seeds is not None:
             lines.append(f"seeds = {_toml_value(list(self.seeds))}")
@@ -325,7 +339,7 @@ class Sweep:
                 continue
             if len(value) == 0:
                 out.append(Problem(f"[grid] {key}", "is empty", "at least one value"))
-            if len(set(value)) != len(value):
+            if len(set(value)) != len(value) and key not in self.zip:
                 out.append(Problem(f"[grid] {key}", f"repeats values {value}", "distinct values (replicas go in [replicas])"))
             for v in value:
                 if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -340,6 +354,7 @@ class Sweep:
                 if key == "N" and (not isinstance(v, int) or v < 2):
                     out.append(Problem("[grid] N", f"has {v!r}", "integers >= 2"))
                     break
+        out += self._zip_problems()
         if self.seeds is not None:
             if len(self.seeds) == 0 or len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
                 out.append(Problem("[replicas] seeds", f"is {list(self.seeds)}", "distinct integers >= 0"))
@@ -366,14 +381,63 @@ class Sweep:
         out += [Problem("state point", text, "settings SimulationConfig accepts") for text in seen]
         return out
 
+    def _zip_problems(self) -> list[Problem]:
+        if not self.zip:
+            return []
+        out = []
+        unknown = [k for k in self.zip if k not in GRID_KEYS]
+        unset = [k for k in self.zip if k in GRID_KEYS and getattr(self, k) is None and k not in ("N", "strain")]
+        if unknown:
+            out.append(Problem("[grid] zip", f"names {unknown}, not grid axes", f"names from {list(GRID_KEYS)}"))
+        if unset:
+            out.append(Problem("[grid] zip", f"names {unset}, which the grid does not set", "axes given in [grid]"))
+        if len(set(self.zip)) != len(self.zip) or len(self.zip) < 2:
+            out.append(Problem("[grid] zip", f"is {list(self.zip)}", "two or more distinct axis names"))
+        if out:
+            return out
+        lengths = {k: len(getattr(self, k)) for k in self.zip}
+        if len(set(lengths.values())) != 1:
+            out.append(Problem("[grid] zip", f"pairs axes of different lengths {lengths}", "axes of equal length"))
+        else:
+            pairs = list(zip(*(getattr(self, k) for k in self.zip)))
+            if len(set(pairs)) != len(pairs):
+                out.append(Problem("[grid] zip", f"repeats combinations of {list(self.zip)}", "distinct combinations (replicas go in [replicas])"))
+        return out
+
     # -- the state points ------------------------------------------------------------------
     def _seed_list(self) -> tuple[int, ...]:
         return self.seeds if self.seeds is not None else tuple(self.base_seed + r for r in range(self.replicas))
 
     def _combinations(self) -> Iterator[tuple]:
-        rate = self.gamma_dot_star if self.gamma_dot_star is not None else (self.f_r if self.f_r is not None else (None,))
-        activity = self.sigma_a_star if self.sigma_a_star is not None else (self.f_a if self.f_a is not None else (0.0,))
-        return itertools.product(self.phi, rate, activity, self.N, self.strain)
+        """(phi, rate, activity, N, strain) tuples: the product of the axes, zipped ones together."""
+        rate_key = "gamma_dot_star" if self.gamma_dot_star is not None else ("f_r" if self.f_r is not None else None)
+        activity_key = "sigma_a_star" if self.sigma_a_star is not None else ("f_a" if self.f_a is not None else None)
+        keys = ("phi", rate_key, activity_key, "N", "strain")
+        # Neither rate axis: the config default f_r (None); neither activity axis: passive.
+        axes = [self.phi, getattr(self, rate_key) if rate_key else (None,),
+                getattr(self, activity_key) if activity_key else (0.0,), self.N, self.strain]
+        zipped = [i for i, k in enumerate(keys) if k is not None and k in self.zip]
+        if not zipped:
+            return itertools.product(*axes)
+        # One combined axis at the place of the first zipped one; the others drop out.
+        combined = list(zip(*(axes[i] for i in zipped)))
+        factors = [combined if i == zipped[0] else axes[i] for i in range(len(keys)) if i == zipped[0] or i not in zipped]
+
+        def expand():
+            for combo in itertools.product(*factors):
+                values: list[Any] = [None] * len(keys)
+                j = 0
+                for i in range(len(keys)):
+                    if i == zipped[0]:
+                        for z, value in zip(zipped, combo[j]):
+                            values[z] = value
+                        j += 1
+                    elif i not in zipped:
+                        values[i] = combo[j]
+                        j += 1
+                yield tuple(values)
+
+        return expand()
 
     def _config(self, phi, rate, activity, N, strain, *, seed: int) -> SimulationConfig:
         kwargs = {k: v for k, v in self.settings.items()}

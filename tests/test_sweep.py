@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
 import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -121,6 +123,38 @@ def test_toml_errors_name_key_and_line_and_are_all_collected(tmp_path):
 def test_toml_errors(tmp_path, change, needle):
     with pytest.raises(SweepError) as info:
         Sweep.from_toml(write(tmp_path, TOML.replace(*change)))
+    assert needle in str(info.value)
+
+
+def test_zipped_axes_pair_instead_of_crossing(tmp_path):
+    # one f_r per phi (e.g. each phi's f_r for sigma* = 7.29), crossed with the activity axis
+    text = TOML.replace("gamma_dot_star = [0.1, 1.0, inf]", 'f_r = [7.5, 60.0]\nzip = ["phi", "f_r"]')
+    sweep = Sweep.from_toml(write(tmp_path, text))
+    points = sweep.state_points()
+    assert len(points) == 2 * 2 * 2                      # (phi, f_r) pairs x sigma_a x replicas
+    pairs = [(p.config.phi, p.config.f_r) for p in points]
+    assert set(pairs) == {(0.50, 7.5), (0.54, 60.0)}
+    assert pairs[:4] == [(0.50, 7.5)] * 4               # the pair is the outer axis, replica fastest
+    assert [p.config.sigma_a_star for p in points[:4]] == pytest.approx([0, 0, 100, 100], abs=1e-12)
+    again = Sweep.from_mapping(tomllib.loads(dataclasses.replace(sweep, source_text=None).to_toml()))
+    assert [p.id for p in again.state_points()] == [p.id for p in points]
+    # the same points as the crossed grid restricted to the pairs: ids do not know about zip
+    crossed = Sweep.from_toml(write(tmp_path, text.replace('zip = ["phi", "f_r"]', ""), "crossed.toml"))
+    wanted = {p.id for p in crossed.state_points() if (p.config.phi, p.config.f_r) in {(0.50, 7.5), (0.54, 60.0)}}
+    assert wanted == {p.id for p in points}
+
+
+@pytest.mark.parametrize("zip_line, needle", [
+    ('zip = ["phi", "f_r"]\nf_r = [1.0]', "different lengths"),
+    ('zip = ["phi", "f_a"]\nf_r = [1.0, 2.0]', "which the grid does not set"),
+    ('zip = ["phi", "temperature"]\nf_r = [1.0, 2.0]', "not grid axes"),
+    ('zip = ["phi"]\nf_r = [1.0, 2.0]', "two or more"),
+    ('zip = "phi"\nf_r = [1.0, 2.0]', "a list of axis names"),
+])
+def test_zip_errors_are_clear(tmp_path, zip_line, needle):
+    text = TOML.replace("gamma_dot_star = [0.1, 1.0, inf]", zip_line)
+    with pytest.raises(SweepError) as info:
+        Sweep.from_toml(write(tmp_path, text))
     assert needle in str(info.value)
 
 
