@@ -84,13 +84,17 @@ def find_runs(inputs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[t
 
     A sweep directory contributes the finished points of its manifest, in index order, with the
     source ``points/<id>/run.nc``; a directory without a manifest contributes every
-    ``**/run.nc`` below it; a file is taken as it is.
+    ``**/run.nc`` below it; a file is taken as it is. With several inputs, the sources of a
+    directory start with its name (``flow/points/<id>/run.nc``), so that they say which sweep
+    a point came from.
     """
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
+    inputs = list(inputs)
     found: list[tuple[Path, str]] = []
     for item in inputs:
         path = Path(item)
+        prefix = f"{path.resolve().name}/" if len(inputs) > 1 else ""
         if path.is_dir():
             manifest = path / "manifest.json"
             if manifest.exists():
@@ -98,9 +102,9 @@ def find_runs(inputs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[t
                 for entry in sorted(entries, key=lambda e: e["index"]):
                     run = path / entry["path"] / "run.nc"
                     if run.exists():
-                        found.append((run, f"{entry['path']}/run.nc"))
+                        found.append((run, f"{prefix}{entry['path']}/run.nc"))
             else:
-                found += [(run, str(run.relative_to(path))) for run in sorted(path.rglob("run.nc"))]
+                found += [(run, prefix + str(run.relative_to(path))) for run in sorted(path.rglob("run.nc"))]
         elif path.exists():
             found.append((path, str(item)))
         else:

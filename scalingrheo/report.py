@@ -29,8 +29,10 @@ import xarray as xr
 
 from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_name, read_dataset, write_dataset
 
-#: Name of the flow-curve set shipped in ``scalingrheo/data``.
+#: Name of the flow-curve set shipped in ``scalingrheo/data``: simulator output (see its README).
 DEFAULT_DATA = "flow_curves_default.nc"
+#: The shipped SYNTHETIC set, made from the paper's fitted functions (known generating values).
+SYNTHETIC_DATA = "flow_curves_synthetic.nc"
 #: Name of the shipped run with a configuration snapshot (for the force-chain picture).
 DEFAULT_RUN = "run_snapshot_default.nc"
 #: Bootstrap replicates over whole phi curves in the default report (a fit takes ~0.1-0.5 s).
@@ -49,13 +51,13 @@ _PHASE_STEM = "phase_diagram"
 # --------------------------------------------------------------------------------------------
 # data
 # --------------------------------------------------------------------------------------------
-def default_data_path():
-    """The shipped default flow-curve set, as an :mod:`importlib.resources` Traversable.
+def default_data_path(synthetic: bool = False):
+    """The shipped default (or synthetic) flow-curve set, as an :mod:`importlib.resources` Traversable.
 
     Use it with ``importlib.resources.as_file`` (or :func:`load_flow_curves`) to get a path; it
     works from an installed package as well as from a source checkout.
     """
-    return resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)
+    return resources.files("scalingrheo.data").joinpath(SYNTHETIC_DATA if synthetic else DEFAULT_DATA)
 
 
 def load_run(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
@@ -73,8 +75,16 @@ def load_run(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
     return run, f"scalingrheo/data/{DEFAULT_RUN} (shipped with the package)"
 
 
-def load_flow_curves(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
-    """Read and validate a flow-curve set: ``path``, or the shipped default when None.
+def load_flow_curves(path: str | os.PathLike | None = None, *, synthetic: bool = False) -> tuple[xr.Dataset, str]:
+    """Read and validate a flow-curve set: ``path``, or a shipped one when None.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A flow_curves dataset (.nc).
+    synthetic : bool
+        Without ``path``: the shipped synthetic set (``flow_curves_synthetic.nc``) instead of
+        the simulator-made default (``flow_curves_default.nc``).
 
     Returns
     -------
@@ -83,9 +93,9 @@ def load_flow_curves(path: str | os.PathLike | None = None) -> tuple[xr.Dataset,
     """
     if path is not None:
         return read_dataset(path, "flow_curves"), str(path)
-    with resources.as_file(default_data_path()) as real:
+    with resources.as_file(default_data_path(synthetic)) as real:
         flow = read_dataset(real, "flow_curves")
-    return flow, f"scalingrheo/data/{DEFAULT_DATA} (shipped with the package)"
+    return flow, f"scalingrheo/data/{SYNTHETIC_DATA if synthetic else DEFAULT_DATA} (shipped with the package)"
 
 
 # --------------------------------------------------------------------------------------------
@@ -477,6 +487,16 @@ def _data_section(flow: xr.Dataset, data_label: str) -> list[str]:
             lines += ["", "**These data are SYNTHETIC**, not simulator or experimental output:", "", f"> {prov.get('what', '')}"]
         if prov.get("command"):
             lines.append(f"\nMade by `{prov['command']}`.")
+        if prov.get("simulated"):
+            cost = prov.get("cost", {})
+            lines += ["", f"Simulator output: N = {', '.join(map(str, prov.get('N', [])))} particles, "
+                          f"{', '.join(f'{s:g}' for s in prov.get('strain', []))} strain units per state point, "
+                          f"integrator {', '.join(prov.get('integrator', []))}, St = "
+                          f"{', '.join(f'{s:g}' for s in prov.get('stokes_number', []))}, k_n = "
+                          f"{', '.join(f'{k:.3g}' for k in prov.get('k_n', []))}"
+                          + (f"; {cost['points']} runs, {cost['wall_s_total'] / 3600:.2f} core-hours" if cost else "")
+                          + ". Made by:", ""]
+            lines += [f"    {command}" for command in prov.get("commands", [])]
     elif flow.attrs.get("provenance"):
         lines.append(f"* Provenance: {flow.attrs['provenance']}")
     return lines

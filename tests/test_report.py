@@ -13,12 +13,14 @@ import pytest
 from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
 from scalingrheo import plotting
 from scalingrheo.cli import main
-from scalingrheo.data.make_default_data import COMMAND, make_default_flow_curves
-from scalingrheo.report import DEFAULT_DATA, Report, load_flow_curves, make_report
+from scalingrheo.data.make_synthetic_data import COMMAND, make_synthetic_flow_curves
+from scalingrheo.report import SYNTHETIC_DATA, Report, load_flow_curves, make_report
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
-SHIPPED_FIGURES = ("flow_curves", "activity_scans", "force_chains", "collapse", "cardy", "anisotropy", "onset_f",
-                   "perturbation_g", "phase_diagrams")
+SYNTHETIC_FIGURES = ("flow_curves", "activity_scans", "force_chains", "collapse", "cardy", "anisotropy", "onset_f",
+                     "perturbation_g", "phase_diagrams")
+# the simulator-made default set carries contact numbers as well
+SHIPPED_FIGURES = SYNTHETIC_FIGURES + ("contacts_sigma", "contacts_sigma_a")
 RESULT_FILES = ("FIT.nc", "FIT.csv", "FIT.json", "cardy.json", "cardy_delta_vs_x_c.csv", "cardy_local_slopes.csv",
                 "phase_diagram.nc", "phase_diagram_lines.csv", "phase_diagram.json")
 
@@ -27,6 +29,13 @@ RESULT_FILES = ("FIT.nc", "FIT.csv", "FIT.json", "cardy.json", "cardy_delta_vs_x
 def shipped_demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo_shipped")
     assert main(["demo", "-o", str(out), "--quick", "--quiet", "--bootstrap", "3"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def synthetic_demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo_synthetic")
+    assert main(["demo", "--synthetic", "-o", str(out), "--quick", "--quiet", "--bootstrap", "3"]) == 0
     return out
 
 
@@ -58,14 +67,24 @@ def test_demo_on_shipped_data_writes_every_figure_file_and_the_report(shipped_de
     assert sorted(Path(p).stem for p in linked) == sorted(SHIPPED_FIGURES)
     for rel in linked:                       # relative paths that resolve from the report's directory
         assert not Path(rel).is_absolute() and (shipped_demo / rel).exists()
-    assert "SYNTHETIC" in text and COMMAND in text
+    assert "SYNTHETIC" not in text and "scalingrheo simulator" in text
+    assert "make_default_data build" in text                  # the commands that made the data
     result = read_dataset(shipped_demo / "FIT.nc", "collapse_result")
     assert "stderr_bootstrap" in result
 
 
-def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(shipped_demo):
-    text = (shipped_demo / "report.md").read_text()
-    fit = json.loads((shipped_demo / "FIT.json").read_text())
+def test_demo_on_the_synthetic_set_says_so_and_draws_no_contacts(synthetic_demo):
+    names = sorted(p.stem for p in (synthetic_demo / "figures").glob("*.png"))
+    assert names == sorted(SYNTHETIC_FIGURES)
+    text = (synthetic_demo / "report.md").read_text()
+    assert "SYNTHETIC" in text and COMMAND in text and "no contact-number figures" in text
+
+
+@pytest.mark.parametrize("which", ["shipped", "synthetic"])
+def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, request):
+    demo = request.getfixturevalue(f"{which}_demo")
+    text = (demo / "report.md").read_text()
+    fit = json.loads((demo / "FIT.json").read_text())
     rows = _table_rows(text, "| parameter |")
     assert set(rows) == set(fit["parameters"])
     for name, cells in rows.items():
@@ -76,9 +95,10 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(shipped_demo)
             assert cells[2] == "—"
         else:
             assert float(cells[2]) == pytest.approx(par["stderr_bootstrap"], rel=1e-5), name
-    truth = json.loads(load_flow_curves()[0].attrs["provenance"])["params"]
-    for name, cells in rows.items():         # synthetic data: the generating values, from the file's provenance
-        assert float(cells[-1]) == pytest.approx(truth[name], rel=1e-5), name
+    if which == "synthetic":               # the generating values, from the file's provenance
+        truth = json.loads(load_flow_curves(synthetic=True)[0].attrs["provenance"])["params"]
+        for name, cells in rows.items():
+            assert float(cells[-1]) == pytest.approx(truth[name], rel=1e-5), name
     stats = fit["statistics"]
     assert re.search(rf"Points fitted: {stats['n_data']}; free parameters: {stats['n_varys']}", text)
     redchi = float(re.search(r"reduced chi-square ([0-9.eE+-]+)", text).group(1))
@@ -86,12 +106,12 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(shipped_demo)
     S = float(re.search(r"Houdayer-Hartmann S = ([0-9.eE+-]+)", text).group(1))
     assert S == pytest.approx(fit["quality"]["houdayer_hartmann"], rel=1e-3)
 
-    cardy = json.loads((shipped_demo / "cardy.json").read_text())
+    cardy = json.loads((demo / "cardy.json").read_text())
     near = _table_rows(text, "| power law |")["near x_c (delta)"]
     assert float(near[0]) == pytest.approx(cardy["delta"], rel=1e-3)
     assert int(near[3]) == cardy["near"]["n_points"]
 
-    phase = json.loads((shipped_demo / "phase_diagram.json").read_text())
+    phase = json.loads((demo / "phase_diagram.json").read_text())
     phi0 = float(re.search(r"phi0 = ([0-9.]+), phi_mu", text).group(1))
     assert phi0 == pytest.approx(phase["phi0"], rel=1e-3) and phi0 == pytest.approx(fit["parameters"]["phi0"]["value"], rel=1e-3)
     levels = _table_rows(text, "| sigma_a* |")
@@ -118,8 +138,8 @@ def test_make_report_returns_read_only_results(tmp_path):
 # --------------------------------------------------------------------------------------------
 # the shipped data
 # --------------------------------------------------------------------------------------------
-def test_shipped_dataset_is_valid_small_synthetic_and_remade_by_its_command():
-    path = resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)
+def test_shipped_synthetic_set_is_valid_small_and_remade_by_its_command():
+    path = resources.files("scalingrheo.data").joinpath(SYNTHETIC_DATA)
     with resources.as_file(path) as real:
         assert real.stat().st_size < 5e6
         flow = read_dataset(real, "flow_curves")
@@ -133,7 +153,7 @@ def test_shipped_dataset_is_valid_small_synthetic_and_remade_by_its_command():
     assert s[np.isfinite(s)].min() < 0.02 and s[np.isfinite(s)].max() > 50
     assert sa.max() == pytest.approx(200) and np.all(s[sa > 0] == pytest.approx(7.29))
     # the command remakes the file exactly (apart from the creation time)
-    again = make_default_flow_curves()
+    again = make_synthetic_flow_curves()
     for name in ("phi", "sigma_star", "sigma_a_star", "eta_r", "eta_r_err"):
         np.testing.assert_array_equal(again[name].values, flow[name].values)
     readme = (Path(str(resources.files("scalingrheo.data"))) / "README.md").read_text()

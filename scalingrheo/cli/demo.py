@@ -1,6 +1,7 @@
 """``scalingrheo demo [DATA] [-o DIR]``: from a flow-curve set to the paper's figures and a report.
 
-Without DATA the flow-curve set shipped with the package is used. The command fits the collapse,
+Without DATA the flow-curve set shipped with the package is used (simulator output; ``--synthetic``:
+the shipped set made from the paper's fitted functions). The command fits the collapse,
 prints the parameter table with errors and the collapse quality, runs the Cardy analysis,
 computes the phase diagrams at sigma_a* = 0 and 150 and writes figures, result files and
 ``report.md`` into DIR (see :func:`scalingrheo.report.make_report`).
@@ -20,8 +21,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="The whole story on one data set: collapse fit with errors, collapse quality, Cardy "
                                    "analysis, phase diagrams at two activities, the paper's figures and report.md.")
     p.add_argument("data", nargs="?", default=None,
-                   help="flow_curves dataset (.nc); default the set shipped with scalingrheo (SYNTHETIC for now, see "
-                        "scalingrheo/data/README.md)")
+                   help="flow_curves dataset (.nc); default the set shipped with scalingrheo, made by its simulator "
+                        "(see scalingrheo/data/README.md)")
+    p.add_argument("--synthetic", action="store_true",
+                   help="use the shipped SYNTHETIC set (the paper's fitted functions with noise) instead: the report "
+                        "then compares the fit with the generating values")
     p.add_argument("-o", "--output", default="scalingrheo_demo", metavar="DIR", help="output directory (default scalingrheo_demo)")
     p.add_argument("--bootstrap", type=int, default=None, metavar="N",
                    help=f"bootstrap replicates over phi curves (default {DEFAULT_BOOTSTRAP}; 0 with --quick)")
@@ -43,7 +47,9 @@ def run_demo(args: argparse.Namespace) -> int:
     from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID, load_flow_curves, load_run, make_report, num
 
     start = time.perf_counter()
-    flow, label = load_flow_curves(args.data)
+    if args.data is not None and args.synthetic:
+        raise SystemExit("scalingrheo demo: give DATA or --synthetic, not both")
+    flow, label = load_flow_curves(args.data, synthetic=args.synthetic)
     run, run_label = load_run(args.run) if (args.run or args.data is None) else (None, None)
     bootstrap = args.bootstrap if args.bootstrap is not None else (0 if args.quick else DEFAULT_BOOTSTRAP)
     grid = args.grid if args.grid is not None else (60 if args.quick else DEFAULT_GRID)

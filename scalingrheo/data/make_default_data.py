@@ -1,100 +1,239 @@
-"""Make the default flow-curve set shipped with scalingrheo (``flow_curves_default.nc``).
+"""Make the default flow-curve set shipped with scalingrheo (``flow_curves_default.nc``) from sweeps.
 
-SYNTHETIC: the data are made by :func:`scalingrheo.synthetic.make_flow_curves` from the paper's
-fitted functions (:func:`scalingrheo.synthetic.paper_truth`), with phi0, x_c, F0, A and w assumed,
-not by the simulator. A later sweep with the bundled simulator replaces the file; the demo reads
-whatever file is there.
+The set is output of the bundled simulator, made in two stages (the sweep files are in
+``scalingrheo/data/sweeps/``; every command runs from the repository root):
 
-Run from the repository root::
+1. passive flow curves, sigma_a* = 0, seven repulsion strengths f_r per phi (sigma* ~ 0.005 to inf)::
 
-    python -m scalingrheo.data.make_default_data
+       scalingrheo sweep scalingrheo/data/sweeps/default_flow_curves.toml -o scratch/default_sweep/flow --workers 2
 
-(``-o PATH`` writes elsewhere.) The output is deterministic apart from its ``created`` attribute.
+2. activity scans at sigma* = 7.29 (the paper's Fig. 1b). sigma* is an output of a rate-controlled
+   run, so the f_r that puts each phi at 7.29 is read off stage 1 (f_r = eta_r(7.29)/7.29, with
+   ln eta_r interpolated in 1/sigma* between the two runs that bracket it), and written as a sweep
+   file with one f_r per phi (``zip = ["phi", "f_r"]``)::
+
+       python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow
+       scalingrheo sweep scalingrheo/data/sweeps/default_activity.toml -o scratch/default_sweep/activity --workers 2
+
+3. the flow-curve set: every run's steady state (MSER-5 transient, blocking errors), with
+   provenance (sweep files, the commands, N, strains, wall time)::
+
+       python -m scalingrheo.data.make_default_data build scratch/default_sweep/flow scratch/default_sweep/activity
+
+Deterministic: the simulator reproduces every run from its seed, so the commands remake the file
+(apart from its ``created`` attribute) on any machine with the same code.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import warnings
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from data_schema import FLOW_CURVES, write_dataset
-from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
+from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
+from scalingrheo.collect import collect_run, collect_runs, find_runs
 
-#: Volume fractions of the set (the paper's range, 0.50-0.565).
-PHIS = (0.50, 0.52, 0.54, 0.55, 0.56, 0.565)
-#: Stress sigma* of the activity scans (the paper's Fig. 1b).
-ACTIVE_SIGMA_STAR = 7.29
-#: Active stresses sigma_a* of the scans at ACTIVE_SIGMA_STAR (0 is the passive point).
-SIGMA_A_STAR = (0.0, 10.0, 25.0, 50.0, 75.0, 100.0, 125.0, 150.0, 175.0, 200.0)
-#: Finite stresses per phi before trimming (log-spaced 0.01-100, shifted per phi), plus inf.
-N_STRESSES = 13
-#: Relative noise of eta_r (log-normal), of the order of a simulation point's error bar.
-NOISE = 0.04
-#: No rise of eta_r past its minimum along the activity scans (``active_rise`` of make_flow_curves):
-#: the paper's fitted functions have none, and an assumed one biases the fitted g (see README.md).
-ACTIVE_RISE = None
-SEED = 20261212
+__all__ = ["ACTIVE_SIGMA_STAR", "SIGMA_A_STAR", "build_default_flow_curves", "f_r_for_sigma_star", "plan_activity"]
+
+HERE = Path(__file__).parent
+SWEEPS = HERE / "sweeps"
 FILENAME = "flow_curves_default.nc"
-COMMAND = "python -m scalingrheo.data.make_default_data"
+#: Stress of the activity scans (the paper's Fig. 1b).
+ACTIVE_SIGMA_STAR = 7.29
+#: Active stresses of the scans (0: the passive point at the scan's f_r).
+SIGMA_A_STAR = (0.0, 20.0, 50.0, 100.0, 200.0)
+ACTIVITY = SWEEPS / "default_activity.toml"
+COMMANDS = (
+    "scalingrheo sweep scalingrheo/data/sweeps/default_flow_curves.toml -o scratch/default_sweep/flow --workers 2",
+    "python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow",
+    "scalingrheo sweep scalingrheo/data/sweeps/default_activity.toml -o scratch/default_sweep/activity --workers 2",
+    "python -m scalingrheo.data.make_default_data build scratch/default_sweep/flow scratch/default_sweep/activity",
+)
 
 
-def make_default_flow_curves(seed: int = SEED) -> xr.Dataset:
-    """The default flow-curve set (synthetic, from the paper's fitted functions).
+def f_r_for_sigma_star(sigma_star, eta_r, target: float, force_unit: float = 1.0) -> float:
+    """The repulsion f_r at which a passive flow curve sits at ``target`` sigma*.
+
+    At sigma* the rate-controlled run has f_r = eta_r(sigma*) eta_f shear_rate a^2 / sigma*, so
+    only eta_r at the target is needed. It is interpolated linearly in ln eta_r against 1/sigma*
+    between the two neighbouring runs (in sigma*) that bracket the target, so that sigma* = inf
+    (1/sigma* = 0, the f_r = 0 run) can be one end: the onset f = exp(-sigma0/sigma*) is smooth in
+    1/sigma*. The first bracket from the low-stress end is used.
 
     Parameters
     ----------
-    seed : int
-        Random seed of the stress grids and the noise.
+    sigma_star, eta_r : array_like
+        Steady sigma* (inf allowed) and eta_r of the runs of one flow curve.
+    target : float
+        sigma* wanted.
+    force_unit : float
+        eta_f shear_rate a^2 of the runs (1 in the simulator's default units).
 
-    Returns
-    -------
-    xarray.Dataset
-        A valid ``flow_curves`` dataset: ``phi``, ``sigma_star`` (0.01 ... 100 and inf, ragged
-        per phi, with sigma* = 7.29 on every curve), ``sigma_a_star`` (0, and 10 ... 200 at
-        sigma* = 7.29), ``eta_r`` with 4 % log-normal noise and ``eta_r_err``. No ``n_fc``:
-        the scaling model does not predict contact numbers.
+    Raises
+    ------
+    ValueError
+        If no neighbouring pair brackets the target (the message gives the sigma* range).
     """
-    model, params = paper_truth("per_phi", phis=PHIS)
-    grids = ragged_stress_grid(PHIS, N_STRESSES, 1e-2, 1e2, seed=seed, include_inf=True)
-    # every flow curve passes through the scan stress, so each scan starts from its passive point
-    grids = [np.unique(np.append(g, ACTIVE_SIGMA_STAR)) for g in grids]
-    flow = make_flow_curves(params, model, phis=PHIS, sigma_star=grids, sigma_a_star=SIGMA_A_STAR,
-                            active_sigma_star=ACTIVE_SIGMA_STAR, noise=NOISE, seed=seed, active_rise=ACTIVE_RISE)
-    provenance = json.loads(flow.attrs["provenance"])
-    provenance.update({
-        "synthetic": True,
-        "command": COMMAND,
-        "what": "SYNTHETIC flow curves from the paper's fitted functions (Bhowmik & Ness: sigma0 = 0.25, beta = 1, "
-                "sigma_a0 = 125, alpha = 3.2, C = 7.51 phi - 2.85, delta = 1.48) with ASSUMED phi0 = 0.64, "
-                "x_c (phi_mu = 0.58), F0 = 0.5, A = 0.25, w = 1, and 4 % log-normal noise; no rise of eta_r past "
-                "its minimum along the activity scans; no contact numbers. Not simulator output: to be replaced by "
-                "a simulator sweep.",
-        "phis": list(PHIS), "active_sigma_star": ACTIVE_SIGMA_STAR, "sigma_a_star": list(SIGMA_A_STAR),
-        "n_stresses": N_STRESSES,
-    })
-    attrs = dict(flow.attrs)
-    attrs["origin"] = "scalingrheo.synthetic (SYNTHETIC: paper's fitted functions, assumed phi0/x_c/F0/A/w)"
+    s = np.asarray(sigma_star, float)
+    eta = np.asarray(eta_r, float)
+    keep = (s > 0) & ~np.isnan(s) & np.isfinite(eta) & (eta > 0)
+    s, eta = s[keep], eta[keep]
+    order = np.argsort(s)
+    u, ln_eta = 1.0 / s[order], np.log(eta[order])
+    u_target = 1.0 / target
+    for k in range(u.size - 1):
+        if u[k + 1] <= u_target <= u[k]:
+            t = (u_target - u[k]) / (u[k + 1] - u[k]) if u[k + 1] != u[k] else 0.0
+            eta_target = math.exp(ln_eta[k] + t * (ln_eta[k + 1] - ln_eta[k]))
+            return float(eta_target * force_unit / target)
+    raise ValueError(f"sigma* = {target} is not bracketed by the runs (sigma* from {s.min():.3g} to {s.max():.3g}); "
+                     "add f_r values (or the f_r = 0 run) to the flow-curve sweep")
+
+
+def _passive_curves(stage1_dir) -> dict[float, list[tuple[float, float, float, float]]]:
+    """(f_r, sigma*, eta_r, eta_f shear_rate a^2) of every valid passive run of a sweep directory, by phi."""
+    curves: dict[float, list[tuple[float, float, float, float]]] = defaultdict(list)
+    for path, source in find_runs(stage1_dir):
+        run = read_dataset(path, kind=RUN.name)
+        if float(run.attrs["f_a"]) != 0.0:
+            continue
+        point = collect_run(run, source)
+        if point.valid:
+            unit = float(run.attrs["eta_f"]) * float(run.attrs["shear_rate"]) * float(run.attrs["a"]) ** 2
+            curves[round(point.phi, 6)].append((float(run.attrs["f_r"]), point.steady["sigma_star"].mean,
+                                                point.steady["eta_r"].mean, unit))
+    return dict(sorted(curves.items()))
+
+
+def plan_activity(stage1_dir, output=ACTIVITY, target: float = ACTIVE_SIGMA_STAR,
+                  sigma_a_star=SIGMA_A_STAR, base=None) -> str:
+    """Write the stage-2 sweep file: at each phi of stage 1, the f_r for sigma* = ``target``.
+
+    N, strain, replicas and ``[config]`` are those of the stage-1 sweep file ``base`` (default:
+    the one in the sweep directory, ``stage1_dir/sweep.toml``). Returns the TOML text (also
+    written to ``output``, atomically).
+    """
+    import tomllib
+
+    from data_schema import atomic_write_bytes
+
+    base = tomllib.loads(Path(base or Path(stage1_dir) / "sweep.toml").read_text())
+    phis, f_rs, lines = [], [], []
+    for phi, runs in _passive_curves(stage1_dir).items():
+        f_r, s, eta, unit = zip(*runs)
+        value = float(f"{f_r_for_sigma_star(s, eta, target, unit[0]):.3g}")
+        phis.append(phi)
+        f_rs.append(value)
+        lines.append(f"#   phi = {phi}: f_r = {value} from " + ", ".join(
+            f"(f_r {a:g}: sigma* {b:.3g}, eta_r {e:.3g})" for a, b, e, _ in sorted(runs, reverse=True)))
+    grid = base["grid"]
+    config = "\n".join(f"{k} = {json.dumps(v)}" for k, v in base["config"].items())
+    text = "\n".join([
+        f"# Stage 2 of the shipped default dataset: activity scans at sigma* = {target} (the paper's Fig. 1b).",
+        "# Written by `python -m scalingrheo.data.make_default_data plan-activity <stage-1 sweep dir>`: the f_r of",
+        f"# each phi puts its passive run at sigma* = {target}: f_r = eta_r({target}) / {target}, ln eta_r",
+        "# interpolated in 1/sigma* between the stage-1 runs that bracket it:",
+        *lines,
+        'name = "default_activity"',
+        "",
+        "[grid]",
+        f"phi = {json.dumps(phis)}",
+        f"f_r = {json.dumps(f_rs)}",
+        'zip = ["phi", "f_r"]',
+        f"sigma_a_star = {json.dumps([float(v) for v in sigma_a_star])}",
+        f"N = {grid['N']}",
+        f"strain = {grid['strain']}",
+        "",
+        "[replicas]",
+        f"count = {base['replicas']['count']}",
+        f"base_seed = {base['replicas']['base_seed']}",
+        "",
+        "[config]",
+        config,
+        "",
+    ])
+    atomic_write_bytes(Path(output), text.encode())
+    return text
+
+
+def _sweep_costs(dirs) -> dict:
+    """Wall time per point from the sweeps' status files (seconds; as run, on whatever machine)."""
+    times = []
+    for d in dirs:
+        for status in sorted(Path(d).glob("points/*/status.json")):
+            entry = json.loads(status.read_text())
+            if entry.get("state") == "done" and entry.get("elapsed_s"):
+                times.append(float(entry["elapsed_s"]))
+    if not times:
+        return {}
+    return {"points": len(times), "wall_s_total": round(sum(times), 1), "wall_s_median": round(float(np.median(times)), 1)}
+
+
+def build_default_flow_curves(sweep_dirs) -> xr.Dataset:
+    """The default flow-curve set from the two sweep directories (see the module docstring).
+
+    Every run becomes one point (replicas are not merged); jammed or broken runs stay in with
+    ``valid = False``. The ``provenance`` attribute records the sweep files, the commands, N and
+    strains, the steady-state settings and the wall time of the sweeps.
+    """
+    sweep_dirs = [Path(d) for d in sweep_dirs]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # short-run warnings are kept in the provenance by collect
+        flow = collect_runs(sweep_dirs)
+    runs, strains = [], set()
+    for path, _ in find_runs(sweep_dirs):
+        run = read_dataset(path, kind=RUN.name)
+        runs.append(run.attrs)
+        strains.add(round(float(run["strain"].values[-1]), 6))
+    collected = json.loads(flow.attrs["provenance"])
+    collected["inputs"] = [str(d) for d in sweep_dirs]  # relative, as given: no machine paths
+    provenance = {
+        "simulated": True,
+        "commands": list(COMMANDS),
+        "sweep_files": {d.name: (d / "sweep.toml").read_text() for d in sweep_dirs if (d / "sweep.toml").exists()},
+        "N": sorted({int(a["N"]) for a in runs}),
+        "strain": sorted(strains),
+        "integrator": sorted({str(a["integrator"]) for a in runs}),
+        "stokes_number": sorted({float(a["stokes_number"]) for a in runs}),
+        "k_n": sorted({float(a["k_n"]) for a in runs}),
+        "mu_p": sorted({float(a["mu_p"]) for a in runs}),
+        "code_version": sorted({str(a.get("code_version", "")) for a in runs}),
+        "cost": _sweep_costs(sweep_dirs),
+        "collect": collected,
+    }
+    attrs = {k: v for k, v in flow.attrs.items() if k not in ("schema", "schema_version")}
+    attrs["origin"] = (f"scalingrheo simulator (inertial DEM, N = {', '.join(map(str, provenance['N']))}, "
+                       f"{', '.join(f'{s:g}' for s in provenance['strain'])} strain units per point)")
     attrs["provenance"] = json.dumps(provenance)
-    attrs.pop("schema", None)
-    attrs.pop("schema_version", None)
     data = {name: flow[name].values for name in flow.data_vars}
-    data["source"] = np.array([f"synthetic (paper_truth, seed {seed})"] * flow.sizes["point"])
     return FLOW_CURVES.build(data, attrs)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m scalingrheo.data.make_default_data", description=__doc__.splitlines()[0])
-    parser.add_argument("-o", "--output", default=str(Path(__file__).with_name(FILENAME)),
-                        help=f"where to write (default scalingrheo/data/{FILENAME})")
-    parser.add_argument("--seed", type=int, default=SEED, help=f"random seed (default {SEED})")
+    parser = argparse.ArgumentParser(prog="python -m scalingrheo.data.make_default_data",
+                                     description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="step", required=True)
+    plan = sub.add_parser("plan-activity", help="write the stage-2 sweep file from the stage-1 sweep directory")
+    plan.add_argument("stage1", help="stage-1 sweep directory (passive flow curves)")
+    plan.add_argument("-o", "--output", default=str(ACTIVITY), help=f"sweep file to write (default {ACTIVITY.relative_to(HERE.parent.parent)})")
+    build = sub.add_parser("build", help="collect the sweeps into the shipped flow-curve set")
+    build.add_argument("sweeps", nargs="+", help="sweep directories (stage 1 and stage 2)")
+    build.add_argument("-o", "--output", default=str(HERE / FILENAME), help=f"where to write (default scalingrheo/data/{FILENAME})")
     args = parser.parse_args(argv)
-    flow = make_default_flow_curves(args.seed)
+    if args.step == "plan-activity":
+        print(plan_activity(args.stage1, args.output))
+        print(f"wrote {args.output}")
+        return 0
+    flow = build_default_flow_curves(args.sweeps)
     path = write_dataset(flow, args.output)
-    print(f"wrote {path}: {flow.sizes['point']} points, {path.stat().st_size / 1e3:.0f} kB (SYNTHETIC)")
+    valid = int(np.asarray(flow["valid"].values, bool).sum())
+    print(f"wrote {path}: {flow.sizes['point']} points ({valid} valid), {path.stat().st_size / 1e3:.0f} kB")
     return 0
 
 
