@@ -75,10 +75,10 @@ def test_shipped_default_set_is_simulator_output_small_and_complete():
     assert s[np.isfinite(s)].min() < 0.02
     assert sa.max() == pytest.approx(200)
     assert np.all(np.isfinite(flow["n_fc"].values)) and np.all(flow["n_fc_err"].values >= 0)
-    # stage 2: at every phi a scan up to sigma_a* = 200 whose passive point sits near sigma* = 7.29
+    # stage 2: at three phi a scan up to sigma_a* = 200 whose passive point sits near sigma* = 7.29
     # (the f_r was interpolated from stage 1; a 3-strain run's sigma* scatters by tens of per cent)
     source = flow["source"].values.astype(str)
     scan = np.char.startswith(source, "activity/")
-    assert set(np.unique(phi[scan])) == set(np.unique(phi))
+    assert np.unique(phi[scan]).tolist() == pytest.approx([0.50, 0.54, 0.56])
     passive_scan = scan & (sa == 0)
     assert np.all(np.abs(np.log(s[passive_scan] / 7.29)) < np.log(2.0)), s[passive_scan]

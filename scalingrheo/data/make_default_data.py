@@ -12,7 +12,7 @@ The set is output of the bundled simulator, made in two stages (the sweep files 
    ln eta_r interpolated in 1/sigma* between the two runs that bracket it), and written as a sweep
    file with one f_r per phi (``zip = ["phi", "f_r"]``)::
 
-       python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow
+       python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow --phi 0.50 0.54 0.56
        scalingrheo sweep scalingrheo/data/sweeps/default_activity.toml -o scratch/default_sweep/activity --workers 2
 
 3. the flow-curve set: every run's steady state (MSER-5 transient, blocking errors), with
@@ -51,7 +51,7 @@ SIGMA_A_STAR = (0.0, 20.0, 50.0, 100.0, 200.0)
 ACTIVITY = SWEEPS / "default_activity.toml"
 COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/default_flow_curves.toml -o scratch/default_sweep/flow --workers 2",
-    "python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow",
+    "python -m scalingrheo.data.make_default_data plan-activity scratch/default_sweep/flow --phi 0.50 0.54 0.56",
     "scalingrheo sweep scalingrheo/data/sweeps/default_activity.toml -o scratch/default_sweep/activity --workers 2",
     "python -m scalingrheo.data.make_default_data build scratch/default_sweep/flow scratch/default_sweep/activity",
 )
@@ -112,12 +112,13 @@ def _passive_curves(stage1_dir) -> dict[float, list[tuple[float, float, float, f
 
 
 def plan_activity(stage1_dir, output=ACTIVITY, target: float = ACTIVE_SIGMA_STAR,
-                  sigma_a_star=SIGMA_A_STAR, base=None) -> str:
+                  sigma_a_star=SIGMA_A_STAR, base=None, phis=None) -> str:
     """Write the stage-2 sweep file: at each phi of stage 1, the f_r for sigma* = ``target``.
 
     N, strain, replicas and ``[config]`` are those of the stage-1 sweep file ``base`` (default:
-    the one in the sweep directory, ``stage1_dir/sweep.toml``). Returns the TOML text (also
-    written to ``output``, atomically).
+    the one in the sweep directory, ``stage1_dir/sweep.toml``). ``phis``: scan only these volume
+    fractions (default: every phi of stage 1). Returns the TOML text (also written to ``output``,
+    atomically).
     """
     import tomllib
 
@@ -125,7 +126,13 @@ def plan_activity(stage1_dir, output=ACTIVITY, target: float = ACTIVE_SIGMA_STAR
 
     base = tomllib.loads(Path(base or Path(stage1_dir) / "sweep.toml").read_text())
     phis, f_rs, lines = [], [], []
-    for phi, runs in _passive_curves(stage1_dir).items():
+    curves = _passive_curves(stage1_dir)
+    if phis is not None:
+        missing = [p for p in phis if round(p, 6) not in curves]
+        if missing:
+            raise ValueError(f"no passive runs at phi = {missing} in {stage1_dir} (it has {sorted(curves)})")
+        curves = {p: curves[p] for p in sorted(round(p, 6) for p in phis)}
+    for phi, runs in curves.items():
         f_r, s, eta, unit = zip(*runs)
         value = float(f"{f_r_for_sigma_star(s, eta, target, unit[0]):.3g}")
         phis.append(phi)
@@ -221,13 +228,14 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="step", required=True)
     plan = sub.add_parser("plan-activity", help="write the stage-2 sweep file from the stage-1 sweep directory")
     plan.add_argument("stage1", help="stage-1 sweep directory (passive flow curves)")
+    plan.add_argument("--phi", type=float, nargs="+", default=None, help="scan only these phi (default: all of stage 1)")
     plan.add_argument("-o", "--output", default=str(ACTIVITY), help=f"sweep file to write (default {ACTIVITY.relative_to(HERE.parent.parent)})")
     build = sub.add_parser("build", help="collect the sweeps into the shipped flow-curve set")
     build.add_argument("sweeps", nargs="+", help="sweep directories (stage 1 and stage 2)")
     build.add_argument("-o", "--output", default=str(HERE / FILENAME), help=f"where to write (default scalingrheo/data/{FILENAME})")
     args = parser.parse_args(argv)
     if args.step == "plan-activity":
-        print(plan_activity(args.stage1, args.output))
+        print(plan_activity(args.stage1, args.output, phis=args.phi))
         print(f"wrote {args.output}")
         return 0
     flow = build_default_flow_curves(args.sweeps)
