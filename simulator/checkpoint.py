@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from data_schema import atomic_write_bytes
+from simulator import forces as fk
 from simulator.config import SimulationConfig
 from simulator.neighbours import allocate_arrays
 from simulator.state import System
@@ -88,6 +89,10 @@ def load_checkpoint(path: str | Path, config: SimulationConfig) -> tuple[System,
     nl.sliding[:n_pairs] = data["nl_sliding"]
     nl.n_pairs[0] = n_pairs
     kwargs = {name: np.array(data[name]) for name in System.STATE_ARRAYS}
+    # checkpoints from before an optional switch was added have shorter vectors: the switch was off
+    for name, size in (("params", fk.N_PARAMS), ("flags", fk.N_FLAGS)):
+        if kwargs[name].shape[0] < size:
+            kwargs[name] = np.concatenate([kwargs[name], np.zeros(size - kwargs[name].shape[0], kwargs[name].dtype)])
     kwargs.update({name: np.array(data[name]) for name in ("radius", "mass", "inertia", "stress", "stats")})
     system = System(nlist=nl, box_length=float(meta["box_length"]), seed=int(meta["seed"]),
                     tumble_steps=int(meta["tumble_steps"]), **kwargs)

@@ -46,6 +46,10 @@ DT_DRAG = 0.1
 """dt <= 0.1 m / (6 pi eta_f a): the one-body drag relaxation."""
 
 
+OPTIONAL_DEFAULTS = {"lubrication_rotation": False}
+"""Fields that :meth:`SimulationConfig.to_dict` leaves out when they have these values."""
+
+
 class ConfigError(ValueError):
     """A simulation configuration is invalid; the message lists every bad field."""
 
@@ -92,6 +96,15 @@ class SimulationConfig:
         Lubrication acts for h < lubrication_cutoff * a' (0.5).
     gap_clamp : float
         h_eff = max(h, gap_clamp * a') (0.001).
+    lubrication_rotation : bool
+        Add the leading-order Jeffrey–Onishi rotational ("pump") lubrication (PHYSICS.md 2.2 allows
+        it as an option; off by default, not in the paper). Per pair with h < lubrication_cutoff a',
+        a pure couple T_i = −zeta_r (I − nn)(ω_i − ω_j), T_j = −T_i, with
+        zeta_r = (24/5) π eta_f â³ ln(ā / h_eff) (code_force · a · code_time; â = a_i a_j/(a_i + a_j),
+        ā = (a_i + a_j)/2, the same clamped h_eff): it resists the relative spin of neighbours that
+        roll on each other without slip. No force, so no stress part. Inertial integrator only.
+        At its default (False) it is left out of :meth:`to_dict`, so the ids and checkpoints of
+        runs made before it existed stay valid.
     sample_every : float
         Strain between samples of the time series.
     checkpoint_every : float
@@ -120,6 +133,7 @@ class SimulationConfig:
     dt: float | None = None
     lubrication_cutoff: float = 0.5
     gap_clamp: float = 0.001
+    lubrication_rotation: bool = False
     sample_every: float = 0.01
     checkpoint_every: float = 1.0
     max_overlap_abort: float = 0.1
@@ -144,6 +158,11 @@ class SimulationConfig:
         need(self.integrator in INTEGRATORS, f"integrator = {self.integrator!r}: expected one of {INTEGRATORS}")
         need(self.integrator != "inertial" or self.stokes_number > 0, "stokes_number = 0 needs integrator = 'overdamped'")
         need(isinstance(self.seed, int) and self.seed >= 0, f"seed = {self.seed}: expected an integer >= 0")
+        need(isinstance(self.lubrication_rotation, bool),
+             f"lubrication_rotation = {self.lubrication_rotation!r}: expected true or false")
+        need(not (self.lubrication_rotation and self.integrator == "overdamped"),
+             "lubrication_rotation = True is not supported by integrator = 'overdamped' yet (its resistance "
+             "matrix and preconditioner have no rotational couple); use integrator = 'inertial' or switch it off")
         if problems:
             raise ConfigError("invalid simulation configuration:\n  - " + "\n  - ".join(problems))
 
@@ -263,7 +282,16 @@ class SimulationConfig:
 
     # -- conversion -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """All fields, except opt-in model options left at their default (``OPTIONAL_DEFAULTS``).
+
+        Those came after state-point ids and checkpoints existed; leaving them out at their default
+        keeps the ids and checkpoints of the runs made before them (``from_dict`` restores them).
+        """
+        d = dataclasses.asdict(self)
+        for name, default in OPTIONAL_DEFAULTS.items():
+            if d[name] == default:
+                del d[name]
+        return d
 
     def replace(self, **changes) -> "SimulationConfig":
         return dataclasses.replace(self, **changes)

@@ -11,6 +11,12 @@ T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n ×
 unit vector seen from j, n_ji = −n; both are the same torque. With one n for the pair the two torques
 have the same sign: the couple spins both spheres so as to reduce the slip.)
 
+Optional rotational ("pump") lubrication (flag F_ROTATION, :func:`rotation_coefficient`): a pure
+couple T_i = −ζ_r (I − nn)(ω_i − ω_j), T_j = −T_i, with no force. It resists the relative spin of
+near-contact spheres also when their surfaces roll on each other without slip (Δv_t = 0), where the
+shear term gives nothing. It conserves angular momentum exactly (T_i + T_j = 0) and dissipates
+−ζ_r |(I − nn)(ω_i − ω_j)|² ≤ 0 in every frame rotating uniformly.
+
 Stress: each kernel adds Σ r_ij ⊗ F_i = −Σ r_ij ⊗ F_(j←i) per force type into ``stress`` (not yet
 divided by the volume), components (xx, yy, zz, xy, xz, yz) with r first.
 """
@@ -38,14 +44,16 @@ P_FA = 9         # active force f_a
 P_REACH = 10     # lubrication (and list) cutoff, in units of a'
 P_CLAMP = 11     # gap clamp, in units of a'
 P_DT = 12        # time step
-N_PARAMS = 13
+P_ROTATION = 13  # multiplier of the rotational ("pump") lubrication coefficient (1: Jeffrey–Onishi)
+N_PARAMS = 14
 
 # Indices into the integer flag vector ``flags``: which force types to compute.
 F_LUBRICATION = 0
 F_FRICTION = 1
 F_REPULSION = 2
 F_ACTIVITY = 3
-N_FLAGS = 4
+F_ROTATION = 4   # rotational ("pump") lubrication couple; only with F_LUBRICATION
+N_FLAGS = 5
 
 # Rows of the stress accumulator (3, 6).
 S_CONTACT = 0
@@ -84,6 +92,40 @@ def resistance_coefficients(a_i, a_j, h, eta_f, clamp):
 
 
 @njit(cache=True)
+def rotation_coefficient(a_i, a_j, h, eta_f, clamp):
+    """Rotational ("pump") lubrication coefficient of a pair, symmetric in i ↔ j (code_torque · time).
+
+    zeta_r = (24/5) π η_f â³ ln(ā / h_eff), with h_eff = max(h, clamp · a') as for squeeze and shear.
+    The couple is T_i = −zeta_r (I − nn)(ω_i − ω_j), T_j = −T_i (see :func:`pair_forces`).
+
+    Where it comes from. In the leading logarithmic order of Jeffrey & Onishi (1984) the tangential
+    resistance of a near-contact pair is a dissipation D = A |Δv_t|² + 2B Δv_t·(n × p) + C |p_t|²
+    in the surface slip Δv_t and the relative spin p = ω_i − ω_j (the only two motions, per tangent
+    direction, that are not rigid-body motions of the pair). A = 6π η_f Y ln(ā/h) is our shear
+    coefficient; fitting Y^B_11 = −(1/5)β(4+β)/(1+β)², Y^C_11 = (2/5)β/(1+β) and
+    Y^C_12 = (4/5)β²/(1+β)⁴ (β = a_j/a_i, normalised by 4π η_f a_i², 8π η_f a_i³ and
+    π η_f (a_i + a_j)³) gives C = (24/5) π η_f â³ ln(ā/h), symmetric, and
+    B = (12/5) π η_f a_i² a_j² (a_i − a_j)/(a_i + a_j)³ ln(ā/h), which vanishes for equal spheres
+    and is **not** included (for a : 1.4a, |B| is 8–11 % of A a_i; it would add a force B n × p and
+    a couple ±B n × Δv_t).
+    Equal spheres: C = (3/5) π η_f a³ ln(a/h), so that shear + pump reproduce Y^C_11 = (1/5) ln and
+    Y^C_12 = (1/20) ln exactly.
+
+    LAMMPS ``lubricate/poly`` (flaglog = 1, since its 29 Jul 2016 revision) instead applies
+    T_i = −8π η_f a_i³ [2β/(5(1+β)) ln(a_i/h) + O(h ln h)] (ω_i − ω_j)_t, i.e. the whole of
+    Y^C_11 = (16/5) π η_f a_i² â ln(a_i/h) on top of the shear term's torque (which already holds
+    part of Y^C_11), with particle i's radius in the log (so T_j ≠ −T_i for unequal radii). For
+    equal spheres that is 1.6 π η_f a³ ln(a/h), 8/3 times ours.
+    """
+    a_min = min(a_i, a_j)
+    h_eff = max(h, clamp * a_min)
+    a_sum = a_i + a_j
+    a_hat = a_i * a_j / a_sum
+    a_bar = 0.5 * a_sum
+    return 4.8 * math.pi * eta_f * a_hat * a_hat * a_hat * math.log(a_bar / h_eff)
+
+
+@njit(cache=True)
 def _add_stress(stress, row, dx, dy, dz, fx, fy, fz):
     stress[row, 0] += dx * fx
     stress[row, 1] += dy * fy
@@ -112,6 +154,8 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
     params, flags : see the P_* and F_* indices of this module.
     force, torque : (N, 3) float arrays, added to.
     stress : (3, 6) float array, added to (rows S_CONTACT, S_LUBRICATION, S_REPULSION).
+        The rotational couple (flag F_ROTATION) adds nothing: it is a pure couple, T_j = −T_i with
+        no force, so it has no pair virial (its antisymmetric stress is not part of sigma).
     stats : float array (N_STATS,)
         Running maxima: the largest overlap −h and −h/a' seen, and that pair (NaN gaps count).
     """
@@ -130,6 +174,8 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
     use_lubrication = flags[F_LUBRICATION] != 0
     use_friction = flags[F_FRICTION] != 0
     use_repulsion = flags[F_REPULSION] != 0
+    use_rotation = use_lubrication and flags[F_ROTATION] != 0
+    rotation_scale = params[P_ROTATION]
     jump = shear_rate * box_length
     for p in range(n_pairs):
         i = pair_i[p]
@@ -271,6 +317,22 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
         torque[j, 0] += a_j * mx
         torque[j, 1] += a_j * my
         torque[j, 2] += a_j * mz
+        if use_rotation:
+            # pump couple: resists the tangential relative spin, also when the surfaces roll without slip
+            zeta_r = rotation_scale * rotation_coefficient(a_i, a_j, h, eta_f, clamp)
+            px = omega[i, 0] - omega[j, 0]
+            py = omega[i, 1] - omega[j, 1]
+            pz = omega[i, 2] - omega[j, 2]
+            p_n = px * nx + py * ny + pz * nz
+            qx = zeta_r * (px - p_n * nx)
+            qy = zeta_r * (py - p_n * ny)
+            qz = zeta_r * (pz - p_n * nz)
+            torque[i, 0] -= qx
+            torque[i, 1] -= qy
+            torque[i, 2] -= qz
+            torque[j, 0] += qx
+            torque[j, 1] += qy
+            torque[j, 2] += qz
 
 
 @njit(cache=True)

@@ -766,7 +766,15 @@ class OverdampedImplicit(Integrator):
         self._scratch = s
         return s
 
+    def _refuse_unsupported(self, system: System) -> None:
+        # the explicit kernel runs with lubrication off here, so a rotational couple would be dropped silently
+        if system.flags[fk.F_ROTATION]:
+            raise NotImplementedError(
+                "the overdamped integrator has no rotational ('pump') lubrication in its resistance matrix yet; "
+                "run with integrator = 'inertial' or lubrication_rotation = False")
+
     def prepare(self, system: System) -> None:
+        self._refuse_unsupported(system)
         nl = start_list(system)
         s = self._arrays(system)
         # contact forces of the initial state; dt = 0 leaves the history as it is
@@ -775,6 +783,7 @@ class OverdampedImplicit(Integrator):
                         system.force, system.torque, s["scratch_stress"], np.zeros((3, 6)), 0.0, np.zeros(fk.N_STATS))
 
     def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        self._refuse_unsupported(system)
         done = 0
         while done < n_steps:
             nl = system.nlist

@@ -100,6 +100,9 @@ def run_dataset(config: SimulationConfig, system: System, series: dict[str, list
         "code_version": CODE_VERSION, "stress_parts": ",".join(parts),
         "stress_average": "stresses are means over each sample interval; counts at its end; max_overlap its maximum",
     }
+    if config.lubrication_rotation:
+        # only when on, so that runs without it keep their attributes
+        attrs["lubrication_rotation"] = "Jeffrey-Onishi pump couple (24/5) pi eta_f a_hat^3 ln(a_bar/h_eff); no stress part"
     return RUN.build(data, attrs)
 
 

@@ -136,11 +136,13 @@ def make_params(config: SimulationConfig, box_length: float) -> tuple[np.ndarray
     params[fk.P_REACH] = config.lubrication_cutoff
     params[fk.P_CLAMP] = config.gap_clamp
     params[fk.P_DT] = config.time_step
+    params[fk.P_ROTATION] = 1.0 if config.lubrication_rotation else 0.0
     flags = np.zeros(fk.N_FLAGS, np.int64)
     flags[fk.F_LUBRICATION] = 1
     flags[fk.F_FRICTION] = int(config.frictional)
     flags[fk.F_REPULSION] = int(config.repulsive)
     flags[fk.F_ACTIVITY] = int(not config.passive)
+    flags[fk.F_ROTATION] = int(config.lubrication_rotation)
     return params, flags
 
 

@@ -116,6 +116,7 @@ def _advance_pair(config, flag, param, value):
     (fk.F_REPULSION, fk.P_FR, {"f_r": 0.0}),
     (fk.F_FRICTION, fk.P_MU, {"mu_p": 0.0}),
     (fk.F_ACTIVITY, fk.P_FA, {"f_a": 0.0}),
+    (fk.F_ROTATION, fk.P_ROTATION, {"lubrication_rotation": False}),
 ])
 def test_skipping_a_force_type_changes_nothing_else(flag, param, setting):
     config = SimulationConfig(**{**SMALL, "phi": 0.56, **setting})
