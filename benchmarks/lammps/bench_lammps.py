@@ -2,7 +2,10 @@
 
 Run on demand, never in CI (LAMMPS, Debian package ``lammps``, is a benchmark-only dependency)::
 
-    OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/lammps/bench_lammps.py --N 250 --strain 0.02
+    OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m benchmarks.lammps.bench_lammps --N 250 --strain 0.02
+
+From the repository root with ``python -m``: ``python benchmarks/lammps/bench_lammps.py`` puts this
+folder, not the checkout, first on ``sys.path`` and may import another installed ``simulator``.
 
 What it does, for each N:
 
@@ -12,6 +15,10 @@ What it does, for each N:
    lubricate/poly ...``, ``fix nve/sphere``, ``fix deform ... xy erate remap v``;
 3. runs ``lmp`` for ``--strain`` of strain with our inertial time step, and times it;
 4. runs ``simulator.simulate`` on the same packing and settings (inertial, then overdamped);
+   with ``--rotation`` also inertial runs with the rotational ("pump") lubrication couple
+   (``lubrication_rotation = True``) at each ``--rotation-scale`` (1 = Jeffrey–Onishi; 8/3 = the
+   strength of lubricate/poly's pump term for equal spheres, a probe only, see
+   ``simulator.forces.rotation_coefficient``);
 5. prints a table: ms/step, s per strain unit, eta_r over the same window, and the ratios.
 
 Scene: frictional (mu_p = 1), passive, sigma* = inf (f_r = 0, so ``yukawa/colloid`` is not used:
@@ -154,11 +161,43 @@ def run_lammps(workdir: Path, config: SimulationConfig, packing, steps: int, eve
     return {"wall": wall, "loop_time": loop_time, "version": version, "series": series}
 
 
-def run_ours(config: SimulationConfig) -> dict:
-    """Run our simulator (the packing comes from the same seed); return wall time and the dataset."""
-    start = time.perf_counter()
-    run = simulate(config, progress=False)
-    return {"wall": time.perf_counter() - start, "run": run}
+def run_ours(config: SimulationConfig, rotation_scale: float = 1.0) -> dict:
+    """Run our simulator (the packing comes from the same seed); return wall time and the dataset.
+
+    ``rotation_scale`` multiplies the Jeffrey–Onishi pump coefficient (``forces.P_ROTATION``) of a
+    run with ``lubrication_rotation = True``: a benchmark-only probe, set on the kernel parameters
+    after the system is made (the configuration has no such knob).
+    """
+    import simulator.run as driver
+    from simulator import forces as fk
+
+    made = driver.make_system
+
+    def scaled(*args, **kwargs):
+        system = made(*args, **kwargs)
+        system.params[fk.P_ROTATION] *= rotation_scale
+        return system
+
+    driver.make_system = scaled if rotation_scale != 1.0 else made
+    try:
+        start = time.perf_counter()
+        run = simulate(config, progress=False)
+        wall = time.perf_counter() - start
+    finally:
+        driver.make_system = made
+    return {"wall": wall, "run": run}
+
+
+def _ours_row(prefix: str, ours: dict, skip: float) -> dict:
+    run = ours["run"]
+    return {
+        f"{prefix}_wall": ours["wall"],
+        f"{prefix}_eta_r": window_mean(run.eta_r.values, run.strain.values, skip),
+        f"{prefix}_eta_contact": window_mean(run.sigma_xy_contact.values, run.strain.values, skip),
+        f"{prefix}_eta_lub": window_mean(run.sigma_xy_lubrication.values, run.strain.values, skip),
+        f"{prefix}_n_fc_end": float(run.n_fc.values[-1]),
+        f"{prefix}_eta_r_series": run.eta_r.values.tolist(),
+    }
 
 
 def window_mean(values, strains, lo: float) -> float:
@@ -181,6 +220,11 @@ def main(argv=None) -> int:
                         help="friction coefficient (k_n and dt stay those of the mu_p = 1 default)")
     parser.add_argument("--dt-factor", type=float, default=1.0,
                         help="time step as a multiple of our inertial default (a convergence check)")
+    parser.add_argument("--rotation", action="store_true",
+                        help="also run ours (inertial) with the rotational ('pump') lubrication couple")
+    parser.add_argument("--rotation-scale", type=float, nargs="+", default=[1.0],
+                        help="multiples of the Jeffrey-Onishi pump coefficient to run with --rotation "
+                             "(8/3 = lubricate/poly's strength for equal spheres)")
     args = parser.parse_args(argv)
     rows = []
     for N in args.N:
@@ -214,6 +258,12 @@ def main(argv=None) -> int:
             "ours_n_fc_end": float(run.n_fc.values[-1]),
             "lammps_eta_r_series": s["v_eta_r"][1:].tolist(), "ours_eta_r_series": run.eta_r.values.tolist(),
         }
+        if args.rotation:
+            pumped = config.replace(lubrication_rotation=True)
+            simulate(pumped.replace(strain=config.sample_every), progress=False)
+            row["rotation_scales"] = args.rotation_scale
+            for scale in args.rotation_scale:
+                row.update(_ours_row(f"pump{scale:g}", run_ours(pumped, scale), args.skip_strain))
         if not args.no_overdamped:
             od = config.replace(integrator="overdamped", k_n=config.normal_stiffness)
             simulate(od.replace(strain=config.sample_every), progress=False)
@@ -224,6 +274,13 @@ def main(argv=None) -> int:
         rows.append(row)
         print(json.dumps({k: v for k, v in row.items() if not k.endswith("series")}, indent=1), flush=True)
         (workdir / "result.json").write_text(json.dumps(row, indent=1))
+    print("\n| N | code | eta_r | contact | lubrication | n_fc at end |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        codes = [("LAMMPS", "lammps"), ("ours", "ours")] + [(f"ours + pump x{k:g}", f"pump{k:g}") for k in r.get("rotation_scales", [])]
+        for code, key in codes:
+            print(f"| {r['N']} | {code} | {r[key + '_eta_r']:.4g} | {r[key + '_eta_contact']:.4g} | "
+                  f"{r[key + '_eta_lub']:.4g} | {r[key + '_n_fc_end']:.3g} |")
     print("\n| N | code | steps | wall s | ms/step | s per strain unit | eta_r (window) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:

@@ -1,6 +1,10 @@
 """Both codes from the identical start state for a few steps: do they compute the same stress?
 
-    OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/lammps/first_steps.py --N 250 --steps 1 10 100
+    OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python -m benchmarks.lammps.first_steps --N 250 --steps 1 10 100
+
+(Run it with ``python -m`` from the repository root, so that this checkout's ``simulator`` is imported.)
+``--rotation-scale 1 2.667`` adds our runs with the rotational ("pump") couple at those multiples of
+the Jeffrey–Onishi coefficient (see ``bench_lammps.run_ours``).
 
 Over a few steps the trajectories cannot have diverged, so a difference in eta_r (or its contact and
 lubrication parts) is a difference of the models or of their set-up, not of chaos.
@@ -13,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.lammps.bench_lammps import run_lammps
+from benchmarks.lammps.bench_lammps import run_lammps, run_ours
 from simulator import SimulationConfig, make_packing, simulate
 
 
@@ -23,6 +27,8 @@ def main(argv=None) -> int:
     parser.add_argument("--phi", type=float, default=0.56)
     parser.add_argument("--steps", type=int, nargs="+", default=[1, 10, 100])
     parser.add_argument("--workdir", default="scratch/lammps_first_steps")
+    parser.add_argument("--rotation-scale", type=float, nargs="*", default=[],
+                        help="also run ours with the pump couple at these multiples of its coefficient")
     args = parser.parse_args(argv)
     base = SimulationConfig(phi=args.phi, N=args.N, f_r=0.0, mu_p=1.0, integrator="inertial", seed=0)
     dt = base.time_step
@@ -39,6 +45,10 @@ def main(argv=None) -> int:
         run = simulate(config, progress=False)
         print(f"| {n} | LAMMPS | {s['v_eta_r'][-1]:.5g} | {s['v_eta_contact'][-1]:.5g} | {s['v_eta_lub_pairs'][-1]:.5g} |")
         print(f"| {n} | ours | {float(run.eta_r[-1]):.5g} | {float(run.sigma_xy_contact[-1]):.5g} | {float(run.sigma_xy_lubrication[-1]):.5g} |")
+        for scale in args.rotation_scale:
+            run = run_ours(config.replace(lubrication_rotation=True), scale)["run"]
+            print(f"| {n} | ours + pump x{scale:g} | {float(run.eta_r[-1]):.5g} | {float(run.sigma_xy_contact[-1]):.5g} | "
+                  f"{float(run.sigma_xy_lubrication[-1]):.5g} |")
     return 0
 
 
