@@ -200,21 +200,26 @@ def test_the_switch_off_leaves_ids_and_dicts_as_before_and_on_names_a_new_point(
     assert point_id(base, 0) == expected
 
 
-def test_switch_off_reproduces_the_code_before_the_option_bit_for_bit():
-    # tests/data/simulator/README.md: written by the simulator of commit b291162 (before the option)
+def test_switch_off_reproduces_the_code_before_the_option():
+    # tests/data/simulator/README.md: written by the simulator of commit b291162 (before the option).
+    # On the machine that wrote it the match is bit for bit; the comparison allows 1e-12 relative so
+    # that a libm rounding exp/log differently does not fail it, while any change of the model (a
+    # pump left on changes sigma_xy at the per-cent level within these 2000 steps) still does.
+    close = dict(rtol=1e-12, atol=0)
     ref = np.load(REFERENCE)
     config = SimulationConfig(N=40, phi=0.56, f_r=2.0, f_a=20.0, mu_p=1.0, strain=0.01, sample_every=0.005, seed=4)
     run = simulate(config, progress=False)
     for name in ("sigma_xy", "sigma_xy_contact", "sigma_xy_lubrication"):
-        np.testing.assert_array_equal(run[name].values, ref[name])
+        np.testing.assert_allclose(run[name].values, ref[name], **close)
     system = initial_system(config)
     integrator_for("inertial").advance(system, 2000, 0.1)
     for name in ("pos", "vel", "omega", "torque"):
-        np.testing.assert_array_equal(getattr(system, name), ref[name])
-    np.testing.assert_array_equal(system.nlist.xi[:system.nlist.n_pairs[0]], ref["xi"])
+        np.testing.assert_allclose(getattr(system, name), ref[name], rtol=1e-12, atol=1e-12 * np.abs(ref[name]).max())
+    xi = ref["xi"]
+    np.testing.assert_allclose(system.nlist.xi[:system.nlist.n_pairs[0]], xi, rtol=1e-12, atol=1e-12 * np.abs(xi).max())
     # and switching it on does change the trajectory (the reference would notice a pump left on)
     on = simulate(config.replace(lubrication_rotation=True), progress=False)
-    assert not np.array_equal(on["sigma_xy"].values, ref["sigma_xy"])
+    assert not np.allclose(on["sigma_xy"].values, ref["sigma_xy"], rtol=1e-6)
 
 
 def test_a_checkpoint_from_before_the_option_resumes_with_it_off(tmp_path):
