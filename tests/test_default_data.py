@@ -46,6 +46,10 @@ def test_two_stage_sweeps_give_a_valid_set_with_the_scans_at_the_target(tmp_path
             # between neighbours a factor ~3 apart, rounded to 3 digits)
             assert toy_steady(point.config)[1] == pytest.approx(7.29, rel=0.15)
     assert "phi = 0.5: f_r =" in text
+    only = plan_activity(tmp_path / "flow", tmp_path / "only.toml", target=7.29, only_phi=[0.56])
+    assert Sweep.from_toml(tmp_path / "only.toml").phi == (0.56,) and "phi = 0.5:" not in only
+    with pytest.raises(ValueError, match=r"no passive runs at phi = \[0.6\]"):
+        plan_activity(tmp_path / "flow", tmp_path / "bad.toml", only_phi=[0.6])
     assert run_sweep(stage2, tmp_path / "activity", runner=ar1_runner, progress=False).ok
     flow = build_default_flow_curves([tmp_path / "flow", tmp_path / "activity"])
     FLOW_CURVES.validate(flow)

@@ -112,11 +112,11 @@ def _passive_curves(stage1_dir) -> dict[float, list[tuple[float, float, float, f
 
 
 def plan_activity(stage1_dir, output=ACTIVITY, target: float = ACTIVE_SIGMA_STAR,
-                  sigma_a_star=SIGMA_A_STAR, base=None, phis=None) -> str:
+                  sigma_a_star=SIGMA_A_STAR, base=None, only_phi=None) -> str:
     """Write the stage-2 sweep file: at each phi of stage 1, the f_r for sigma* = ``target``.
 
     N, strain, replicas and ``[config]`` are those of the stage-1 sweep file ``base`` (default:
-    the one in the sweep directory, ``stage1_dir/sweep.toml``). ``phis``: scan only these volume
+    the one in the sweep directory, ``stage1_dir/sweep.toml``). ``only_phi``: scan only these volume
     fractions (default: every phi of stage 1). Returns the TOML text (also written to ``output``,
     atomically).
     """
@@ -127,11 +127,11 @@ def plan_activity(stage1_dir, output=ACTIVITY, target: float = ACTIVE_SIGMA_STAR
     base = tomllib.loads(Path(base or Path(stage1_dir) / "sweep.toml").read_text())
     phis, f_rs, lines = [], [], []
     curves = _passive_curves(stage1_dir)
-    if phis is not None:
-        missing = [p for p in phis if round(p, 6) not in curves]
+    if only_phi is not None:
+        missing = [p for p in only_phi if round(p, 6) not in curves]
         if missing:
             raise ValueError(f"no passive runs at phi = {missing} in {stage1_dir} (it has {sorted(curves)})")
-        curves = {p: curves[p] for p in sorted(round(p, 6) for p in phis)}
+        curves = {p: curves[p] for p in sorted(round(p, 6) for p in only_phi)}
     for phi, runs in curves.items():
         f_r, s, eta, unit = zip(*runs)
         value = float(f"{f_r_for_sigma_star(s, eta, target, unit[0]):.3g}")
@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     build.add_argument("-o", "--output", default=str(HERE / FILENAME), help=f"where to write (default scalingrheo/data/{FILENAME})")
     args = parser.parse_args(argv)
     if args.step == "plan-activity":
-        print(plan_activity(args.stage1, args.output, phis=args.phi))
+        print(plan_activity(args.stage1, args.output, only_phi=args.phi))
         print(f"wrote {args.output}")
         return 0
     flow = build_default_flow_curves(args.sweeps)
