@@ -3,14 +3,16 @@
     python benchmarks/validate_sweeps.py [FLOW.nc] [--frictionless FRICTIONLESS.nc] [--out docs/figures]
 
 FLOW.nc defaults to the shipped default set (scalingrheo/data/flow_curves_default.nc: passive flow
-curves at mu_p = 1 and activity scans at sigma* ~ 7.29); FRICTIONLESS.nc (default
-docs/validation/frictionless_sigma_inf.nc, made by ``scalingrheo collect`` of the
-default_frictionless sweep) holds the mu_p = 0 runs at sigma* = inf. Writes
+curves at mu_p = 1 and activity scans at sigma* ~ 7.29). FRICTIONLESS.nc (optional; used when
+the file exists, default docs/validation/frictionless_sigma_inf.nc, made by ``scalingrheo
+collect`` of scalingrheo/data/sweeps/default_frictionless.toml) holds mu_p = 0 runs at sigma* =
+inf; without it the frictionless branch is the lowest-stress run of each phi (f_r = 3000, no
+contacts). Writes
 
 * validation_sweep_flow_curves.png: eta_r(sigma*) and n_fc(sigma*) at sigma_a* = 0, every phi;
-* validation_jamming.png: eta_r(phi) at sigma* = inf with and without friction and the fits
-  eta_r = A (phi_J - phi)^-2 (scalingrheo.jamming);
-* validation_activity.png: eta_r(sigma_a*) and n_fc(sigma_a*) along the scans;
+* validation_sweep_jamming.png: eta_r(phi) on the frictional (sigma* = inf) and frictionless
+  branches and the fits eta_r = A (phi_J - phi)^-2 (scalingrheo.jamming);
+* validation_sweep_activity.png: eta_r(sigma_a*) and n_fc(sigma_a*) along the scans;
 
 and prints the Markdown tables used in docs/validation.md.
 """
@@ -91,7 +93,7 @@ def jamming(df, frictionless, out):
         rows.append((name, fit, d))
     ax.legend(fontsize=7)
     ax.set_title(r"$\eta_r = A(\phi_J - \phi)^{-2}$")
-    fig.savefig(out / "validation_jamming.png", dpi=110)
+    fig.savefig(out / "validation_sweep_jamming.png", dpi=110)
     plt.close(fig)
     print("| branch | phi | eta_r | phi_J | A | redchi |")
     print("|---|---|---|---|---|---|")
@@ -128,7 +130,7 @@ def activity_figure(df, out):
     axes[0].legend(fontsize=8)
     axes[0].set_title(r"activity scans at fixed $f^r$ (passive $\sigma^* \approx 7.29$)")
     axes[1].set_title("frictional contacts")
-    fig.savefig(out / "validation_activity.png", dpi=110)
+    fig.savefig(out / "validation_sweep_activity.png", dpi=110)
     plt.close(fig)
     print()
 

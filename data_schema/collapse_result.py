@@ -29,6 +29,7 @@ _variables = (
     Variable("perturbation", P, "float64", None, "perturbation level of each input point", required=False, allow_nan=True, units_free=True),
     Variable("eta_r", P, "float64", "1", "relative viscosity of each input point", allow_nan=True, allow_inf=True),
     Variable("eta", P, "float64", "Pa s", "viscosity of each input point", allow_nan=True, allow_inf=True),
+    Variable("scan", P, "int64", "1", "perturbation scan of each input point (points at one phi, replica and stress, or gamma_dot_star for rate-controlled runs; -1: in no scan)", required=False, valid_min=-1),
     Variable("selected", P, "bool", None, "point was used in the fit"),
     Variable("exclusion", P, "str", None, "why a point was left out (empty if selected)", required=False),
     Variable("x", P, "float64", "1", "scaling variable x = f C g/(phi0 - phi) (x_c = 1 gauge)", allow_nan=True, allow_inf=True),

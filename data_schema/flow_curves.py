@@ -22,6 +22,7 @@ _variables = (
     Variable("phi_err", P, "float64", "1", "uncertainty of phi", required=False, valid_min=0, allow_nan=True),
     Variable("sigma_star", P, "float64", "1", "dimensionless shear stress sigma a^2 / f_r", valid_min=0, min_exclusive=True, allow_inf=True, mask="valid"),
     Variable("sigma", P, "float64", "Pa", "shear stress", valid_min=0, min_exclusive=True, mask="valid"),
+    Variable("gamma_dot_star", P, "float64", "1", "dimensionless shear rate 6 pi eta_f a^2 shear_rate / f_r of a rate-controlled run (its control parameter; inf for f_r = 0): points of one perturbation scan share it", required=False, valid_min=0, min_exclusive=True, allow_inf=True),
     Variable("sigma_a_star", P, "float64", "1", "dimensionless active stress f_a / (6 pi eta_f shear_rate a^2)", required=False, valid_min=0),
     Variable("perturbation", P, "float64", None, "perturbation level (named in the attribute perturbation_name)", required=False, valid_min=0, units_free=True),
     Variable("eta_r", P, "float64", "1", "relative viscosity", valid_min=0, min_exclusive=True, mask="valid"),

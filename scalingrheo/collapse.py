@@ -47,7 +47,7 @@ import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
 from scalingrheo.models import ScalingModel, to_gauge
-from scalingrheo.selection import Selection
+from scalingrheo.selection import Selection, scan_labels
 
 #: x_max = 1 - X_JAM_EPS: beyond it ln F is continued linearly (see the module notes).
 X_JAM_EPS = 1e-7
@@ -698,6 +698,8 @@ class CollapseFit:
             "selected": self.mask, "exclusion": self.reasons,
             "x": self.x, "F": self.F, "residual": self.residuals,
         }
+        if perturbation_name(flow) is not None:
+            data["scan"] = scan_labels(flow)
         if self.stderr_bootstrap:
             data["stderr_bootstrap"] = [self.stderr_bootstrap[n] for n in names]
         if self.stderr_mcmc:
@@ -1001,6 +1003,9 @@ def fit_collapse(
             corr_arr[pos[n], pos[n]] = 1.0
             for m2, c in (res.params[n].correl or {}).items():
                 corr_arr[pos[n], pos[m2]] = c
+    # lmfit leaves ``correl`` None on a parameter whose stderr it could not estimate while the others
+    # still list their correlation with it: complete the matrix from its transpose (it is symmetric).
+    corr_arr = np.where(np.isnan(corr_arr), corr_arr.T, corr_arr)
     corr = pd.DataFrame(corr_arr, index=names, columns=names)
     uncertainty = [f"covariance: lmfit least_squares Jacobian at the optimum{', scaled by redchi' if scale_covar else ''}"
                    f" ({'available' if res.covar is not None else 'not available: singular'})"]

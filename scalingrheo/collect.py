@@ -58,6 +58,9 @@ class CollectedRun:
     replica : int or None
         From the run's ``replica`` attribute (sweeps write it); None if absent.
     seed : int
+    gamma_dot_star : float
+        6 pi eta_f a^2 shear_rate / f_r from the run's attributes (inf for f_r = 0; NaN if they
+        are missing): the control parameter, shared by the points of a perturbation scan.
     key : tuple
         The state point without the seed (see ``STATE_ATTRS``).
     flag : str
@@ -73,6 +76,7 @@ class CollectedRun:
     key: tuple
     flag: str
     code_version: str = ""
+    gamma_dot_star: float = math.nan
 
     @property
     def valid(self) -> bool:
@@ -148,7 +152,17 @@ def collect_run(ds: xr.Dataset, source: str, *, discard: None | str | float = "a
         source=source, phi=float(attrs["phi"]), sigma_a_star=float(attrs["sigma_a_star"]), steady=steady,
         replica=int(attrs["replica"]) if "replica" in attrs else None, seed=int(attrs["seed"]), key=key,
         flag="; ".join(flags), code_version=str(attrs.get("code_version", "")),
+        gamma_dot_star=_gamma_dot_star(attrs),
     )
+
+
+def _gamma_dot_star(attrs) -> float:
+    try:
+        f_r = float(attrs["f_r"])
+        unit = 6 * math.pi * float(attrs["eta_f"]) * float(attrs["a"]) ** 2 * float(attrs["shear_rate"])
+    except (KeyError, TypeError, ValueError):
+        return math.nan
+    return math.inf if f_r == 0 else unit / f_r
 
 
 def _plain(value: Any) -> Any:
@@ -191,7 +205,7 @@ def merge_replica_points(runs: Sequence[CollectedRun]) -> list[dict[str, Any]]:
     for members in groups.values():
         valid = [m for m in members if m.valid]
         use = valid or members
-        row: dict[str, Any] = {"phi": use[0].phi, "sigma_a_star": use[0].sigma_a_star}
+        row: dict[str, Any] = {"phi": use[0].phi, "sigma_a_star": use[0].sigma_a_star, "gamma_dot_star": use[0].gamma_dot_star}
         for name in VARIABLES:
             means = np.array([m.steady[name].mean for m in use])
             errs = np.array([m.steady[name].stderr for m in use])
@@ -252,12 +266,13 @@ def collect_runs(
 
     if merge_replicas:
         rows = merge_replica_points(runs)
-        names = ("phi", "sigma_a_star", "sigma_star", "eta_r", "eta_r_err", "n_fc", "n_fc_err", "valid", "flag", "source")
+        names = ("phi", "sigma_a_star", "gamma_dot_star", "sigma_star", "eta_r", "eta_r_err", "n_fc", "n_fc_err", "valid", "flag", "source")
         data = {name: [row[name] for row in rows] for name in names}
     else:
         data = {
             "phi": [r.phi for r in runs],
             "sigma_a_star": [r.sigma_a_star for r in runs],
+            "gamma_dot_star": [r.gamma_dot_star for r in runs],
             "sigma_star": [r.steady["sigma_star"].mean for r in runs],
             "eta_r": [r.steady["eta_r"].mean for r in runs],
             "eta_r_err": [r.steady["eta_r"].stderr for r in runs],
@@ -268,6 +283,8 @@ def collect_runs(
             "flag": [r.flag for r in runs],
             "source": [r.source for r in runs],
         }
+    if np.isnan(np.asarray(data["gamma_dot_star"], dtype=float)).any():
+        del data["gamma_dot_star"]          # runs without f_r / units: scans fall back to the stress
     versions = sorted({r.code_version for r in runs if r.code_version})
     provenance = {
         "command": "collect_runs", "inputs": [str(Path(i).resolve()) for i in inputs],

@@ -552,6 +552,30 @@ def plot_flow_curves(data: xr.Dataset, ax=None, *, model: ScalingModel | None = 
     return ax
 
 
+def _scans(data: xr.Dataset, phi, sigma, level, ok, min_levels: int) -> list[tuple[float, float, np.ndarray]]:
+    """(phi, stress, mask) of every perturbation scan with at least ``min_levels`` levels.
+
+    Scans come from the dataset's ``scan`` labels (collapse results) or
+    :func:`scalingrheo.selection.scan_labels` (flow-curve sets): points at one phi and replica
+    and one stress condition, which for rate-controlled runs is gamma_dot_star, so that the
+    measured sigma* may differ along a scan. The stress reported for a scan is that of its point
+    at the lowest perturbation level (the unperturbed reference, e.g. sigma* = 7.29), else the
+    median.
+    """
+    from scalingrheo.selection import scan_labels
+
+    labels = np.asarray(data["scan"].values) if "scan" in data else scan_labels(data)
+    out = []
+    for label in np.unique(labels[ok & (labels >= 0)]):
+        at = ok & (labels == label)
+        if np.unique(level[at]).size < min_levels:
+            continue
+        lowest = at & (level == level[at].min())
+        stress = float(np.median(sigma[lowest]))
+        out.append((float(phi[at][0]), float(f"{stress:.3g}"), at))
+    return out
+
+
 def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3):
     """eta_r against the perturbation at fixed stress (the paper's Fig. 1b), with the model.
 
@@ -589,15 +613,13 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
     ok = np.isfinite(eta) & (eta > 0) & np.isfinite(level)
     norm = _phi_norm(phi[ok] if ok.any() else phi)
     cmap = plt.get_cmap(PHI_CMAP)
-    scans = [(p_, s_) for p_ in np.unique(phi[ok]) for s_ in np.unique(sigma[ok & (phi == p_)])
-             if np.unique(level[ok & (phi == p_) & (sigma == s_)]).size >= min_levels]
+    scans = _scans(result, phi, sigma, level, ok, min_levels)
     if not scans:
         raise ValueError(f"no (phi, stress) has {min_levels} or more perturbation levels: nothing to plot")
-    stresses = sorted({s_ for _, s_ in scans})
+    stresses = sorted({s_ for _, s_, _ in scans})
     styles = {s_: ls for s_, ls in zip(stresses, ("-", "--", ":", "-."))}
     grid = np.linspace(0.0, np.nanmax(level[ok]) * 1.1, 200)
-    for p_, s_ in scans:
-        at = ok & (phi == p_) & (sigma == s_)
+    for p_, s_, at in scans:
         colour = cmap(norm(p_))
         ax.scatter(level[at & selected], eta[at & selected], color=colour, s=22, edgecolors="k", linewidths=0.3, zorder=3)
         if (at & ~selected).any():
@@ -788,14 +810,13 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
         ax.set_xlabel(symbol if s_name == "sigma_star" else r"$\sigma$ (Pa)")
         title = "frictional contacts" + (f" at {_level_label(pname, sigma_a_star)}" if pname else "")
     else:
-        scans = [(p_, s_) for p_ in np.unique(phi[ok]) for s_ in np.unique(sigma[ok & (phi == p_)])
-                 if np.unique(level[ok & (phi == p_) & (sigma == s_)]).size >= min_levels]
+        scans = _scans(data, phi, sigma, level, ok, min_levels)
         if not scans:
             raise ValueError(f"no (phi, stress) has {min_levels} or more perturbation levels with n_fc")
-        stresses = sorted({s_ for _, s_ in scans})
+        stresses = sorted({s_ for _, s_, _ in scans})
         styles = {s_: ls for s_, ls in zip(stresses, ("-", "--", ":", "-."))}
-        for p_, s_ in scans:
-            draw(level, ok & (phi == p_) & (sigma == s_), cmap(norm(p_)), styles.get(s_, "-"))
+        for p_, s_, at in scans:
+            draw(level, at, cmap(norm(p_)), styles.get(s_, "-"))
         if len(stresses) > 1:
             from matplotlib.lines import Line2D
 

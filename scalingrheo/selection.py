@@ -65,6 +65,32 @@ def _rule_mask(ds: xr.Dataset, rule: Mapping, number: int) -> np.ndarray:
     return hit
 
 
+def scan_labels(ds: xr.Dataset) -> np.ndarray:
+    """The perturbation scan each point of a flow-curve set belongs to, as an integer label.
+
+    A scan is the set of points at one phi and replica and one stress condition, at several
+    perturbation levels. The stress condition is ``gamma_dot_star`` when the set has it (a
+    rate-controlled simulation fixes the rate and *measures* sigma*, which then differs from point
+    to point along a scan) and the stress otherwise (rheometer data at a set stress). Labels are
+    0, 1, ... in order of first appearance; -1 for points with a NaN key or without a perturbation
+    axis.
+    """
+    n = ds.sizes["point"]
+    if perturbation_name(ds) is None:
+        return np.full(n, -1, dtype=np.int64)
+    phi = np.round(np.asarray(ds["phi"].values, dtype=float), 9)
+    control = np.asarray(ds["gamma_dot_star"].values if "gamma_dot_star" in ds else ds[stress_name(ds)].values, dtype=float)
+    replica = np.asarray(ds["replica"].values, dtype=float) if "replica" in ds else np.zeros(n)
+    keys = np.stack([phi, control, replica], axis=1)
+    labels = np.full(n, -1, dtype=np.int64)
+    good = ~np.isnan(keys).any(axis=1)
+    if good.any():
+        _, first, inverse = np.unique(keys[good], axis=0, return_index=True, return_inverse=True)
+        rank = np.argsort(np.argsort(first))      # number the scans in order of first appearance
+        labels[good] = rank[inverse.reshape(-1)]
+    return labels
+
+
 @dataclass
 class Selection:
     """Rules that choose the points of a flow-curve set that the collapse is fitted to.
@@ -148,8 +174,7 @@ class Selection:
         for number, rule in enumerate(self.exclude):
             mark(_rule_mask(ds, rule, number), "excluded by rule")
         if self.monotone_branch and pert is not None:
-            replica = np.asarray(ds["replica"].values) if "replica" in ds else np.zeros(n, int)
-            mark(self._rising(phi, stress, sa, eta, replica, reasons == ""), "rising branch")
+            mark(self._rising(scan_labels(ds), sa, eta, reasons == ""), "rising branch")
         if self.min_points_per_curve > 1:
             ok = reasons == ""
             for p in np.unique(phi[ok]):
@@ -159,14 +184,13 @@ class Selection:
         mask = reasons == ""
         return mask, reasons.astype(str)
 
-    def _rising(self, phi, stress, sa, eta, replica, ok) -> np.ndarray:
+    def _rising(self, scans, sa, eta, ok) -> np.ndarray:
         """Points past the minimum of the viscosity along each perturbation scan."""
-        rising = np.zeros(phi.size, dtype=bool)
-        keys = np.stack([np.round(phi, 9), stress, replica.astype(float)], axis=1)
+        rising = np.zeros(sa.size, dtype=bool)
         idx = np.flatnonzero(ok)
         if idx.size == 0:
             return rising
-        _, group = np.unique(keys[idx], axis=0, return_inverse=True)
+        _, group = np.unique(scans[idx], return_inverse=True)
         group = group.reshape(-1)
         log_tol = np.log1p(self.tolerance)
         sizes = np.bincount(group)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from data_schema import FLOW_CURVES
-from scalingrheo.selection import REASONS, Selection
+from scalingrheo.selection import REASONS, Selection, scan_labels
 
 
 def _scan(eta, sigma_a=None, phi=0.55, sigma=7.29, extra=None):
@@ -53,6 +53,24 @@ def test_separate_scans_do_not_mix():
     ds = _scan(eta, sigma_a=[0, 10, 20, 0, 10, 20], extra={"phi": np.array([0.5] * 3 + [0.55] * 3)})
     mask, _ = Selection().apply(ds)
     assert mask.tolist() == [True, True, False, True, True, True]
+
+
+def test_rate_controlled_scans_are_grouped_by_gamma_dot_star_not_by_the_measured_stress():
+    # a simulator scan at fixed f_r: sigma* (measured) moves with the activity, gamma_dot* does not
+    eta = [100.0, 80.0, 60.0, 90.0, 120.0]
+    sigma = [7.29, 5.8, 4.4, 6.6, 8.8]                      # = eta gamma_dot* / 6 pi, an output
+    flow = _scan(eta, sigma=np.asarray(sigma), extra={"gamma_dot_star": np.full(5, 0.6)})
+    assert scan_labels(flow).tolist() == [0] * 5
+    mask, reasons = Selection().apply(flow)
+    assert mask.tolist() == [True, True, True, False, False] and set(reasons[3:]) == {"rising branch"}
+    # without the control parameter each measured stress would be a scan of one point: nothing removed
+    plain = _scan(eta, sigma=np.asarray(sigma))
+    assert sorted(scan_labels(plain).tolist()) == [0, 1, 2, 3, 4]
+    assert Selection().apply(plain)[0].all()
+    # two phi, two rates: four scans, numbered in order of first appearance
+    both = _scan([1.0] * 4, sigma_a=[0, 10, 0, 10], phi=np.array([0.5, 0.5, 0.56, 0.56]),
+                 sigma=np.array([7.0, 6.0, 7.5, 8.0]), extra={"gamma_dot_star": np.array([3.0, 3.0, 0.28, 0.28])})
+    assert scan_labels(both).tolist() == [0, 0, 1, 1]
 
 
 def test_user_rules():
