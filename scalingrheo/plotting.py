@@ -631,8 +631,12 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
     from matplotlib.lines import Line2D
 
     symbol = r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$"
-    handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}")
-               for s_ in stresses[:4]]
+    if model.perturbation is not None:
+        handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}")
+                   for s_ in stresses[:4]]
+    else:  # the fit has no g: no model curve along the scans, say which stresses the scans are at
+        handles = [Line2D([], [], ls="", marker="o", color="0.4", label="fitted (no g: no model along the scans)")]
+        handles += [Line2D([], [], ls="", label=f"scan at {symbol} = {s_:g}") for s_ in stresses[:4]]
     if (ok & ~selected).any():
         handles.append(Line2D([], [], ls="", marker="x", color="0.55", label="left out of the fit"))
     ax.set_yscale("log")

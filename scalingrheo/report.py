@@ -368,8 +368,18 @@ def make_report(
     levels = [float(s) for s in sigma_a_levels]
     if fit.model.perturbation is None:
         if any(s != 0 for s in levels):
-            notes.append("the fit has no perturbation factor g (no non-zero sigma_a* in the data): "
-                         "only the sigma_a* = 0 phase diagram is drawn, and no g figure")
+            pert = perturbation_name(flow)
+            perturbed = np.asarray(flow[pert].values, dtype=float) > 0 if pert else np.zeros(flow.sizes["point"], bool)
+            if not perturbed.any():
+                why = f"no non-zero {pert or 'sigma_a*'} in the data"
+            else:
+                reasons = np.asarray(fit.reasons)[perturbed]
+                rising = int((reasons == "rising branch").sum())
+                why = (f"none of the {int(perturbed.sum())} perturbed points was selected ({rising} lie on rising "
+                       "branches: the viscosity grows with the perturbation from its unperturbed value, so there "
+                       "is no dethickening for g to describe)")
+            notes.append(f"the fit has no perturbation factor g ({why}): only the sigma_a* = 0 phase diagram is "
+                         "drawn, and no g figure")
         levels = [0.0]
     say(f"phase diagrams at sigma_a* = {', '.join(f'{s:g}' for s in levels)}")
     diagram = phase_diagram(result, levels, grid=grid)

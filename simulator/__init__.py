@@ -4,6 +4,7 @@ Public API: :func:`simulate` (config → RUN dataset, with checkpoints and resta
 :class:`SimulationConfig`, :class:`SimulationError`, :func:`make_packing`.
 """
 
+from simulator import kernel_cache  # noqa: F401  (first: the kernel cache must be keyed on all the source)
 from simulator.config import ConfigError, SimulationConfig
 from simulator.packing import Packing, PackingError, make_packing
 from simulator.run import CODE_VERSION, SimulationError, simulate
