@@ -19,8 +19,9 @@ from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_g
 
 SYNTHETIC_FIGURES = ("flow_curves", "activity_scans", "force_chains", "collapse", "cardy", "anisotropy", "onset_f",
                      "perturbation_g", "phase_diagrams")
-# the simulator-made default set carries contact numbers as well
-SHIPPED_FIGURES = SYNTHETIC_FIGURES + ("contacts_sigma", "contacts_sigma_a")
+# the simulator-made default set carries contact numbers; its activity thickens, so its fit has no g
+# (docs/validation.md 4.3) and there is no g figure
+SHIPPED_FIGURES = tuple(f for f in SYNTHETIC_FIGURES if f != "perturbation_g") + ("contacts_sigma", "contacts_sigma_a")
 RESULT_FILES = ("FIT.nc", "FIT.csv", "FIT.json", "cardy.json", "cardy_delta_vs_x_c.csv", "cardy_local_slopes.csv",
                 "phase_diagram.nc", "phase_diagram_lines.csv", "phase_diagram.json")
 
@@ -69,6 +70,7 @@ def test_demo_on_shipped_data_writes_every_figure_file_and_the_report(shipped_de
         assert not Path(rel).is_absolute() and (shipped_demo / rel).exists()
     assert "SYNTHETIC" not in text and "scalingrheo simulator" in text
     assert "make_default_data build" in text                  # the commands that made the data
+    assert "lie on rising branches" in text                  # why there is no g on these data
     result = read_dataset(shipped_demo / "FIT.nc", "collapse_result")
     assert "stderr_bootstrap" in result
 
@@ -115,13 +117,13 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, reques
     phi0 = float(re.search(r"phi0 = ([0-9.]+), phi_mu", text).group(1))
     assert phi0 == pytest.approx(phase["phi0"], rel=1e-3) and phi0 == pytest.approx(fit["parameters"]["phi0"]["value"], rel=1e-3)
     levels = _table_rows(text, "| sigma_a* |")
-    assert sorted(float(k) for k in levels) == [0.0, 150.0]
+    assert sorted(float(k) for k in levels) == ([0.0, 150.0] if which == "synthetic" else [0.0])
     for level, cells in levels.items():
         assert float(cells[0]) == pytest.approx(phase["phi_J_at_largest_stress"][str(float(level))], rel=1e-3)
 
 
 def test_make_report_returns_read_only_results(tmp_path):
-    flow, label = load_flow_curves()
+    flow, label = load_flow_curves(synthetic=True)
     report = make_report(flow, tmp_path, bootstrap=0, progress=False, grid=40, data_label=label)
     assert isinstance(report, Report)
     assert report.report_path == tmp_path / "report.md" and report.report_path.exists()
