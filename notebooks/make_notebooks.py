@@ -375,13 +375,16 @@ plt.show()"""),
     ("md", """\
 ## From a fit
 
-The same diagrams from a collapse fitted to the flow-curve set shipped with the package: here
-$\\phi_0$, $x_c$ (the gauge $x_c = 1$), $C(\\phi)$ (one value per fitted $\\phi$, interpolated) and the
-crossover are all fitted, nothing assumed."""),
+The same diagrams from a collapse fitted to the flow-curve set shipped with the package (our
+simulator's output): here $\\phi_0$, $x_c$ (the gauge $x_c = 1$), $C(\\phi)$ (one value per fitted
+$\\phi$, interpolated) and the crossover are all fitted, nothing assumed. In these data activity
+*raises* the viscosity (docs/validation.md 4.3), so the fit has no $g$ and only the
+$\\sigma_a^* = 0$ diagram can be drawn from it."""),
     ("code", """\
 flow, label = load_flow_curves()
 fit = fit_collapse(flow, crossover="ramaswamy", anisotropy="per_phi")
-fitted = phase_diagram(fit.to_dataset(), [0.0, 150.0], grid=GRID)
+levels = [0.0, 150.0] if fit.model.perturbation is not None else [0.0]   # no g: activity thickens here
+fitted = phase_diagram(fit.to_dataset(), levels, grid=GRID)
 print(label)
 print(fitted)
 plotting.plot_phase_diagrams(fitted, suptitle="fitted to the shipped flow curves")
@@ -471,14 +474,16 @@ plt.show()"""),
 ### $\\phi_\\mu$ against activity
 
 The frictional jamming point at infinite stress, $\\phi_J(\\sigma^*\\to\\infty, \\sigma_a^*)$, from the paper's
-functions and from the fit to the shipped data."""),
+functions and from the fit to the shipped data (NaN at $\\sigma_a^* > 0$ when the fit has no $g$: the
+shipped data do not say how activity would move it)."""),
     ("code", """\
 sigma_a_values = np.array([0.0, 25.0, 50.0, 75.0, 100.0, 125.0, 150.0, 200.0])
 fit_model, fit_params = fit.model, dict(fit.table()["value"])
 phi_mu_table = pd.DataFrame({
     "sigma_a*": sigma_a_values,
     "phi_mu, paper": phi_J(model, params, np.inf, sigma_a_values),
-    "phi_mu, fit": phi_J(fit_model, fit_params, np.inf, sigma_a_values),
+    "phi_mu, fit": (phi_J(fit_model, fit_params, np.inf, sigma_a_values) if fit_model.perturbation is not None else
+                    np.where(sigma_a_values == 0, phi_J(fit_model, fit_params, np.inf, 0.0), np.nan)),
 }).set_index("sigma_a*")
 phi_mu_table.round(4)"""),
     ("code", """\

@@ -65,9 +65,11 @@ def check_simulate_and_collapse(result: dict) -> None:
     # shear thickening: sigma* = inf (f_r = 0, first run) is more viscous and more frictional
     # than the smallest stress (f_r = 1000, third run)
     assert eta_r[0] > eta_r[2] and n_fc[0] > n_fc[2]
-    # the shipped set is built with phi0 = 0.64; all of its points are fitted
-    assert abs(result["phi0"] - 0.64) < 0.01
-    assert result["sigma0"] > 0 and result["n_fit_points"] > 100
+    # the shipped simulator set: phi0 is its frictionless jamming point (0.664 +- 0.005 with the
+    # bootstrap, PHYSICS.md's literature 0.64-0.66); its 12 active points lie on rising branches
+    # and are left out, the 37 passive ones are fitted
+    assert 0.63 < result["phi0"] < 0.70
+    assert result["sigma0"] > 0 and result["n_fit_points"] == 37
 
 
 def check_fit_rheometer_csv(result: dict) -> None:
@@ -85,12 +87,15 @@ def check_fit_rheometer_csv(result: dict) -> None:
 def check_phase_diagrams(result: dict) -> None:
     # paper_model's x_c is chosen so that phi_mu = 0.58 exactly, with phi0 = 0.64
     assert abs(result["paper_phi_mu"] - 0.58) < 1e-9 and result["paper_phi0"] == 0.64
-    for key in ("phi_mu_paper", "phi_mu_fit"):
-        values = result[key]
-        # activity only lowers g, so phi_J(inf, sigma_a) rises with sigma_a and stays below phi0
-        assert all(b >= a - 1e-12 for a, b in zip(values, values[1:])), (key, values)
-        assert values[-1] > values[0] and values[-1] < 0.645
-    assert result["phi_mu_fit"][0] == pytest.approx(result["fit_phi_mu"], abs=1e-9)
+    # activity only lowers g, so phi_J(inf, sigma_a) rises with sigma_a and stays below phi0
+    values = result["phi_mu_paper"]
+    assert all(b >= a - 1e-12 for a, b in zip(values, values[1:])), values
+    assert values[-1] > values[0] and values[-1] < 0.645
+    # the shipped simulator data: activity thickens, the fit has no g, so phi_mu is known at
+    # sigma_a* = 0 only (NaN, written as null, elsewhere); it is the fit's own phi_mu
+    fit_values = result["phi_mu_fit"]
+    assert fit_values[0] == pytest.approx(result["fit_phi_mu"], abs=1e-9) and 0.55 < fit_values[0] < 0.59
+    assert all(v is None or math.isnan(v) for v in fit_values[1:]), fit_values
     area = result["dst_area_vs_sigma_a"]
     assert area[0] > 0 and area[-1] < area[0]
     # phi_mu targets 0.57 ... 0.60 set x_c; delta leaves phi_J alone but moves the DST edge down
