@@ -623,7 +623,10 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
         colour = cmap(norm(p_))
         ax.scatter(level[at & selected], eta[at & selected], color=colour, s=22, edgecolors="k", linewidths=0.3, zorder=3)
         if (at & ~selected).any():
-            ax.scatter(level[at & ~selected], eta[at & ~selected], marker="x", s=20, color="0.55", zorder=3)
+            ax.scatter(level[at & ~selected], eta[at & ~selected], marker="x", s=22, color=colour, zorder=3)
+        if model.perturbation is None:  # no model curve: join the scan's points so that it reads as one
+            order = np.argsort(level[at])
+            ax.plot(level[at][order], eta[at][order], color=colour, lw=0.8, alpha=0.6, zorder=2)
         if model.perturbation is not None:
             with np.errstate(all="ignore"):
                 curve = model.eta_r(params, np.full(grid.shape, p_), np.full(grid.shape, s_), grid)
@@ -634,15 +637,17 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
     if model.perturbation is not None:
         handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}")
                    for s_ in stresses[:4]]
-    else:  # the fit has no g: no model curve along the scans, say which stresses the scans are at
-        handles = [Line2D([], [], ls="", marker="o", color="0.4", label="fitted (no g: no model along the scans)")]
-        handles += [Line2D([], [], ls="", label=f"scan at {symbol} = {s_:g}") for s_ in stresses[:4]]
+    else:  # the fit has no g: no model curve along the scans
+        handles = [Line2D([], [], ls="", marker="o", color="0.4", label="fitted"),
+                   Line2D([], [], color="0.4", lw=0.8, label="data along a scan (no g fitted: no model)")]
     if (ok & ~selected).any():
-        handles.append(Line2D([], [], ls="", marker="x", color="0.55", label="left out of the fit"))
+        handles.append(Line2D([], [], ls="", marker="x", color="0.4", label="left out of the fit"))
     ax.set_yscale("log")
     ax.set_xlabel(r"$\sigma_a^*$" if pname == "sigma_a_star" else f"perturbation ({result[pname].attrs.get('units', '')})")
     ax.set_ylabel(r"$\eta_r$" if v_name == "eta_r" else r"$\eta$ (Pa s)")
-    ax.set_title("perturbation scans at fixed stress")
+    low, high = min(stresses), max(stresses)
+    at_stress = f"{symbol} = {low:g}" if low == high else f"{symbol} = {low:g}–{high:g}"
+    ax.set_title(f"perturbation scans at fixed stress ({at_stress} unperturbed)", fontsize="medium")
     ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
     ax.legend(handles=handles, fontsize="small")
     return ax
