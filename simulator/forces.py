@@ -70,6 +70,13 @@ N_STATS = 4
 
 
 @njit(cache=True)
+def _pair_lengths(a_i, a_j, h, clamp):
+    """The lengths of the lubrication laws: h_eff = max(h, clamp a'), a_i + a_j, â, ā."""
+    a_sum = a_i + a_j
+    return max(h, clamp * min(a_i, a_j)), a_sum, a_i * a_j / a_sum, 0.5 * a_sum
+
+
+@njit(cache=True)
 def resistance_coefficients(a_i, a_j, h, eta_f, clamp):
     """Squeeze and shear lubrication coefficients of a pair (PHYSICS.md 2.2), symmetric in i ↔ j.
 
@@ -80,11 +87,7 @@ def resistance_coefficients(a_i, a_j, h, eta_f, clamp):
     zeta_t : float
         6 π η_f Y ln(ā / h_eff), Y = (4/15) a_i a_j (2a_i² + a_i a_j + 2a_j²)/(a_i + a_j)³.
     """
-    a_min = min(a_i, a_j)
-    h_eff = max(h, clamp * a_min)
-    a_sum = a_i + a_j
-    a_hat = a_i * a_j / a_sum
-    a_bar = 0.5 * a_sum
+    h_eff, a_sum, a_hat, a_bar = _pair_lengths(a_i, a_j, h, clamp)
     y = (4.0 / 15.0) * a_i * a_j * (2.0 * a_i * a_i + a_i * a_j + 2.0 * a_j * a_j) / (a_sum * a_sum * a_sum)
     zeta_n = 6.0 * math.pi * eta_f * a_hat * a_hat / h_eff
     zeta_t = 6.0 * math.pi * eta_f * y * math.log(a_bar / h_eff)
@@ -117,11 +120,7 @@ def rotation_coefficient(a_i, a_j, h, eta_f, clamp):
     part of Y^C_11), with particle i's radius in the log (so T_j ≠ −T_i for unequal radii). For
     equal spheres that is 1.6 π η_f a³ ln(a/h), 8/3 times ours.
     """
-    a_min = min(a_i, a_j)
-    h_eff = max(h, clamp * a_min)
-    a_sum = a_i + a_j
-    a_hat = a_i * a_j / a_sum
-    a_bar = 0.5 * a_sum
+    h_eff, _, a_hat, a_bar = _pair_lengths(a_i, a_j, h, clamp)
     return 4.8 * math.pi * eta_f * a_hat * a_hat * a_hat * math.log(a_bar / h_eff)
 
 

@@ -48,8 +48,8 @@ class Integrator(abc.ABC):
         """Build the neighbour list and evaluate the forces of the initial state (strain 0)."""
 
     @abc.abstractmethod
-    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        """Advance by up to ``n_steps`` steps.
+    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        """One call of the compiled stepping loop for up to ``n_steps`` steps.
 
         Returns
         -------
@@ -60,8 +60,25 @@ class Integrator(abc.ABC):
         steps_done : int
         """
 
+    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        """Advance by ``n_steps`` steps, growing the neighbour list whenever it overflows.
 
-def _list_args(nl: NeighbourList):
+        Returns ``(OK, n_steps)``, or ``(OVERLAP, steps_done)`` (see :meth:`run_kernel`).
+        """
+        done = 0
+        while done < n_steps:
+            status, steps = self.run_kernel(system, n_steps - done, overlap_abort)
+            done += steps
+            if status == OVERFLOW:
+                grow_list(system)
+                continue
+            if status != OK:
+                return status, done
+        return OK, done
+
+
+def list_args(nl: NeighbourList):
+    """The neighbour-list arrays in the order the compiled stepping loops take them."""
     return (nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
             nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
 
@@ -179,24 +196,13 @@ class InertialVerlet(Integrator):
                         system.torque, nl.pair_i, nl.pair_j, nl.n_pairs, nl.xi, nl.sliding, system.params,
                         system.flags, np.zeros((3, 6)), np.zeros(fk.N_STATS))
 
-    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        done = 0
-        while done < n_steps:
-            nl = system.nlist
-            status, steps = _advance_verlet(
-                system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
-                system.orientation, system.disp, system.force, system.torque,
-                nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi, nl.old_sliding,
-                nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach, system.max_range,
-                system.params, system.flags, system.counters, system.stress, system.stats,
-                system.seed, system.tumble_steps, n_steps - done, overlap_abort)
-            done += steps
-            if status == OVERFLOW:
-                grow_list(system)
-                continue
-            if status != OK:
-                return status, done
-        return OK, done
+    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        return _advance_verlet(
+            system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
+            system.orientation, system.disp, system.force, system.torque,
+            *list_args(system.nlist), system.max_range,
+            system.params, system.flags, system.counters, system.stress, system.stats,
+            system.seed, system.tumble_steps, n_steps, overlap_abort)
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {"inertial": InertialVerlet}

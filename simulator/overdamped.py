@@ -64,7 +64,7 @@ from numba import njit
 
 from simulator import forces as fk
 from simulator.box import minimum_image, wrap_particle
-from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, grow_list, rebuild_list, start_list
+from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, list_args, grow_list, rebuild_list, start_list
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
@@ -784,32 +784,25 @@ class OverdampedImplicit(Integrator):
 
     def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
         self._refuse_unsupported(system)
-        done = 0
-        while done < n_steps:
-            nl = system.nlist
-            # headroom, so that a rebuild in the middle of an outer step practically never overflows
-            if nl.n_pairs[0] > 0.8 * nl.capacity:
-                nl = grow_list(system)
-            s = self._arrays(system)
-            status, steps = _advance_overdamped(
-                system.pos, system.vel, system.omega, system.radius, system.orientation, system.disp,
-                system.force, system.torque,
-                nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi, nl.old_sliding,
-                nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach, system.max_range,
-                system.params, system.flags, system.counters, system.stress, system.stats,
-                system.seed, system.tumble_steps, n_steps - done, overlap_abort,
-                s["external"], s["x"], s["previous"], s["b"], s["r"], s["z"], s["p"], s["q"], s["factor"], s["normal"], s["distance"],
-                s["zeta_n"], s["zeta_t"], s["stiff_n"], s["stiff_t"], s["coef_n"], s["coef_t"],
-                s["sub_params"], s["explicit_flags"], s["scratch_stress"],
-                self.tolerance, self.max_iterations, self.max_displacement, self.implicit_contacts,
-                self.spring_safety, self.work)
-            done += steps
-            if status == OVERFLOW:
-                grow_list(system)
-                continue
-            if status != OK:
-                return status, done
-        return OK, done
+        return super().advance(system, n_steps, overlap_abort)
+
+    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        nl = system.nlist
+        # headroom, so that a rebuild in the middle of an outer step practically never overflows
+        if nl.n_pairs[0] > 0.8 * nl.capacity:
+            nl = grow_list(system)
+        s = self._arrays(system)
+        return _advance_overdamped(
+            system.pos, system.vel, system.omega, system.radius, system.orientation, system.disp,
+            system.force, system.torque,
+            *list_args(nl), system.max_range,
+            system.params, system.flags, system.counters, system.stress, system.stats,
+            system.seed, system.tumble_steps, n_steps, overlap_abort,
+            s["external"], s["x"], s["previous"], s["b"], s["r"], s["z"], s["p"], s["q"], s["factor"], s["normal"], s["distance"],
+            s["zeta_n"], s["zeta_t"], s["stiff_n"], s["stiff_t"], s["coef_n"], s["coef_t"],
+            s["sub_params"], s["explicit_flags"], s["scratch_stress"],
+            self.tolerance, self.max_iterations, self.max_displacement, self.implicit_contacts,
+            self.spring_safety, self.work)
 
 
 INTEGRATORS[OverdampedImplicit.name] = OverdampedImplicit
