@@ -579,8 +579,10 @@ def _scans(data: xr.Dataset, phi, sigma, level, ok, min_levels: int) -> list[tup
 def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3):
     """eta_r against the perturbation at fixed stress (the paper's Fig. 1b), with the model.
 
-    Every (phi, stress) with at least ``min_levels`` perturbation levels is a scan. Points the
-    fit left out (for instance the rising branch past the viscosity minimum) are grey crosses.
+    Every scan (the result's ``scan`` labels: one phi, replica and stress, or gamma_dot_star for
+    rate-controlled runs) with at least ``min_levels`` perturbation levels is drawn in its phi's
+    colour. Points the fit left out (for instance the rising branch past the viscosity minimum)
+    are crosses; without a fitted g there is no model curve and each scan's points are joined.
 
     Parameters
     ----------
@@ -762,8 +764,9 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
     against : {"stress", "perturbation"}
         ``"stress"``: n_fc(sigma*) for each phi at the perturbation level ``sigma_a_star`` (log
         stress axis; points at sigma* = inf cannot be placed on it and are counted on the
-        figure). ``"perturbation"``: n_fc against sigma_a* along every scan at fixed (phi,
-        stress) with at least ``min_levels`` levels; the line style tells the stresses apart.
+        figure). ``"perturbation"``: n_fc against sigma_a* along every scan
+        (:func:`scalingrheo.selection.scan_labels`) with at least ``min_levels`` levels; the line
+        style tells the scans' unperturbed stresses apart.
     sigma_a_star : float
         Perturbation level of the ``"stress"`` plot (ignored when the data have none).
     min_levels : int

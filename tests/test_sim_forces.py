@@ -168,17 +168,22 @@ unit = st.floats(-1.0, 1.0, allow_nan=False)
 vec = st.tuples(unit, unit, unit)
 
 
-@settings(max_examples=60, deadline=None)
-@given(direction=vec, gap=st.floats(-0.02, 0.45), v_i=vec, v_j=vec, w_i=vec, w_j=vec,
-       kind=st.sampled_from(["lubrication", "contact", "friction", "repulsion"]), large_first=st.booleans())
-def test_pair_forces_are_antisymmetric_and_balance_torques_for_unequal_radii(direction, gap, v_i, v_j, w_i, w_j, kind, large_first):
+def unequal_pair(direction, gap, large_first):
+    """A pair of radii a and 1.4a (either first) at ``gap`` along ``direction``: (n, a_i, a_j, r_i, r_j)."""
     d = np.array(direction)
     if np.linalg.norm(d) < 1e-3:
         d = np.array([0.3, -0.5, 0.8])
     n = d / np.linalg.norm(d)
     a_i, a_j = (1.4, 1.0) if large_first else (1.0, 1.4)
     r_i = np.array([10.0, 10.0, 10.0])
-    r_j = r_i + (a_i + a_j + gap) * n
+    return n, a_i, a_j, r_i, r_i + (a_i + a_j + gap) * n
+
+
+@settings(max_examples=60, deadline=None)
+@given(direction=vec, gap=st.floats(-0.02, 0.45), v_i=vec, v_j=vec, w_i=vec, w_j=vec,
+       kind=st.sampled_from(["lubrication", "contact", "friction", "repulsion"]), large_first=st.booleans())
+def test_pair_forces_are_antisymmetric_and_balance_torques_for_unequal_radii(direction, gap, v_i, v_j, w_i, w_j, kind, large_first):
+    n, a_i, a_j, r_i, r_j = unequal_pair(direction, gap, large_first)
     flags = _flags(lubrication=kind == "lubrication", friction=kind == "friction",
                    repulsion=kind == "repulsion")
     xi = np.zeros((1, 3))

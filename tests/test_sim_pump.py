@@ -20,7 +20,7 @@ from simulator.run import initial_system
 from simulator.state import make_params, make_system
 from simulator.sweep import point_id
 
-from test_sim_forces import BOX, _flags, _pair, _params
+from test_sim_forces import BOX, _flags, _pair, _params, unequal_pair
 
 REFERENCE = Path(__file__).parent / "data" / "simulator" / "pump_off_reference.npz"
 
@@ -63,13 +63,7 @@ def test_rotation_coefficient_is_symmetric_clamped_and_jeffrey_onishi_for_equal_
 @settings(max_examples=60, deadline=None)
 @given(direction=vec, gap=st.floats(-0.02, 0.45), v_i=vec, v_j=vec, w_i=vec, w_j=vec, large_first=st.booleans())
 def test_pump_is_a_pure_equal_and_opposite_couple_for_unequal_radii(direction, gap, v_i, v_j, w_i, w_j, large_first):
-    d = np.array(direction)
-    if np.linalg.norm(d) < 1e-3:
-        d = np.array([0.3, -0.5, 0.8])
-    n = d / np.linalg.norm(d)
-    a_i, a_j = (1.4, 1.0) if large_first else (1.0, 1.4)
-    r_i = np.array([10.0, 10.0, 10.0])
-    r_j = r_i + (a_i + a_j + gap) * n
+    n, a_i, a_j, r_i, r_j = unequal_pair(direction, gap, large_first)
     params, flags = _with_rotation()
     f1, t1, s1, *_ = _pair(r_i, r_j, a_i, a_j, v=[v_i, v_j], w=[w_i, w_j], params=params, flags=flags)
     f0, t0, s0, *_ = _pair(r_i, r_j, a_i, a_j, v=[v_i, v_j], w=[w_i, w_j], params=params, flags=_flags(lubrication=1))
