@@ -1,13 +1,13 @@
 """Speed against error of the inertial and the overdamped integrators (run on demand, not a test).
 
-    python benchmarks/bench_integrators.py preshear --level low|high [--N 250] [--f-r F] [--strain 2]
+    python benchmarks/bench_integrators.py [--k-n K] [--out DIR] preshear --level low|mid|high [--N 250] [--f-r F] [--strain 2] [--integrator inertial|overdamped]
     python benchmarks/bench_integrators.py window --level low|high [--window 0.1]
     python benchmarks/bench_integrators.py steady --level low|high [--strain 2] [--stokes-number 0.01]
     python benchmarks/bench_integrators.py scaling [--N 250 500 1000 2000]
     python benchmarks/bench_integrators.py report
 
-``preshear`` shears a fresh packing (phi = 0.56, passive, mu_p = 1) with the overdamped integrator
-and stores the state at the end. ``window`` restarts every variant (integrator and its numerical
+``preshear`` shears a fresh packing (phi = 0.56, passive, mu_p = 1), with the inertial integrator
+unless ``--integrator overdamped``, and stores the state at the end. ``window`` restarts every variant (integrator and its numerical
 knob: max_displacement / CG tolerance / explicit contacts for the overdamped one, Stokes number and
 time step for the inertial one) from that same state and runs ``--window`` strain. Over so short a
 window the trajectories stay close, so the difference of the window means of eta_r and n_fc from
@@ -41,16 +41,20 @@ ROOT = Path(__file__).resolve().parents[1]
 PHI = 0.56
 REVISION = 2
 """Bumped when the overdamped scheme changes (2: sliding contacts re-stick when their slip reverses)."""
-K_N = 1e7
-"""Normal stiffness of every benchmark run (the overdamped default at phi = 0.56: force scale / 0.001 a)."""
-LEVELS = {"low": 800.0, "high": 90.0}
+K_N = SimulationConfig(phi=PHI, N=250, f_r=90.0, stokes_number=0.01).normal_stiffness
+"""Normal stiffness of every benchmark run unless ``--k-n`` says otherwise: the default of both
+integrators (the free stiffness of the inertial step at St = 0.01, 4.16e7). One value for every
+variant, because the default rule scales it with 1/St and the comparison is of integration errors
+of one model. The first measurements (session 1, docs/benchmarks/integrators.md) used 1e7."""
+LEVELS = {"low": 800.0, "mid": 300.0, "high": 90.0}
 """Default f_r per stress level, chosen so that the measured sigma* = eta_r / f_r (code units) is near
-0.05 ("low") and 7.29 ("high"); the preshear prints the sigma* reached."""
+0.05 ("low") and 7.29 ("high"), and, for a third state point of the steady comparison, in the middle
+of the thickening ("mid": sigma* ~ 0.9 in the shipped N = 200 data); the preshear prints the sigma* reached."""
 
 
-def _config(N: int, f_r: float, integrator: str, **kw) -> SimulationConfig:
+def _config(N: int, f_r: float, integrator: str, k_n: float = K_N, **kw) -> SimulationConfig:
     # one k_n for every variant (the default rule would make it depend on the Stokes number)
-    base = dict(phi=PHI, N=N, f_r=f_r, mu_p=1.0, seed=1, sample_every=0.01, k_n=K_N)
+    base = dict(phi=PHI, N=N, f_r=f_r, mu_p=1.0, seed=1, sample_every=0.01, k_n=k_n)
     if integrator == "overdamped":
         base.update(integrator="overdamped", stokes_number=0.0, dt=0.01)
     base.update(kw)
@@ -74,7 +78,7 @@ def _copy_state(source: System, target: System) -> None:
 def _run(integrator, system: System, config: SimulationConfig, strain: float, progress: bool = True) -> dict:
     steps = config.steps_per_sample
     n_samples = int(round(strain / config.sample_every))
-    eta, n_fc, clock = [], [], 0.0
+    eta, n_fc, clock, cpu = [], [], 0.0, 0.0
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -82,9 +86,10 @@ def _run(integrator, system: System, config: SimulationConfig, strain: float, pr
         bar = tqdm(total=n_samples, unit="sample", mininterval=5.0)
     for _ in range(n_samples):
         measure.reset_accumulators(system)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         status, _ = integrator.advance(system, steps, config.max_overlap_abort)
         clock += time.perf_counter() - start
+        cpu += time.process_time() - start_cpu
         if status != 0:
             raise RuntimeError(f"integrator status {status} at strain {system.strain}")
         row = measure.sample(system, config)
@@ -96,7 +101,7 @@ def _run(integrator, system: System, config: SimulationConfig, strain: float, pr
     if bar is not None:
         bar.close()
     return {"eta_r": float(np.mean(eta)), "n_fc": float(np.mean(n_fc)), "eta_series": eta, "n_fc_series": n_fc,
-            "seconds": clock, "seconds_per_strain": clock / strain}
+            "seconds": clock, "seconds_per_strain": clock / strain, "cpu_seconds_per_strain": cpu / strain}
 
 
 def _state_path(out: Path, level: str, N: int) -> Path:
@@ -110,10 +115,10 @@ def _append(path: Path, record: dict) -> None:
 
 def preshear(args) -> None:
     f_r = args.f_r if args.f_r is not None else LEVELS[args.level]
-    config = _config(args.N, f_r, "overdamped", strain=args.strain)
+    config = _config(args.N, f_r, args.integrator, k_n=args.k_n, strain=args.strain)
     packing = make_packing(config.N, config.phi, config.radius_ratio, config.seed, config.a)
     system = make_system(config, packing.position, packing.radius, packing.box_length)
-    integrator = OverdampedImplicit()
+    integrator = OverdampedImplicit() if args.integrator == "overdamped" else InertialVerlet()
     integrator.prepare(system)
     result = _run(integrator, system, config, args.strain)
     half = len(result["eta_series"]) // 2
@@ -123,8 +128,8 @@ def preshear(args) -> None:
     n = int(nl.n_pairs[0])
     np.savez(_state_path(args.out, args.level, args.N), pos=system.pos, vel=system.vel, omega=system.omega,
              radius=system.radius, box_length=system.box_length, pair_i=nl.pair_i[:n], pair_j=nl.pair_j[:n],
-             xi=nl.xi[:n], sliding=nl.sliding[:n], f_r=f_r)
-    record = {"kind": "preshear", "level": args.level, "N": args.N, "f_r": f_r, "strain": args.strain,
+             xi=nl.xi[:n], sliding=nl.sliding[:n], f_r=f_r, k_n=config.k_n)
+    record = {"kind": "preshear", "level": args.level, "N": args.N, "f_r": f_r, "k_n": config.k_n, "strain": args.strain,
               "eta_r_second_half": eta_r, "n_fc_second_half": n_fc, "sigma_star": eta_r / f_r,
               "seconds_per_strain": result["seconds_per_strain"], "eta_series": result["eta_series"]}
     _append(args.out / "preshear.jsonl", record)
@@ -132,10 +137,14 @@ def preshear(args) -> None:
           f"{result['seconds_per_strain']:.1f} s/strain", flush=True)
 
 
-def _restart(level: str, N: int, out: Path, integrator_name: str, **kw):
-    data = np.load(_state_path(out, level, N))
+def _restart(level: str, N: int, out: Path, integrator_name: str, k_n: float, **kw):
+    path = _state_path(out, level, N)
+    data = np.load(path)
     f_r = float(data["f_r"])
-    config = _config(N, f_r, integrator_name, **kw)
+    stored = float(data["k_n"]) if "k_n" in data else 1e7
+    if not math.isclose(stored, k_n, rel_tol=1e-9):
+        raise SystemExit(f"{path} was presheared with k_n = {stored:g}, not --k-n {k_n:g}: preshear again or use its --out")
+    config = _config(N, f_r, integrator_name, k_n=k_n, **kw)
     system = make_system(config, data["pos"], data["radius"], float(data["box_length"]))
     source = make_system(config, data["pos"], data["radius"], float(data["box_length"]))
     source.vel[:] = data["vel"]
@@ -166,6 +175,7 @@ VARIANTS = (
     ("inertial St 0.04", "inertial", {}, dict(stokes_number=0.04)),
     ("inertial St 0.02", "inertial", {}, dict(stokes_number=0.02)),
     ("inertial St 0.01", "inertial", {}, dict(stokes_number=0.01)),
+    ("inertial St 0.01 dt/2", "inertial", {}, dict(stokes_number=0.01, dt=1.1111111111111111e-06)),
     ("inertial St 0.005", "inertial", {}, dict(stokes_number=0.005)),
 )
 
@@ -175,12 +185,12 @@ def window(args) -> None:
     for label, name, options, config_options in VARIANTS:
         if wanted is not None and label not in wanted:
             continue
-        system, config = _restart(args.level, args.N, args.out, name, **config_options)
+        system, config = _restart(args.level, args.N, args.out, name, args.k_n, **config_options)
         integrator = OverdampedImplicit(**options) if name == "overdamped" else InertialVerlet()
         integrator.prepare(system)
         result = _run(integrator, system, config, args.window)
         record = {"kind": "window", "level": args.level, "N": args.N, "label": label, "integrator": name,
-                  "options": options, "config": config_options, "window": args.window, "dt": system.dt,
+                  "options": options, "config": config_options, "window": args.window, "dt": system.dt, "k_n": config.k_n,
                   "f_r": config.f_r, "load": os.getloadavg()[0], "revision": REVISION, **result}
         if name == "overdamped":
             record.update(substeps=int(integrator.work[W_SUBSTEPS]), cg_iterations=int(integrator.work[W_ITERATIONS]),
@@ -202,17 +212,20 @@ def steady(args) -> None:
     for label, name, options, config_options in (
             ("od default", "overdamped", {}, {}),
             (f"inertial St {args.stokes_number:g}", "inertial", {}, dict(stokes_number=args.stokes_number))):
-        system, config = _restart(args.level, args.N, args.out, name, **config_options)
+        if args.only and name not in args.only:
+            continue
+        system, config = _restart(args.level, args.N, args.out, name, args.k_n, **config_options)
         integrator = OverdampedImplicit(**options) if name == "overdamped" else InertialVerlet()
         integrator.prepare(system)
         result = _run(integrator, system, config, args.strain)
         eta, eta_err = _block_error(result["eta_series"])
         n_fc, n_fc_err = _block_error(result["n_fc_series"])
         record = {"kind": "steady", "level": args.level, "N": args.N, "label": label, "integrator": name,
-                  "strain": args.strain, "f_r": config.f_r, "eta_r": eta, "dt": system.dt,
+                  "strain": args.strain, "f_r": config.f_r, "k_n": config.k_n, "eta_r": eta, "dt": system.dt,
                   "max_displacement": getattr(integrator, "max_displacement", None),
                   "tolerance": getattr(integrator, "tolerance", None), "eta_r_err": eta_err, "n_fc": n_fc,
-                  "n_fc_err": n_fc_err, "seconds_per_strain": result["seconds_per_strain"], "load": os.getloadavg()[0],
+                  "n_fc_err": n_fc_err, "seconds_per_strain": result["seconds_per_strain"],
+                  "cpu_seconds_per_strain": result["cpu_seconds_per_strain"], "load": os.getloadavg()[0],
                   "eta_series": result["eta_series"], "n_fc_series": result["n_fc_series"]}
         _append(args.out / "steady.jsonl", record)
         print(f"steady {args.level} {label}: eta_r = {eta:.4g} ± {eta_err:.2g}, n_fc = {n_fc:.3g} ± {n_fc_err:.2g}, "
@@ -222,7 +235,7 @@ def steady(args) -> None:
 def scaling(args) -> None:
     for N in args.N:
         for name in ("overdamped", "inertial"):
-            config = _config(N, LEVELS["high"], name)
+            config = _config(N, LEVELS["high"], name, k_n=args.k_n)
             packing = make_packing(config.N, config.phi, config.radius_ratio, config.seed, config.a)
             system = make_system(config, packing.position, packing.radius, packing.box_length)
             integrator = OverdampedImplicit() if name == "overdamped" else InertialVerlet()
@@ -252,6 +265,12 @@ def _read(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+def _cpu(record: dict) -> float:
+    """CPU seconds per strain of a record (process time: robust to other jobs on a shared machine);
+    records written before it was measured fall back to their wall time."""
+    return record.get("cpu_seconds_per_strain", record["seconds_per_strain"])
+
+
 EARLY = 0.04
 """Strain at the start of a window over which the trajectories have not yet diverged (also reported)."""
 
@@ -264,7 +283,7 @@ def report(args) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    levels = sorted({r["level"] for r in rows}, key=lambda s: ["low", "high"].index(s))
+    levels = sorted({r["level"] for r in rows}, key=lambda s: list(LEVELS).index(s))
     fig, axes = plt.subplots(3, max(1, len(levels)), figsize=(5.5 * max(1, len(levels)), 11.5), squeeze=False)
     for col, level in enumerate(levels):
         mine = {}
@@ -281,9 +300,9 @@ def report(args) -> None:
               f"{ref['seconds_per_strain']:.0f} s/strain\n")
         early = max(1, int(round(EARLY / (ref["window"] / len(ref["eta_series"])))))
         ref_early = float(np.mean(ref["eta_series"][:early]))
-        print("| variant | s / strain | eta_r | rel. error eta_r | rel. error eta_r, first 0.04 | n_fc | error n_fc | "
-              "substeps / strain | CG its / substep |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("| variant | CPU s / strain | wall s / strain | eta_r | rel. error eta_r | rel. error eta_r, first 0.04 | "
+              "n_fc | error n_fc | substeps / strain | CG its / substep |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for label, r in mine.items():
             err_eta = abs(r["eta_r"] - ref["eta_r"]) / ref["eta_r"]
             err_nfc = abs(r["n_fc"] - ref["n_fc"])
@@ -291,7 +310,7 @@ def report(args) -> None:
             sub_s = f"{sub / r['window']:.0f}" if sub else (f"{1 / r['dt']:.3g} steps" if r["integrator"] == "inertial" else "")
             cg = f"{r['cg_iterations'] / sub:.1f}" if sub else ""
             err_early = abs(float(np.mean(r["eta_series"][:early])) - ref_early) / ref_early
-            print(f"| {label} | {r['seconds_per_strain']:.3g} | {r['eta_r']:.5g} | {err_eta:.2e} | {err_early:.2e} | "
+            print(f"| {label} | {_cpu(r):.3g} | {r['seconds_per_strain']:.3g} | {r['eta_r']:.5g} | {err_eta:.2e} | {err_early:.2e} | "
                   f"{r['n_fc']:.4g} | {err_nfc:.2e} | {sub_s} | {cg} |")
         def error(r, key):
             if key == "eta_early":
@@ -304,7 +323,7 @@ def report(args) -> None:
             ax = axes[row, col]
             for family, marker, colour in (("od disp", "o", "C0"), ("od tol", "s", "C2"), ("od explicit", "D", "C3"),
                                            ("inertial", "^", "C1")):
-                pts = [(r["seconds_per_strain"], error(r, key), label)
+                pts = [(_cpu(r), error(r, key), label)
                        for label, r in mine.items() if label.startswith(family)]
                 if not pts:
                     continue
@@ -314,14 +333,14 @@ def report(args) -> None:
                 ax.loglog(x, y, marker=marker, color=colour, ls="-" if family != "od tol" else ":", label=family)
                 for xi, yi, lab in zip(x, y, labels):
                     ax.annotate(lab.split()[-1], (xi, yi), fontsize=7, textcoords="offset points", xytext=(3, 3))
-            ax.set_xlabel("wall time per unit strain (s)")
+            ax.set_xlabel("CPU time per unit strain (s)")
             ax.set_ylabel(f"{name}\n(window mean; 1e-5 = exact)", fontsize=9)
             ax.set_title(f"phi = {PHI}, f_r = {ref['f_r']:g} (sigma* = {p.get('sigma_star', float('nan')):.2g}), "
                          f"N = {ref['N']}, {ref['window']:g} strain", fontsize=10)
             ax.axhline(1e-5, color="0.8", lw=0.8)
             ax.legend(fontsize=8)
     fig.tight_layout()
-    target = ROOT / "docs" / "figures" / "speed_vs_error.png"
+    target = args.figure
     fig.savefig(target, dpi=120)
     print(f"\nfigure: {target}")
     steady_rows = _read(args.out / "steady.jsonl")
@@ -344,12 +363,15 @@ def report(args) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "overdamped")
+    parser.add_argument("--k-n", type=float, default=K_N, help=f"normal stiffness of every run (default {K_N:.4g})")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("preshear")
     p.add_argument("--level", choices=sorted(LEVELS), required=True)
     p.add_argument("--N", type=int, default=250)
     p.add_argument("--f-r", type=float, default=None)
     p.add_argument("--strain", type=float, default=2.0)
+    p.add_argument("--integrator", choices=("inertial", "overdamped"), default="inertial",
+                   help="what shears the packing (the state, not the scheme, is what the variants share)")
     p = sub.add_parser("window")
     p.add_argument("--level", choices=sorted(LEVELS), required=True)
     p.add_argument("--N", type=int, default=250)
@@ -360,12 +382,14 @@ def main() -> None:
     p.add_argument("--N", type=int, default=250)
     p.add_argument("--strain", type=float, default=2.0)
     p.add_argument("--stokes-number", type=float, default=0.01)
+    p.add_argument("--only", nargs="*", choices=("overdamped", "inertial"), help="run only these schemes")
     p = sub.add_parser("scaling")
     p.add_argument("--N", type=int, nargs="+", default=[250, 500, 1000, 2000])
     p.add_argument("--warmup", type=float, default=0.05)
     p.add_argument("--strain", type=float, default=0.05)
     p.add_argument("--inertial-steps", type=int, default=500)
-    sub.add_parser("report")
+    p = sub.add_parser("report")
+    p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "speed_vs_error.png")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     {"preshear": preshear, "window": window, "steady": steady, "scaling": scaling, "report": report}[args.command](args)
