@@ -5,9 +5,11 @@ h = |r_ij| − a_i − a_j, a' = min(a_i, a_j), ā = (a_i + a_j)/2, â = a_i a_j
 surface velocity of j relative to i, Δv = u_j − u_i − (a_i ω_i + a_j ω_j) × n (with the
 Lees–Edwards velocity jump of j's image).
 
-Every pair is visited once; its force on i, F_i, is added to i and −F_i to j, so pair forces are
-exactly antisymmetric. A tangential pair force F_i^t acts at the surfaces, giving
-T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n × F_j with n the
+Every pair is visited once (:func:`pair_block`); its force on i, F_i, goes to i and −F_i to j,
+so pair forces are exactly antisymmetric. :func:`pair_forces` adds them to the particles at once;
+the inertial integrator may instead store them per pair and let each particle gather its own, so
+that threads never write to the same particle (:mod:`simulator.pair_sums`). A tangential pair
+force F_i^t acts at the surfaces, giving T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n × F_j with n the
 unit vector seen from j, n_ji = −n; both are the same torque. With one n for the pair the two torques
 have the same sign: the couple spins both spheres so as to reduce the slip.)
 
@@ -135,28 +137,34 @@ def _add_stress(stress, row, dx, dy, dz, fx, fy, fz):
 
 
 @njit(cache=True)
-def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, force, torque, stress, stats):
-    """Add the pair forces and torques (lubrication, contact, repulsion) of the list.
+def pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, stats,
+               scatter, force, torque, pair_active, pair_terms):
+    """The forces and torques of list pairs ``first`` to ``last − 1`` (lubrication, contact, repulsion, pump).
+
+    With ``scatter``, each pair's force and torques are added to its two particles in ``force`` and
+    ``torque`` (:func:`pair_forces`), and ``pair_active``, ``pair_terms`` are not touched. Without,
+    nothing that belongs to a particle is written: each pair's contributions go to its row of
+    ``pair_terms``, for a later gather (:mod:`simulator.pair_sums`), and ``force`` and ``torque``
+    are not touched. Either way the
+    block updates only its own pairs' history ``xi[p]``, ``sliding[p]`` (friction flag only; see
+    :func:`pair_forces`) and the ``stress`` and ``stats`` accumulators it is given, so blocks with
+    accumulators of their own can run at the same time.
+
+    One loop for both uses keeps one copy of the physics, with a call per block rather than per
+    pair: calling a function with this many array arguments for every pair made the loop 2–5 times
+    slower (most pairs leave at the range check).
 
     Parameters
     ----------
-    pos, vel, omega : (N, 3) float arrays
-        Positions (a), velocities and angular velocities (lab frame).
-    radius : (N,) float array
-    pair_i, pair_j, n_pairs : the neighbour list (see :mod:`simulator.neighbours`).
-    xi : (capacity, 3) float array
-        Tangential displacements, updated in place (only if the friction flag is set):
-        re-projected onto the current tangent plane at constant length, advanced by Δv_t dt,
-        capped at the Coulomb limit |k_t ξ| <= mu_p k_n |h|, zeroed when h >= 0.
-    sliding : (capacity,) int8 array
-        Set to 1 for pairs at the Coulomb limit, 0 otherwise (friction flag only).
-    params, flags : see the P_* and F_* indices of this module.
-    force, torque : (N, 3) float arrays, added to.
-    stress : (3, 6) float array, added to (rows S_CONTACT, S_LUBRICATION, S_REPULSION).
-        The rotational couple (flag F_ROTATION) adds nothing: it is a pure couple, T_j = −T_i with
-        no force, so it has no pair virial (its antisymmetric stress is not part of sigma).
-    stats : float array (N_STATS,)
-        Running maxima: the largest overlap −h and −h/a' seen, and that pair (NaN gaps count).
+    first, last : int
+    scatter : bool
+    pair_active : int8 array (capacity,)
+        Set to 1 for a pair within interaction range, 0 for one beyond every interaction.
+    pair_terms : float array (capacity, 9)
+        For each interacting pair p: F_i in columns 0–2 (j gets −F_i); n × F_i^t in 3–5
+        (T_i = a_i n × F_i^t, T_j = a_j n × F_i^t); with F_ROTATION, the pump couple
+        q = ζ_r (I − nn)(ω_i − ω_j) in 6–8 (T_i −= q, T_j += q; not written without it).
+    Other parameters as in :func:`pair_forces`.
     """
     box_length = params[P_L]
     shift = params[P_SHIFT]
@@ -176,7 +184,7 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
     use_rotation = use_lubrication and flags[F_ROTATION] != 0
     rotation_scale = params[P_ROTATION]
     jump = shear_rate * box_length
-    for p in range(n_pairs):
+    for p in range(first, last):
         i = pair_i[p]
         j = pair_j[p]
         dx, dy, dz, k = minimum_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], box_length, shift)
@@ -194,6 +202,8 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
         # most list pairs are in the skin, beyond every interaction: leave before the square root
         reach_r = touch + reach * a_min
         if r2 >= reach_r * reach_r:
+            if not scatter:
+                pair_active[p] = 0
             continue
         r = math.sqrt(r2)
         h = r - touch
@@ -300,22 +310,13 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
             fx += f * nx
             fy += f * ny
             fz += f * nz
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[i, 2] += fz
-        force[j, 0] -= fx
-        force[j, 1] -= fy
-        force[j, 2] -= fz
         # n × F^t, shared by both spheres with their own radius
         mx = ny * tz - nz * ty
         my = nz * tx - nx * tz
         mz = nx * ty - ny * tx
-        torque[i, 0] += a_i * mx
-        torque[i, 1] += a_i * my
-        torque[i, 2] += a_i * mz
-        torque[j, 0] += a_j * mx
-        torque[j, 1] += a_j * my
-        torque[j, 2] += a_j * mz
+        qx = 0.0
+        qy = 0.0
+        qz = 0.0
         if use_rotation:
             # pump couple: resists the tangential relative spin, also when the surfaces roll without slip
             zeta_r = rotation_scale * rotation_coefficient(a_i, a_j, h, eta_f, clamp)
@@ -326,6 +327,32 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
             qx = zeta_r * (px - p_n * nx)
             qy = zeta_r * (py - p_n * ny)
             qz = zeta_r * (pz - p_n * nz)
+        if not scatter:
+            pair_active[p] = 1
+            pair_terms[p, 0] = fx
+            pair_terms[p, 1] = fy
+            pair_terms[p, 2] = fz
+            pair_terms[p, 3] = mx
+            pair_terms[p, 4] = my
+            pair_terms[p, 5] = mz
+            if use_rotation:
+                pair_terms[p, 6] = qx
+                pair_terms[p, 7] = qy
+                pair_terms[p, 8] = qz
+            continue
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        force[j, 2] -= fz
+        torque[i, 0] += a_i * mx
+        torque[i, 1] += a_i * my
+        torque[i, 2] += a_i * mz
+        torque[j, 0] += a_j * mx
+        torque[j, 1] += a_j * my
+        torque[j, 2] += a_j * mz
+        if use_rotation:
             torque[i, 0] -= qx
             torque[i, 1] -= qy
             torque[i, 2] -= qz
@@ -335,20 +362,60 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
 
 
 @njit(cache=True)
-def drag_forces(pos, vel, omega, radius, params, force, torque):
-    """Add the one-body Stokes drag: F = 6π η_f a_i (U∞(y_i) − u_i), T = 8π η_f a_i³ (Ω∞ − ω_i)."""
+def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, force, torque, stress, stats):
+    """Add the pair forces and torques (lubrication, contact, repulsion) of the list.
+
+    One serial pass in list order that scatters each pair's force to both of its particles
+    (:func:`pair_block`), adding each pair's virial to ``stress`` in turn. The inertial integrator
+    sums the stress by chunks of pairs instead, and gathers the forces when it has threads
+    (:mod:`simulator.pair_sums`); per particle all of them sum the same terms in the same order.
+
+    Parameters
+    ----------
+    pos, vel, omega : (N, 3) float arrays
+        Positions (a), velocities and angular velocities (lab frame).
+    radius : (N,) float array
+    pair_i, pair_j, n_pairs : the neighbour list (see :mod:`simulator.neighbours`).
+    xi : (capacity, 3) float array
+        Tangential displacements, updated in place (only if the friction flag is set):
+        re-projected onto the current tangent plane at constant length, advanced by Δv_t dt,
+        capped at the Coulomb limit |k_t ξ| <= mu_p k_n |h|, zeroed when h >= 0.
+    sliding : (capacity,) int8 array
+        Set to 1 for pairs at the Coulomb limit, 0 otherwise (friction flag only).
+    params, flags : see the P_* and F_* indices of this module.
+    force, torque : (N, 3) float arrays, added to.
+    stress : (3, 6) float array, added to (rows S_CONTACT, S_LUBRICATION, S_REPULSION).
+        The rotational couple (flag F_ROTATION) adds nothing: it is a pure couple, T_j = −T_i with
+        no force, so it has no pair virial (its antisymmetric stress is not part of sigma).
+    stats : float array (N_STATS,)
+        Running maxima: the largest overlap −h and −h/a' seen, and that pair (NaN gaps count).
+    """
+    # the per-pair buffers are not touched when scattering: any arrays of their types will do
+    pair_block(0, n_pairs, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, stats,
+               True, force, torque, sliding, force)
+
+
+@njit(cache=True)
+def drag_on(i, pos, vel, omega, radius, params, force, torque):
+    """Add the one-body Stokes drag on particle ``i``: F = 6π η_f a_i (U∞(y_i) − u_i), T = 8π η_f a_i³ (Ω∞ − ω_i)."""
     shear_rate = params[P_SHEAR]
     eta_f = params[P_ETA]
+    a = radius[i]
+    zeta = 6.0 * math.pi * eta_f * a
+    zeta_r = 8.0 * math.pi * eta_f * a * a * a
+    force[i, 0] += zeta * (shear_rate * pos[i, 1] - vel[i, 0])
+    force[i, 1] -= zeta * vel[i, 1]
+    force[i, 2] -= zeta * vel[i, 2]
+    torque[i, 0] -= zeta_r * omega[i, 0]
+    torque[i, 1] -= zeta_r * omega[i, 1]
+    torque[i, 2] += zeta_r * (-0.5 * shear_rate - omega[i, 2])
+
+
+@njit(cache=True)
+def drag_forces(pos, vel, omega, radius, params, force, torque):
+    """Add the one-body Stokes drag of every particle (:func:`drag_on`)."""
     for i in range(pos.shape[0]):
-        a = radius[i]
-        zeta = 6.0 * math.pi * eta_f * a
-        zeta_r = 8.0 * math.pi * eta_f * a * a * a
-        force[i, 0] += zeta * (shear_rate * pos[i, 1] - vel[i, 0])
-        force[i, 1] -= zeta * vel[i, 1]
-        force[i, 2] -= zeta * vel[i, 2]
-        torque[i, 0] -= zeta_r * omega[i, 0]
-        torque[i, 1] -= zeta_r * omega[i, 1]
-        torque[i, 2] += zeta_r * (-0.5 * shear_rate - omega[i, 2])
+        drag_on(i, pos, vel, omega, radius, params, force, torque)
 
 
 @njit(cache=True)
@@ -375,14 +442,31 @@ def draw_orientations(seed, tumble, orientation):
 
 
 @njit(cache=True)
+def orientation_mean(orientation):
+    """The mean run-and-tumble direction (three components), subtracted so that Σ_i F_i^a = 0."""
+    n = orientation.shape[0]
+    mean_x = 0.0
+    mean_y = 0.0
+    mean_z = 0.0
+    for i in range(n):
+        mean_x += orientation[i, 0]
+        mean_y += orientation[i, 1]
+        mean_z += orientation[i, 2]
+    return mean_x / n, mean_y / n, mean_z / n
+
+
+@njit(cache=True)
+def active_on(i, orientation, mean_x, mean_y, mean_z, params, force):
+    """Add F_i^a = f_a (e_i − mean e) to particle ``i`` (the mean from :func:`orientation_mean`)."""
+    f_a = params[P_FA]
+    force[i, 0] += f_a * (orientation[i, 0] - mean_x)
+    force[i, 1] += f_a * (orientation[i, 1] - mean_y)
+    force[i, 2] += f_a * (orientation[i, 2] - mean_z)
+
+
+@njit(cache=True)
 def active_forces(orientation, params, force):
     """Add F_i^a = f_a (e_i − mean e): zero net force, so the centre of mass does not drift."""
-    f_a = params[P_FA]
-    n = orientation.shape[0]
-    for c in range(3):
-        mean = 0.0
-        for i in range(n):
-            mean += orientation[i, c]
-        mean /= n
-        for i in range(n):
-            force[i, c] += f_a * (orientation[i, c] - mean)
+    mean_x, mean_y, mean_z = orientation_mean(orientation)
+    for i in range(orientation.shape[0]):
+        active_on(i, orientation, mean_x, mean_y, mean_z, params, force)

@@ -7,6 +7,18 @@ increment) use the half-step velocities. Everything is explicit, so the time ste
 lubrication relaxation at the clamped gap, m/(6π η_f â²/h_clamp) (see
 :attr:`SimulationConfig.time_step`).
 
+Its stepping kernel (``_verlet_steps``) runs whole chunks of steps in compiled code. Every
+per-particle loop (kicks, drift, wrap; drag and activity) is a ``prange`` whose iterations write
+only their own particle; the pair forces are summed either serially (``scatter``) or race-free
+with threads (``gather``: per-pair terms in fixed chunks of the list, then each particle gathers
+its own in list order, from an incidence list rebuilt with the neighbour list;
+:mod:`simulator.pair_sums`). The kernel is compiled twice (:func:`simulator.threads.serial_and_threaded`):
+one thread runs the serial compilation with ``scatter``, more threads the threaded one with
+``gather``. Both sum the same terms in the same order, so a run is the same bit for bit with any
+number of threads (``threads`` is a run-time option, not part of the configuration), and also the
+same as with the loop used before threads (:func:`simulator.forces.pair_forces`), except for the
+stress sums, which differ at round-off. Costs: docs/benchmarks/parallel.md.
+
 An integrator advances a :class:`~simulator.state.System` by whole steps and never allocates per
 step. Another integrator (for instance an overdamped, implicit one) implements the same three
 methods and registers itself in :data:`INTEGRATORS`; the driver (:mod:`simulator.run`) only uses
@@ -19,17 +31,31 @@ import abc
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from simulator import forces as fk
 from simulator.box import wrap_particle
+from simulator.pair_sums import (PAIR_CHUNK, PairSumBuffers, allocate_buffers, build_incidence, gather_particle,
+                                 merge_chunks, pair_chunk, scatter_forces)
 from simulator.neighbours import NeighbourList, needs_rebuild, rebuild
 from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+from simulator.threads import check_threads, numba_threads, serial_and_threaded
 
 # Status codes returned by the step kernels.
 OK = 0
 OVERFLOW = 1
 OVERLAP = 2
+
+# How the inertial kernel sums the pair forces (simulator.pair_sums).
+PAIR_SCATTER = 0
+PAIR_GATHER = 1
+PAIR_UNCHUNKED = 2
+PAIR_SUMS = {"scatter": PAIR_SCATTER, "gather": PAIR_GATHER, "unchunked": PAIR_UNCHUNKED}
+"""``pair_sum`` of :class:`InertialVerlet`: ``scatter`` (serial) and ``gather`` (race-free with
+threads) give the same result bit for bit (:mod:`simulator.pair_sums`); ``unchunked`` is the loop
+of :func:`simulator.forces.pair_forces`, serial, with every pair's virial added to the stress in
+turn: the same trajectory bit for bit, stresses that differ at round-off. It was the only loop
+before threads and stays as the baseline of ``benchmarks/bench_parallel.py``."""
 
 
 class Integrator(abc.ABC):
@@ -42,6 +68,9 @@ class Integrator(abc.ABC):
     """
 
     name: str = ""
+    threads: int = 1
+    """Numba threads of the stepping kernels, a run-time choice that must not change the result
+    (set by :func:`integrator_for`; integrators with serial kernels ignore it)."""
 
     @abc.abstractmethod
     def prepare(self, system: System) -> None:
@@ -114,15 +143,29 @@ def evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i,
 
 
 @njit(cache=True)
-def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque,
-                    pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
-                    cell_head, cell_next, n_cells, skin, reach, max_range,
-                    params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort):
+def _kick(i, vel, omega, force, torque, mass, inertia, half):
+    """Half a step of velocity Verlet's velocity update for particle ``i`` (``half`` = dt/2)."""
+    inv_m = half / mass[i]
+    inv_i = half / inertia[i]
+    for c in range(3):
+        vel[i, c] += force[i, c] * inv_m
+        omega[i, c] += torque[i, c] * inv_i
+
+
+def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque,
+                  pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
+                  cell_head, cell_next, n_cells, skin, reach, max_range,
+                  params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort, pair_sum,
+                  incidence_start, incidence, incidence_fill, pair_active, pair_terms, chunk_stress, chunk_stats):
+    # Compiled twice (serial_and_threaded): every prange writes only its own particle or chunk.
     n = pos.shape[0]
     dt = params[fk.P_DT]
     shear_rate = params[fk.P_SHEAR]
     box_length = params[fk.P_L]
     half = 0.5 * dt
+    use_activity = flags[fk.F_ACTIVITY] != 0
+    # the list may have been rebuilt or grown since the last call
+    build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
     for s in range(n_steps):
         step = counters[C_STEP]
         since = (step - counters[C_STEP_AT_BUILD]) * dt
@@ -130,38 +173,56 @@ def _advance_verlet(pos, vel, omega, radius, mass, inertia, orientation, disp, f
             if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
                                 n_pairs, old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
                 return OVERFLOW, s
-        for i in range(n):
-            inv_m = half / mass[i]
-            inv_i = half / inertia[i]
-            for c in range(3):
-                vel[i, c] += force[i, c] * inv_m
-                omega[i, c] += torque[i, c] * inv_i
+            build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
+        step += 1
+        shift = le_shift_at(step, dt, shear_rate, box_length)
+        for i in prange(n):
+            _kick(i, vel, omega, force, torque, mass, inertia, half)
             disp[i, 0] += dt * (vel[i, 0] - shear_rate * pos[i, 1])
             disp[i, 1] += dt * vel[i, 1]
             disp[i, 2] += dt * vel[i, 2]
             for c in range(3):
                 pos[i, c] += dt * vel[i, c]
-        step += 1
-        counters[C_STEP] = step
-        shift = le_shift_at(step, dt, shear_rate, box_length)
-        params[fk.P_SHIFT] = shift
-        for i in range(n):
             wrap_particle(pos, vel, i, box_length, shift, shear_rate)
-        if flags[fk.F_ACTIVITY] != 0 and step % tumble_steps == 0:
+        counters[C_STEP] = step
+        params[fk.P_SHIFT] = shift
+        if use_activity and step % tumble_steps == 0:
             fk.draw_orientations(seed, step // tumble_steps, orientation)
-        evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
-                        sliding, params, flags, stress, stats)
+        if pair_sum == PAIR_GATHER:
+            n_pair = n_pairs[0]
+            n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
+            for c in prange(n_chunks):
+                pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pair, xi, sliding, params, flags, stats,
+                           False, force, torque, pair_active, pair_terms, chunk_stress, chunk_stats)
+            mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
+            # the second kick in the same loop: one parallel region fewer per step
+            for i in prange(n):
+                gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
+                                incidence_start, incidence, pair_active, pair_terms, force, torque)
+                _kick(i, vel, omega, force, torque, mass, inertia, half)
+            merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
+        else:
+            if pair_sum == PAIR_SCATTER:
+                n_pair = n_pairs[0]
+                n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
+                mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
+                scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, pair_i, pair_j,
+                               n_pair, xi, sliding, params, flags, force, torque, stats, pair_active, pair_terms,
+                               chunk_stress, chunk_stats)
+                merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
+            else:
+                evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
+                                sliding, params, flags, stress, stats)
+            for i in prange(n):
+                _kick(i, vel, omega, force, torque, mass, inertia, half)
         counters[C_STRESS_STEPS] += 1
-        for i in range(n):
-            inv_m = half / mass[i]
-            inv_i = half / inertia[i]
-            for c in range(3):
-                vel[i, c] += force[i, c] * inv_m
-                omega[i, c] += torque[i, c] * inv_i
         worst = stats[fk.STAT_MAX_REL_OVERLAP]
         if worst > overlap_abort or not math.isfinite(worst):
             return OVERLAP, s + 1
     return OK, n_steps
+
+
+_advance_verlet, _advance_verlet_threaded = serial_and_threaded(_verlet_steps)
 
 
 def grow_list(system: System) -> NeighbourList:
@@ -186,38 +247,83 @@ def start_list(system: System) -> NeighbourList:
 
 
 class InertialVerlet(Integrator):
-    """Explicit velocity Verlet at finite Stokes number (the paper's DEM; LAMMPS ``nve/sphere``)."""
+    """Explicit velocity Verlet at finite Stokes number (the paper's DEM; LAMMPS ``nve/sphere``).
+
+    Parameters
+    ----------
+    threads : int
+        Numba threads of the stepping kernel (default 1: its serial compilation, which starts no
+        threads). The result does not depend on it, bit for bit.
+    pair_sum : {None, "scatter", "gather", "unchunked"}
+        How the pair forces are summed (:data:`PAIR_SUMS`). None: ``scatter`` on one thread,
+        ``gather`` on more. Only ``gather`` can use more than one thread.
+    """
 
     name = "inertial"
 
+    def __init__(self, threads: int = 1, pair_sum: str | None = None):
+        if pair_sum is not None and pair_sum not in PAIR_SUMS:
+            raise ValueError(f"pair_sum = {pair_sum!r}: expected None or one of {sorted(PAIR_SUMS)}")
+        self.threads = check_threads(threads)
+        self.pair_sum = pair_sum
+        self._buffers: PairSumBuffers | None = None
+
     def prepare(self, system: System) -> None:
         nl = start_list(system)
+        # forces.pair_forces: per particle the same sums as the kernel's, so the same forces bit for bit
         evaluate_forces(system.pos, system.vel, system.omega, system.radius, system.orientation, system.force,
                         system.torque, nl.pair_i, nl.pair_j, nl.n_pairs, nl.xi, nl.sliding, system.params,
                         system.flags, np.zeros((3, 6)), np.zeros(fk.N_STATS))
 
+    @property
+    def pair_sum_used(self) -> str:
+        """The pair sum that :meth:`run_kernel` runs with the current ``threads``."""
+        if self.pair_sum is None:
+            return "gather" if self.threads > 1 else "scatter"
+        if self.pair_sum != "gather" and self.threads > 1:
+            raise ValueError(f"pair_sum = {self.pair_sum!r} is serial: it cannot use threads = {self.threads}; "
+                             "use pair_sum = 'gather' (or None)")
+        return self.pair_sum
+
+    def buffers(self, system: System) -> PairSumBuffers:
+        """The pair-sum buffers for this system's size and list capacity (allocated again only when they change)."""
+        b = self._buffers
+        if b is None or b.n_particles != system.n or b.capacity != system.nlist.capacity:
+            b = self._buffers = allocate_buffers(system.n, system.nlist.capacity)
+        return b
+
     def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        return _advance_verlet(
-            system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
-            system.orientation, system.disp, system.force, system.torque,
-            *list_args(system.nlist), system.max_range,
-            system.params, system.flags, system.counters, system.stress, system.stats,
-            system.seed, system.tumble_steps, n_steps, overlap_abort)
+        pair_sum = PAIR_SUMS[self.pair_sum_used]
+        kernel = _advance_verlet_threaded if self.threads > 1 else _advance_verlet
+        with numba_threads(self.threads):
+            return kernel(
+                system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
+                system.orientation, system.disp, system.force, system.torque,
+                *list_args(system.nlist), system.max_range,
+                system.params, system.flags, system.counters, system.stress, system.stats,
+                system.seed, system.tumble_steps, n_steps, overlap_abort, pair_sum, *self.buffers(system).args())
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {"inertial": InertialVerlet}
 """Integrator classes by :attr:`SimulationConfig.integrator` name."""
 
 
-def integrator_for(name: str) -> Integrator:
-    """An integrator instance by name; a clear error for one not written yet."""
+def integrator_for(name: str, threads: int = 1) -> Integrator:
+    """An integrator instance by name, with ``threads`` numba threads; a clear error for one not written yet.
+
+    An integrator whose kernels are serial (the overdamped one) runs on one thread whatever ``threads`` says.
+    """
     try:
-        return INTEGRATORS[name]()
+        cls = INTEGRATORS[name]
     except KeyError:
         raise NotImplementedError(
             f"integrator {name!r} is not implemented yet (available: {sorted(INTEGRATORS)}); "
             "set integrator = 'inertial' in the configuration"
         ) from None
+    integrator = cls()
+    integrator.threads = check_threads(threads)
+    return integrator
+
 
 # The overdamped integrator lives in its own module and registers itself in INTEGRATORS.
 from simulator import overdamped as _overdamped  # noqa: E402,F401

@@ -106,7 +106,8 @@ def run_dataset(config: SimulationConfig, system: System, series: dict[str, list
     return RUN.build(data, attrs)
 
 
-def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = None, progress: bool = True) -> xr.Dataset:
+def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = None, progress: bool = True,
+             threads: int = 1) -> xr.Dataset:
     """Run ``config.strain`` of strain and return the RUN dataset.
 
     Parameters
@@ -119,6 +120,11 @@ def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = N
         bitwise identical to an uninterrupted run.
     progress : bool
         Show a tqdm progress bar.
+    threads : int
+        Numba threads of the inertial integrator's kernels (default 1; at most the cores numba
+        sees, ``NUMBA_NUM_THREADS``). A run-time choice, not part of the configuration: the run is
+        the same bit for bit with any number, so a checkpoint may be resumed with another. The
+        overdamped integrator's kernels are serial and ignore it.
 
     Returns
     -------
@@ -132,7 +138,7 @@ def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = N
         If the integration blows up (the message names the particles, the strain, the state point
         and what to change). The checkpoint, if any, keeps the last good state.
     """
-    integrator = integrator_for(config.integrator)
+    integrator = integrator_for(config.integrator, threads=threads)
     n_samples = max(1, int(round(config.strain / config.sample_every)))
     per_checkpoint = max(1, int(round(config.checkpoint_every / config.sample_every)))
     steps = config.steps_per_sample

@@ -22,7 +22,8 @@ runs the unfinished points one per task.
 
 The runner is any top-level (picklable) callable
 ``runner(config, *, checkpoint_path=None, progress=True) -> xarray.Dataset`` returning a RUN
-dataset; the default is :func:`simulator.simulate`.
+dataset; the default is :func:`simulator.simulate`. A sweep run with ``threads`` > 1 passes
+``threads=`` to the runner too (the numba threads of each point; not part of any id).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import contextlib
 import dataclasses
 import hashlib
 import importlib
+import inspect
 import itertools
 import json
 import math
@@ -54,6 +56,7 @@ import numpy as np
 from data_schema import RUN, atomic_write_bytes, read_dataset, write_dataset
 from data_schema.errors import Problem
 from simulator.config import ConfigError, SimulationConfig
+from simulator.threads import check_threads
 
 __all__ = [
     "PointOutcome", "StatePoint", "Sweep", "SweepError", "SweepReport",
@@ -644,6 +647,7 @@ class PointTask:
     point_dir: str
     runner: Callable[..., Any]
     progress: bool = False
+    threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -725,7 +729,9 @@ def run_point(task: PointTask) -> PointOutcome:
         _write_json(point_dir / STATUS_FILE, status)
         start = time.perf_counter()
         try:
-            ds = task.runner(point.config, checkpoint_path=checkpoint, progress=task.progress)
+            # runners without a threads parameter keep working at the default of one thread
+            options = {"threads": task.threads} if task.threads != 1 else {}
+            ds = task.runner(point.config, checkpoint_path=checkpoint, progress=task.progress, **options)
             ds = ds.assign_attrs(point_id=point.id, replica=point.replica)
             write_dataset(ds, run_path)
         except Exception as err:  # recorded, not raised: the other points go on
@@ -793,11 +799,25 @@ def _warm_up(runner: Callable[..., Any], config: SimulationConfig) -> None:
         pass
 
 
-def _init_worker(numba_threads: int | None) -> None:
-    """Worker start-up: keep numba's threads per process so workers do not oversubscribe the cores."""
-    if numba_threads and "numba" in sys.modules:
-        with contextlib.suppress(Exception):  # a numba without threading support still runs serially
-            sys.modules["numba"].set_num_threads(numba_threads)
+def _takes_threads(runner: Callable[..., Any]) -> bool:
+    """Whether ``runner`` accepts a ``threads`` keyword (a runner without a signature is given the benefit of the doubt)."""
+    try:
+        parameters = inspect.signature(runner).parameters.values()
+    except (TypeError, ValueError):
+        return True
+    return any(p.name == "threads" or p.kind is p.VAR_KEYWORD for p in parameters)
+
+
+def _check_threads_option(runner: Callable[..., Any], threads: int) -> int:
+    """``threads`` as an int >= 1; a runner must take a ``threads`` argument for more than one.
+
+    The upper bound (the cores numba sees) is checked where the point runs, which may be another machine.
+    """
+    threads = check_threads(threads, local=False)
+    if threads > 1 and not _takes_threads(runner):
+        raise ValueError(f"threads = {threads}: the runner {runner_name(runner)} takes no threads argument; "
+                         "run it with threads = 1 (--threads 1)")
+    return threads
 
 
 # ---------------------------------------------------------------------------------------------
@@ -943,6 +963,7 @@ def run_sweep(
     max_workers: int | None = None,
     retry_failed: bool = False,
     only: Iterable[int | str] | None = None,
+    threads: int = 1,
 ) -> SweepReport:
     """Run (or finish) every state point of a sweep.
 
@@ -965,6 +986,10 @@ def run_sweep(
         Run points that failed before again (default: keep them failed and report them).
     only : iterable of int or str, optional
         Run only these state points (indices or ids).
+    threads : int
+        Numba threads of each point (default 1), passed to the runner as ``threads=`` when > 1.
+        ``max_workers`` × ``threads`` should not exceed the cores. The runs are the same bit for
+        bit with any number, and ids do not depend on it.
 
     Returns
     -------
@@ -973,6 +998,7 @@ def run_sweep(
     from tqdm.auto import tqdm
 
     runner = runner or default_runner()
+    threads = _check_threads_option(runner, threads)
     out = Path(out_dir)
     points = prepare_sweep_dir(sweep, out, runner)
     selected = _select(points, only)
@@ -990,7 +1016,8 @@ def run_sweep(
 
     def tasks(serial: bool) -> Iterator[PointTask]:
         for p in todo:
-            yield PointTask(p, str(out / POINTS_DIR / p.id), runner, progress=serial and progress and len(todo) == 1)
+            yield PointTask(p, str(out / POINTS_DIR / p.id), runner, progress=serial and progress and len(todo) == 1,
+                            threads=threads)
 
     if todo:
         bar = tqdm(total=len(selected), initial=len(selected) - len(todo), desc=f"sweep {sweep.name}", unit="point", disable=not progress)
@@ -1006,9 +1033,11 @@ def run_sweep(
                 if own:
                     _warm_up(runner, todo[0].config)
                     workers = max_workers or os.cpu_count() or 1
-                    context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-                    threads = max(1, (os.cpu_count() or 1) // workers)
-                    executor = cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(threads,))
+                    # Forked workers start with the compiled kernels. Threaded ones are spawned: numba's
+                    # OpenMP threads do not survive a fork of a process that has used them (simulator.threads).
+                    fork = sys.platform.startswith("linux") and threads == 1
+                    context = multiprocessing.get_context("fork" if fork else "spawn")
+                    executor = cf.ProcessPoolExecutor(workers, mp_context=context)
                 interrupted = False
                 try:
                     futures = {executor.submit(run_point, task): task.point for task in tasks(False)}
@@ -1139,7 +1168,8 @@ def slurm_script(
 
     The sweep directory is prepared (sweep.toml, manifest, statuses) so that every task reads the
     same copy. Task k runs ``scalingrheo sweep OUT/sweep.toml -o OUT --only INDEX --workers 1`` for
-    the k-th unfinished point; a resubmitted script picks up what is still missing.
+    the k-th unfinished point (with ``--threads`` = ``cpus_per_task`` when that is more than one and
+    the runner takes threads); a resubmitted script picks up what is still missing.
 
     Parameters
     ----------
@@ -1150,7 +1180,7 @@ def slurm_script(
     time_limit : str
         ``#SBATCH --time`` per task (a point), ``HH:MM:SS`` or ``D-HH:MM:SS``.
     cpus_per_task : int
-        Cores per point (numba threads).
+        Cores per point: the numba threads of its run (``--threads``).
     mem : str, optional
         ``#SBATCH --mem`` (``4G``).
     max_concurrent : int, optional
@@ -1171,7 +1201,8 @@ def slurm_script(
         The script text.
     """
     out = Path(out_dir).resolve()
-    points = prepare_sweep_dir(sweep, out, load_runner(runner) if runner else None)
+    loaded = load_runner(runner) if runner else None
+    points = prepare_sweep_dir(sweep, out, loaded)
     (out / "slurm").mkdir(exist_ok=True)  # Slurm opens --output before the script runs
     wanted = ("pending", "checkpointed") + (("failed",) if retry_failed else ())
     todo = [p.index for p in points if point_state(out, p) in wanted]
@@ -1194,6 +1225,8 @@ def slurm_script(
     if mem:
         lines.append(f"#SBATCH --mem={mem}")
     cmd = [*shlex.split(command), "sweep", str(out / SWEEP_FILE), "-o", str(out), "--only", '"${POINTS[$SLURM_ARRAY_TASK_ID]}"', "--workers", "1", "--no-progress"]
+    if cpus_per_task > 1 and (loaded is None or _takes_threads(loaded)):
+        cmd += ["--threads", str(cpus_per_task)]
     if retry_failed:
         cmd.append("--retry-failed")
     if runner:

@@ -141,6 +141,11 @@ def crash_once_runner(config, *, checkpoint_path=None, progress=True):
     return _ar1(config, checkpoint_path, progress, crash_after_first_chunk=True)
 
 
+def threads_runner(config, *, checkpoint_path=None, progress=True, threads=1):
+    """``ar1_runner`` that records the ``threads`` it was given and the process it ran in."""
+    return _ar1(config, checkpoint_path, progress).assign_attrs(threads=threads, worker_pid=os.getpid())
+
+
 def failing_runner(config, *, checkpoint_path=None, progress=True):
     """Fails for phi > 0.52 (a stand-in for a blow-up), otherwise ``ar1_runner``."""
     if config.phi > 0.52:

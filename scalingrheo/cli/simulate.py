@@ -29,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="run dataset to write (.nc)")
     p.add_argument("--checkpoint", help="checkpoint file (.npz), written every checkpoint_every strain")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint if it exists")
+    p.add_argument("--threads", type=int, default=1,
+                   help="numba threads of the force loops (default 1); the run is the same bit for bit with any number")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_simulate)
 
@@ -75,7 +77,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.checkpoint and Path(args.checkpoint).exists() and not args.resume:
         raise ValueError(f"{args.checkpoint} exists: pass --resume to continue from it, or delete it to start afresh")
-    ds = simulate(config, checkpoint_path=args.checkpoint, progress=not args.no_progress)
+    ds = simulate(config, checkpoint_path=args.checkpoint, progress=not args.no_progress, threads=args.threads)
     write_dataset(ds, args.output)
     eta = ds["eta_r"].values
     tail = eta[len(eta) // 2:]

@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on a dask.distributed scheduler (tcp://host:8786)")
     where.add_argument("--local-cluster", action="store_true", help="run on a dask LocalCluster (--cluster-workers of them)")
     p.add_argument("--cluster-workers", type=int, help="workers of the --local-cluster (default: all cores)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="numba threads per point (default 1; keep workers x threads <= cores); runs are the same bit for bit with any number")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--only", metavar="INDEX[,INDEX...]", help="run only these state points (indices or ids from manifest.json)")
     p.add_argument("--runner", metavar="MODULE:FUNCTION", help="the simulation function (default simulator:simulate)")
@@ -74,9 +76,11 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     progress = not args.no_progress
     if args.scheduler or args.local_cluster:
         with dask_executor(args.scheduler, local_cluster=args.local_cluster, n_workers=args.cluster_workers) as executor:
-            report = run_sweep(sweep, args.out, executor, runner, progress, retry_failed=args.retry_failed, only=only)
+            report = run_sweep(sweep, args.out, executor, runner, progress, retry_failed=args.retry_failed, only=only,
+                               threads=args.threads)
     else:
-        report = run_sweep(sweep, args.out, None, runner, progress, max_workers=args.workers, retry_failed=args.retry_failed, only=only)
+        report = run_sweep(sweep, args.out, None, runner, progress, max_workers=args.workers, retry_failed=args.retry_failed, only=only,
+                           threads=args.threads)
     print(report.summary())
     return 0 if report.ok else 1
 

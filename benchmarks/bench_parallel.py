@@ -1,0 +1,196 @@
+"""The threaded pair forces of the inertial integrator against the serial loop (run on demand, not a test).
+
+    python benchmarks/bench_parallel.py run [--N 250 1000 4000] [--steps 500] [--repeats 3] [--threads 2]
+    python benchmarks/bench_parallel.py report [--write docs/benchmarks/parallel.md]
+
+``run``: for each N a packing at phi = 0.56, f_r = 90, mu_p = 1 (k_n = 1e7, St = 0.01, seed 1: the
+settings of the cost-against-N table of docs/benchmarks/integrators.md), sheared for 0.002 strain
+so that contacts form. From copies of that one state, four variants of
+:class:`simulator.integrators.InertialVerlet` run the same ``--steps`` steps:
+
+* ``old``: ``pair_sum="unchunked"``, the serial loop of ``forces.pair_forces`` (the only one before
+  threads);
+* ``scatter 1``: the default on one thread, the same loop with the stress summed by chunks;
+* ``gather 1``: the two-pass gather (``simulator.pair_sums``) on one thread (serial compilation);
+* ``gather T``: the gather on ``--threads`` threads, the default for more than one.
+
+They are timed in turn, ``--repeats`` rounds (old, scatter 1, gather 1, gather T, old, ...), each
+after a two-step call that compiles it, so compilation is not timed. Every measurement is appended
+as a JSON line to ``--out``/parallel.jsonl with the load average (1, 5, 15 min) at its end. The
+variants must end in the same state (the script checks positions and velocities bit for bit, and
+records it). The wait policy of the OpenMP threads is the simulator's default (``PASSIVE``) unless
+``OMP_WAIT_POLICY`` is set; run once more with ``OMP_WAIT_POLICY=ACTIVE`` to compare.
+
+``report`` prints the Markdown table of the latest run of each (N, threads, wait policy): the
+median wall time per unit strain of each variant (compilation excluded) and their ratios; ``--write FILE`` puts it into
+FILE between the lines ``<!-- bench_parallel: begin -->`` and ``<!-- bench_parallel: end -->``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import datetime
+import json
+import os
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from simulator.config import SimulationConfig
+from simulator.integrators import InertialVerlet
+from simulator.packing import make_packing
+from simulator.state import System, make_system
+from simulator.threads import WAIT_POLICY
+
+ROOT = Path(__file__).resolve().parents[1]
+PHI = 0.56
+F_R = 90.0
+K_N = 1e7
+WARMUP_STRAIN = 0.002
+BEGIN = "<!-- bench_parallel: begin -->"
+END = "<!-- bench_parallel: end -->"
+
+
+def _config(N: int) -> SimulationConfig:
+    return SimulationConfig(phi=PHI, N=N, f_r=F_R, mu_p=1.0, seed=1, sample_every=0.01, k_n=K_N)
+
+
+def sheared_state(N: int) -> System:
+    """The common start: a packing sheared for WARMUP_STRAIN with the default integrator."""
+    config = _config(N)
+    packing = make_packing(config.N, config.phi, config.radius_ratio, config.seed, config.a)
+    system = make_system(config, packing.position, packing.radius, packing.box_length)
+    integrator = InertialVerlet()
+    integrator.prepare(system)
+    integrator.advance(system, int(WARMUP_STRAIN / system.dt), config.max_overlap_abort)
+    return system
+
+
+def _commit() -> str:
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "simulator"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run(args) -> None:
+    args.out.mkdir(parents=True, exist_ok=True)
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    policy = os.environ.get("OMP_WAIT_POLICY", f"{WAIT_POLICY} (default)")
+    variants = (("old", dict(pair_sum="unchunked")), ("scatter 1", dict(threads=1)),
+                ("gather 1", dict(threads=1, pair_sum="gather")), (f"gather {args.threads}", dict(threads=args.threads)))
+    for N in args.N:
+        base = sheared_state(N)
+        abort = _config(N).max_overlap_abort
+        ends = {}
+        for repeat in range(args.repeats):
+            for label, options in variants:
+                system = copy.deepcopy(base)
+                integrator = InertialVerlet(**options)
+                integrator.advance(system, 2, abort)  # compiles (or loads) the kernel, untimed
+                start = time.perf_counter()
+                status, _ = integrator.advance(system, args.steps, abort)
+                seconds = time.perf_counter() - start
+                if status != 0:
+                    raise RuntimeError(f"N = {N}, {label}: integrator status {status}")
+                ends[label] = (system.pos.copy(), system.vel.copy())
+                per_step = seconds / args.steps
+                record = {
+                    "kind": "parallel", "run": started, "commit": _commit(), "N": N, "variant": label,
+                    "threads": integrator.threads, "pair_sum": integrator.pair_sum_used, "repeat": repeat,
+                    "steps": args.steps, "seconds": seconds, "ms_per_step": 1e3 * per_step,
+                    "s_per_strain": per_step / system.dt, "dt": system.dt, "pairs": int(system.nlist.n_pairs[0]),
+                    "load": list(os.getloadavg()), "cores": os.cpu_count(), "wait_policy": policy,
+                }
+                with open(args.out / "parallel.jsonl", "a") as fh:
+                    fh.write(json.dumps(record) + "\n")
+                print(f"N = {N} {label:>10}: {record['ms_per_step']:.3f} ms/step, {record['s_per_strain']:.0f} s/strain, "
+                      f"load {record['load'][0]:.2f}", flush=True)
+        reference = ends["old"]
+        same = all(np.array_equal(p, reference[0]) and np.array_equal(v, reference[1]) for p, v in ends.values())
+        with open(args.out / "parallel.jsonl", "a") as fh:
+            fh.write(json.dumps({"kind": "check", "run": started, "N": N, "same_trajectory": same}) + "\n")
+        print(f"N = {N}: the variants end in the same state bit for bit: {same}", flush=True)
+        if not same:
+            raise RuntimeError(f"N = {N}: the variants' trajectories differ")
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def table(records: list[dict]) -> str:
+    """Markdown table of the latest run of each (N, threads, wait policy)."""
+    checks = {(r["run"], r["N"]): r["same_trajectory"] for r in records if r["kind"] == "check"}
+    timings = [r for r in records if r["kind"] == "parallel"]
+    groups: dict[tuple, dict] = {}
+    for r in timings:
+        threads = max(t["threads"] for t in timings if t["run"] == r["run"])
+        key = (r["N"], threads, r["wait_policy"])
+        if key not in groups or r["run"] > groups[key]["run"]:
+            groups[key] = {"run": r["run"], "rows": []}
+        if groups[key]["run"] == r["run"]:
+            groups[key]["rows"].append(r)
+    lines = [
+        "| N | pairs | T | OpenMP wait policy | old (s/strain) | scatter 1 | gather 1 | gather T "
+        "| scatter 1 / old | gather 1 / old | gather T / old | speed-up, scatter 1 / gather T | load (1 min) "
+        "| same trajectory | run (UTC), commit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (N, threads, policy), group in sorted(groups.items()):
+        rows = group["rows"]
+        median = {}
+        for label in {r["variant"] for r in rows}:
+            median[label] = statistics.median(r["s_per_strain"] for r in rows if r["variant"] == label)
+        old, scatter, one, many = (median.get(k) for k in ("old", "scatter 1", "gather 1", f"gather {threads}"))
+        if None in (old, scatter, one, many):
+            continue
+        loads = [r["load"][0] for r in rows]
+        lines.append(
+            f"| {N} | {rows[0]['pairs']} | {threads} | {policy} | {old:.0f} | {scatter:.0f} | {one:.0f} | {many:.0f} | "
+            f"{scatter / old:.2f} | {one / old:.2f} | {many / old:.2f} | {scatter / many:.2f} | "
+            f"{min(loads):.1f}–{max(loads):.1f} | {checks.get((group['run'], N), '?')} | {group['run']}, {rows[0]['commit']} |")
+    return "\n".join(lines)
+
+
+def report(args) -> None:
+    text = table(_read(args.out / "parallel.jsonl"))
+    print(text)
+    if args.write:
+        doc = Path(args.write)
+        old = doc.read_text()
+        if BEGIN not in old or END not in old:
+            raise SystemExit(f"{doc}: no {BEGIN} ... {END} lines to put the table between")
+        head, rest = old.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        doc.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+        print(f"wrote the table into {doc}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "parallel", help="where parallel.jsonl is kept")
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--N", type=int, nargs="+", default=[250, 1000, 4000])
+    r.add_argument("--steps", type=int, default=500, help="timed steps per measurement")
+    r.add_argument("--repeats", type=int, default=3, help="rounds of the three variants")
+    r.add_argument("--threads", type=int, default=2, help="threads of the threaded variant")
+    r.set_defaults(func=run)
+    p = sub.add_parser("report")
+    p.add_argument("--write", metavar="FILE", help="put the table into FILE between the bench_parallel marker lines")
+    p.set_defaults(func=report)
+    args = parser.parse_args()
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()
