@@ -22,7 +22,8 @@ records it). The wait policy of the OpenMP threads is the simulator's default (`
 ``OMP_WAIT_POLICY`` is set; run once more with ``OMP_WAIT_POLICY=ACTIVE`` to compare.
 
 ``report`` prints the Markdown table of the latest run of each (N, threads, wait policy): the
-median wall time per unit strain of each variant (compilation excluded) and their ratios; ``--write FILE`` puts it into
+median wall time per unit strain of each variant (compilation excluded) and the medians of their
+ratios within a round; ``--write FILE`` puts it into
 FILE between the lines ``<!-- bench_parallel: begin -->`` and ``<!-- bench_parallel: end -->``.
 """
 
@@ -128,36 +129,46 @@ def _read(path: Path) -> list[dict]:
 
 
 def table(records: list[dict]) -> str:
-    """Markdown table of the latest run of each (N, threads, wait policy)."""
+    """Markdown table of the latest run of each (N, threads, wait policy).
+
+    Times are medians over the rounds; ratios are medians of the ratios within a round (measured a
+    few seconds apart), which a load that drifts between rounds disturbs less.
+    """
     checks = {(r["run"], r["N"]): r["same_trajectory"] for r in records if r["kind"] == "check"}
     timings = [r for r in records if r["kind"] == "parallel"]
-    groups: dict[tuple, dict] = {}
+    threads_of = {}
     for r in timings:
-        threads = max(t["threads"] for t in timings if t["run"] == r["run"])
-        key = (r["N"], threads, r["wait_policy"])
-        if key not in groups or r["run"] > groups[key]["run"]:
-            groups[key] = {"run": r["run"], "rows": []}
-        if groups[key]["run"] == r["run"]:
-            groups[key]["rows"].append(r)
+        threads_of[r["run"]] = max(threads_of.get(r["run"], 1), r["threads"])
+    latest: dict[tuple, str] = {}
+    for r in timings:
+        key = (r["N"], threads_of[r["run"]], r["wait_policy"])
+        latest[key] = max(latest.get(key, r["run"]), r["run"])
     lines = [
         "| N | pairs | T | OpenMP wait policy | old (s/strain) | scatter 1 | gather 1 | gather T "
-        "| scatter 1 / old | gather 1 / old | gather T / old | speed-up, scatter 1 / gather T | load (1 min) "
+        "| scatter 1 / old | gather 1 / old | gather T / old | speed-up: scatter 1 / gather T | load (1 min) "
         "| same trajectory | run (UTC), commit |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (N, threads, policy), group in sorted(groups.items()):
-        rows = group["rows"]
-        median = {}
-        for label in {r["variant"] for r in rows}:
-            median[label] = statistics.median(r["s_per_strain"] for r in rows if r["variant"] == label)
-        old, scatter, one, many = (median.get(k) for k in ("old", "scatter 1", "gather 1", f"gather {threads}"))
-        if None in (old, scatter, one, many):
+    for (N, threads, policy), run in sorted(latest.items()):
+        rows = [r for r in timings if r["run"] == run and r["N"] == N]
+        labels = ("old", "scatter 1", "gather 1", f"gather {threads}")
+        rounds = {}
+        for r in rows:
+            rounds.setdefault(r["repeat"], {})[r["variant"]] = r["s_per_strain"]
+        complete = [t for t in rounds.values() if all(label in t for label in labels)]
+        if not complete:
             continue
+        median = [statistics.median(t[label] for t in complete) for label in labels]
+
+        def ratio(a: str, b: str) -> float:
+            return statistics.median(t[a] / t[b] for t in complete)
+
         loads = [r["load"][0] for r in rows]
         lines.append(
-            f"| {N} | {rows[0]['pairs']} | {threads} | {policy} | {old:.0f} | {scatter:.0f} | {one:.0f} | {many:.0f} | "
-            f"{scatter / old:.2f} | {one / old:.2f} | {many / old:.2f} | {scatter / many:.2f} | "
-            f"{min(loads):.1f}–{max(loads):.1f} | {checks.get((group['run'], N), '?')} | {group['run']}, {rows[0]['commit']} |")
+            f"| {N} | {rows[0]['pairs']} | {threads} | {policy} | " + " | ".join(f"{m:.0f}" for m in median) + " | "
+            f"{ratio('scatter 1', 'old'):.2f} | {ratio('gather 1', 'old'):.2f} | {ratio(labels[3], 'old'):.2f} | "
+            f"{ratio('scatter 1', labels[3]):.2f} | {min(loads):.1f}–{max(loads):.1f} | {checks.get((run, N), '?')} | "
+            f"{run}, {rows[0]['commit']} |")
     return "\n".join(lines)
 
 

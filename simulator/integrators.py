@@ -164,8 +164,10 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
     box_length = params[fk.P_L]
     half = 0.5 * dt
     use_activity = flags[fk.F_ACTIVITY] != 0
-    # the list may have been rebuilt or grown since the last call
-    build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
+    gather = pair_sum == PAIR_GATHER
+    if gather:
+        # the list may have been rebuilt or grown since the last call
+        build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
     for s in range(n_steps):
         step = counters[C_STEP]
         since = (step - counters[C_STEP_AT_BUILD]) * dt
@@ -173,7 +175,8 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
             if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
                                 n_pairs, old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
                 return OVERFLOW, s
-            build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
+            if gather:
+                build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
         step += 1
         shift = le_shift_at(step, dt, shear_rate, box_length)
         for i in prange(n):
@@ -188,33 +191,30 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
         params[fk.P_SHIFT] = shift
         if use_activity and step % tumble_steps == 0:
             fk.draw_orientations(seed, step // tumble_steps, orientation)
-        if pair_sum == PAIR_GATHER:
-            n_pair = n_pairs[0]
-            n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
+        n_pair = n_pairs[0]
+        n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
+        mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
+        if gather:
             for c in prange(n_chunks):
                 pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pair, xi, sliding, params, flags, stats,
                            False, force, torque, pair_active, pair_terms, chunk_stress, chunk_stats)
-            mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
             # the second kick in the same loop: one parallel region fewer per step
             for i in prange(n):
                 gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
                                 incidence_start, incidence, pair_active, pair_terms, force, torque)
                 _kick(i, vel, omega, force, torque, mass, inertia, half)
-            merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
         else:
             if pair_sum == PAIR_SCATTER:
-                n_pair = n_pairs[0]
-                n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
-                mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
                 scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, pair_i, pair_j,
                                n_pair, xi, sliding, params, flags, force, torque, stats, pair_active, pair_terms,
                                chunk_stress, chunk_stats)
-                merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
             else:
                 evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
                                 sliding, params, flags, stress, stats)
             for i in prange(n):
                 _kick(i, vel, omega, force, torque, mass, inertia, half)
+        if pair_sum != PAIR_UNCHUNKED:
+            merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
         counters[C_STRESS_STEPS] += 1
         worst = stats[fk.STAT_MAX_REL_OVERLAP]
         if worst > overlap_abort or not math.isfinite(worst):
