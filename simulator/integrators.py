@@ -197,7 +197,7 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
         if gather:
             for c in prange(n_chunks):
                 pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pair, xi, sliding, params, flags, stats,
-                           False, force, torque, pair_active, pair_terms, chunk_stress, chunk_stats)
+                           pair_active, pair_terms, chunk_stress, chunk_stats)
             # the second kick in the same loop: one parallel region fewer per step
             for i in prange(n):
                 gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,

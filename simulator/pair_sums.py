@@ -128,14 +128,11 @@ def build_incidence(pair_i, pair_j, n_pairs, incidence_start, incidence, inciden
 
 
 @njit(cache=True)
-def pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, stats,
-               scatter, force, torque, pair_active, pair_terms, chunk_stress, chunk_stats):
-    """The pairs of chunk ``c``: scattered into ``force``/``torque``, or stored in ``pair_terms``.
+def chunk_accumulators(c, n_pairs, stats, chunk_stress, chunk_stats):
+    """The pairs of chunk ``c`` (first, last + 1) and its stress and maxima, reset for an evaluation.
 
-    The chunk's stress and maxima go to its rows of ``chunk_stress`` / ``chunk_stats``; its maxima
-    start from ``stats`` (the running maxima before this evaluation, only read), and
-    ``chunk_stats[c, STAT_WORST_I]`` stays −1 unless a pair of the chunk beats them. Without
-    ``scatter`` it writes only the chunk's own pairs and rows (see :func:`simulator.forces.pair_block`).
+    The maxima start from ``stats`` (the running maxima before this evaluation, only read), and
+    ``STAT_WORST_I`` is −1 until a pair of the chunk beats them.
     """
     stress = chunk_stress[c]
     local = chunk_stats[c]
@@ -145,8 +142,19 @@ def pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding,
     for k in range(fk.N_STATS):
         local[k] = stats[k]
     local[fk.STAT_WORST_I] = -1.0
-    fk.pair_block(c * PAIR_CHUNK, min((c + 1) * PAIR_CHUNK, n_pairs), pos, vel, omega, radius, pair_i, pair_j, xi,
-                  sliding, params, flags, stress, local, scatter, force, torque, pair_active, pair_terms)
+    return c * PAIR_CHUNK, min((c + 1) * PAIR_CHUNK, n_pairs), stress, local
+
+
+@njit(cache=True)
+def pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, stats,
+               pair_active, pair_terms, chunk_stress, chunk_stats):
+    """Gather pass 1 for chunk ``c``: its pairs' terms into ``pair_terms``, its stress and maxima
+    into its rows of ``chunk_stress`` / ``chunk_stats``. Writes nothing else but the chunk's own
+    pairs' history (see :func:`simulator.forces.pair_block`)."""
+    first, last, stress, local = chunk_accumulators(c, n_pairs, stats, chunk_stress, chunk_stats)
+    # not scattering: the force and torque arguments are not touched (any (., 3) arrays will do)
+    fk.pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, local,
+                  False, pair_terms, pair_terms, pair_active, pair_terms)
 
 
 @njit(cache=True)
@@ -170,8 +178,9 @@ def scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_
             force[i, c] = 0.0
             torque[i, c] = 0.0
     for c in range(n_chunks):
-        pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, stats,
-                   True, force, torque, pair_active, pair_terms, chunk_stress, chunk_stats)
+        first, last, stress, local = chunk_accumulators(c, n_pairs, stats, chunk_stress, chunk_stats)
+        fk.pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, local,
+                      True, force, torque, pair_active, pair_terms)
     for i in range(n):
         one_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
 
