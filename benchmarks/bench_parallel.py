@@ -22,8 +22,9 @@ records it). The wait policy of the OpenMP threads is the simulator's default (`
 ``OMP_WAIT_POLICY`` is set; run once more with ``OMP_WAIT_POLICY=ACTIVE`` to compare.
 
 ``report`` prints the Markdown table of the latest run of each (N, threads, wait policy): the
-median wall time per unit strain of each variant (compilation excluded) and the medians of their
-ratios within a round; ``--write FILE`` puts it into
+median wall time per unit strain of each variant (compilation excluded), the medians of their
+ratios within a round, and for the one-thread variants the same ratios of CPU time (which other
+jobs on the machine disturb less than wall time); ``--write FILE`` puts it into
 FILE between the lines ``<!-- bench_parallel: begin -->`` and ``<!-- bench_parallel: end -->``.
 """
 
@@ -33,6 +34,7 @@ import argparse
 import copy
 import datetime
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -95,9 +97,9 @@ def run(args) -> None:
                 system = copy.deepcopy(base)
                 integrator = InertialVerlet(**options)
                 integrator.advance(system, 2, abort)  # compiles (or loads) the kernel, untimed
-                start = time.perf_counter()
+                start, cpu_start = time.perf_counter(), time.process_time()
                 status, _ = integrator.advance(system, args.steps, abort)
-                seconds = time.perf_counter() - start
+                seconds, cpu_seconds = time.perf_counter() - start, time.process_time() - cpu_start
                 if status != 0:
                     raise RuntimeError(f"N = {N}, {label}: integrator status {status}")
                 ends[label] = (system.pos.copy(), system.vel.copy())
@@ -105,14 +107,15 @@ def run(args) -> None:
                 record = {
                     "kind": "parallel", "run": started, "commit": _commit(), "N": N, "variant": label,
                     "threads": integrator.threads, "pair_sum": integrator.pair_sum_used, "repeat": repeat,
-                    "steps": args.steps, "seconds": seconds, "ms_per_step": 1e3 * per_step,
-                    "s_per_strain": per_step / system.dt, "dt": system.dt, "pairs": int(system.nlist.n_pairs[0]),
+                    "steps": args.steps, "seconds": seconds, "cpu_seconds": cpu_seconds, "ms_per_step": 1e3 * per_step,
+                    "s_per_strain": per_step / system.dt, "cpu_s_per_strain": cpu_seconds / args.steps / system.dt,
+                    "dt": system.dt, "pairs": int(system.nlist.n_pairs[0]),
                     "load": list(os.getloadavg()), "cores": os.cpu_count(), "wait_policy": policy,
                 }
                 with open(args.out / "parallel.jsonl", "a") as fh:
                     fh.write(json.dumps(record) + "\n")
-                print(f"N = {N} {label:>10}: {record['ms_per_step']:.3f} ms/step, {record['s_per_strain']:.0f} s/strain, "
-                      f"load {record['load'][0]:.2f}", flush=True)
+                print(f"N = {N} {label:>10}: {record['ms_per_step']:.3f} ms/step, {record['s_per_strain']:.0f} s/strain "
+                      f"(CPU {record['cpu_s_per_strain']:.0f}), load {record['load'][0]:.2f}", flush=True)
         reference = ends["old"]
         same = all(np.array_equal(p, reference[0]) and np.array_equal(v, reference[1]) for p, v in ends.values())
         with open(args.out / "parallel.jsonl", "a") as fh:
@@ -145,29 +148,31 @@ def table(records: list[dict]) -> str:
         latest[key] = max(latest.get(key, r["run"]), r["run"])
     lines = [
         "| N | pairs | T | OpenMP wait policy | old (s/strain) | scatter 1 | gather 1 | gather T "
-        "| scatter 1 / old | gather 1 / old | gather T / old | speed-up: scatter 1 / gather T | load (1 min) "
-        "| same trajectory | run (UTC), commit |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scatter 1 / old | gather 1 / old | gather T / old | speed-up: scatter 1 / gather T "
+        "| CPU: scatter 1 / old | CPU: gather 1 / old | load (1 min) | same trajectory | run (UTC), commit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (N, threads, policy), run in sorted(latest.items()):
         rows = [r for r in timings if r["run"] == run and r["N"] == N]
         labels = ("old", "scatter 1", "gather 1", f"gather {threads}")
-        rounds = {}
+        rounds, cpu = {}, {}
         for r in rows:
             rounds.setdefault(r["repeat"], {})[r["variant"]] = r["s_per_strain"]
-        complete = [t for t in rounds.values() if all(label in t for label in labels)]
+            cpu.setdefault(r["repeat"], {})[r["variant"]] = r.get("cpu_s_per_strain", math.nan)
+        complete = [k for k, t in rounds.items() if all(label in t for label in labels)]
         if not complete:
             continue
-        median = [statistics.median(t[label] for t in complete) for label in labels]
+        median = [statistics.median(rounds[k][label] for k in complete) for label in labels]
 
-        def ratio(a: str, b: str) -> float:
-            return statistics.median(t[a] / t[b] for t in complete)
+        def ratio(a: str, b: str, times: dict = rounds) -> float:
+            return statistics.median(times[k][a] / times[k][b] for k in complete)
 
         loads = [r["load"][0] for r in rows]
         lines.append(
             f"| {N} | {rows[0]['pairs']} | {threads} | {policy} | " + " | ".join(f"{m:.0f}" for m in median) + " | "
             f"{ratio('scatter 1', 'old'):.2f} | {ratio('gather 1', 'old'):.2f} | {ratio(labels[3], 'old'):.2f} | "
-            f"{ratio('scatter 1', labels[3]):.2f} | {min(loads):.1f}–{max(loads):.1f} | {checks.get((run, N), '?')} | "
+            f"{ratio('scatter 1', labels[3]):.2f} | {ratio('scatter 1', 'old', cpu):.2f} | {ratio('gather 1', 'old', cpu):.2f} | "
+            f"{min(loads):.1f}–{max(loads):.1f} | {checks.get((run, N), '?')} | "
             f"{run}, {rows[0]['commit']} |")
     return "\n".join(lines)
 
