@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     slurm.add_argument("--slurm-script", metavar="FILE", help="write a job-array script with one task per unfinished point")
     slurm.add_argument("--partition", help="#SBATCH --partition")
     slurm.add_argument("--time", default="24:00:00", help="#SBATCH --time per point (default 24:00:00)")
-    slurm.add_argument("--cpus-per-task", type=int, default=1, help="cores per point (default 1)")
+    slurm.add_argument("--cpus-per-task", type=int, default=1, help="cores per point, which its task uses as --threads (default 1)")
     slurm.add_argument("--mem", help="#SBATCH --mem, e.g. 4G")
     slurm.add_argument("--account", help="#SBATCH --account")
     slurm.add_argument("--max-concurrent", type=int, help="at most this many array tasks at once")
