@@ -160,6 +160,14 @@ def _restart(level: str, N: int, out: Path, integrator_name: str, k_n: float, **
     return system, config
 
 
+def _compile(level: str, N: int, out: Path, name: str, k_n: float, options: dict, config_options: dict) -> None:
+    """One step of a throwaway copy, so that compiling (or loading the cached kernels) is not timed."""
+    system, config = _restart(level, N, out, name, k_n, **config_options)
+    integrator = OverdampedImplicit(**options) if name == "overdamped" else InertialVerlet()
+    integrator.prepare(system)
+    integrator.advance(system, 1, config.max_overlap_abort)
+
+
 VARIANTS = (
     # (label, integrator, integrator options, config options)
     ("reference", "overdamped", dict(max_displacement=1.25e-4, tolerance=1e-8), {}),
@@ -185,6 +193,7 @@ def window(args) -> None:
     for label, name, options, config_options in VARIANTS:
         if wanted is not None and label not in wanted:
             continue
+        _compile(args.level, args.N, args.out, name, args.k_n, options, config_options)
         system, config = _restart(args.level, args.N, args.out, name, args.k_n, **config_options)
         integrator = OverdampedImplicit(**options) if name == "overdamped" else InertialVerlet()
         integrator.prepare(system)

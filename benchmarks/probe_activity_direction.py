@@ -10,7 +10,9 @@ is in that directory's README.md):
 
 * ``tau_<value>.nc``: sigma_a* = 50 at other persistence times tau_p gamma_dot;
 * ``n1000.nc``: sigma_a* = 0 and 50 at N = 1000;
-* ``seeds.nc``: sigma_a* = 0 and 50 for two more packings (seeds 2, 3).
+* ``seeds.nc``: sigma_a* = 0 and 50 for two more packings (seeds 2, 3);
+* ``n1000b.nc``: sigma_a* = 50 at N = 1000 (2 strain units);
+* ``matched.nc``: sigma_a* = 50 and 100 with f_r raised so that sigma* stays near the passive value.
 
 For each probe it prints eta_r and n_fc against the passive run of the same N and seed, the ratio
 eta_r(active) / eta_r(passive) with its error, and writes ``validation_activity_probes.png``. With
@@ -65,6 +67,10 @@ def collect_probes(probes: Path) -> list[dict]:
         rows += _rows(path, probe=f"tau_p {tau:g}", N=200, seed=1, tau_p=tau)
     if (probes / "n1000.nc").exists():
         rows += _rows(probes / "n1000.nc", probe="N = 1000", N=1000, seed=1, tau_p=1.0)
+    if (probes / "n1000b.nc").exists():
+        rows += _rows(probes / "n1000b.nc", probe="N = 1000", N=1000, seed=1, tau_p=1.0)
+    if (probes / "matched.nc").exists():
+        rows += _rows(probes / "matched.nc", probe="matched sigma*", N=200, seed=1, tau_p=1.0)
     if (probes / "seeds.nc").exists():
         for r in _rows(probes / "seeds.nc", N=200, tau_p=1.0):
             r["seed"] = 2 + r["replica"]
@@ -109,12 +115,13 @@ def figure(rows: list[dict], target: Path) -> None:
     ax.errorbar([r["sigma_a_star"] for r in shipped], [r["eta_r"] for r in shipped], [r["eta_r_err"] for r in shipped],
                 marker="o", color="C0", capsize=2, label="N = 200, seed 1 (shipped scan)")
     for k, (label, pick) in enumerate((("N = 200, seeds 2, 3", lambda r: r["probe"].startswith("seed")),
-                                       ("N = 1000, seed 1", lambda r: r["probe"] == "N = 1000"))):
+                                       ("N = 1000, seed 1", lambda r: r["probe"] == "N = 1000"),
+                                       ("N = 200, seed 1, f_r raised: sigma* ~ 9-14", lambda r: r["probe"] == "matched sigma*"))):
         chosen = [r for r in rows if pick(r)]
         for seed in sorted({r["seed"] for r in chosen}):
             mine = sorted((r for r in chosen if r["seed"] == seed), key=lambda r: r["sigma_a_star"])
             ax.errorbar([r["sigma_a_star"] for r in mine], [r["eta_r"] for r in mine], [r["eta_r_err"] for r in mine],
-                        marker="sD"[k], ls="--", color=f"C{k + 1}", capsize=2, label=label if seed == min(r["seed"] for r in chosen) else None)
+                        marker="sDv"[k], ls="--" if k < 2 else "none", color=f"C{k + 1}", capsize=2, label=label if seed == min(r["seed"] for r in chosen) else None)
     ax.set_xscale("symlog", linthresh=10)
     ax.set_yscale("log")
     ax.set_xlabel("sigma_a*")
