@@ -1,16 +1,33 @@
-"""Cost and accuracy of the overdamped integrator against the contact stiffness k_n.
+"""Cost of the overdamped integrator against the contact stiffness k_n, and its CG preconditioners.
 
-Run: python benchmarks/bench_overdamped_stiffness.py [N] [strain]   (docs/benchmarks/integrators.md)
+Run (docs/benchmarks/integrators.md):
 
-The same packing and state point (phi = 0.56, f_r = 90, passive, mu_p = 1) at the default k_n
-(the inertial default, 4.16e7) and at 1e7 (the stress rule alone), from the same start. Prints the
-wall time, the mean eta_r after the first third of the strain, the largest overlap, and where the
-cost goes: substeps per unit strain (the displacement bound) and CG iterations per substep (the
-conditioning of the resistance matrix with the contacts' stiffness linearised into it).
+    python benchmarks/bench_overdamped_stiffness.py [N] [strain]
+    python benchmarks/bench_overdamped_stiffness.py compare [--N 150] [--strain 0.05] [--repeat 2]
+
+Without ``compare``: the same packing and state point (phi = 0.56, f_r = 90, passive, mu_p = 1) at
+the default k_n (the inertial default, 4.16e7) and at 1e7 (the stress rule alone), from the same
+start, with the default integrator. Prints the wall time, the mean eta_r after the first third of
+the strain, the largest overlap, and where the cost goes: substeps per unit strain (the
+displacement bound) and CG iterations per substep (the conditioning of the resistance matrix with
+the contacts' stiffness linearised into it).
+
+``compare``: the preconditioner variants of :data:`VARIANTS` side by side, at k_n = 4.16e7 and 1e7
+and f_r = 90 and 800. Each state point starts from one packing sheared ``--warmup`` strain with the
+default integrator; every variant then runs ``--strain`` from a copy of that state, ``--repeat``
+times in turn (variants interleaved, so that a change of the machine's load hits all of them), and
+the fastest repeat is kept. Times are CPU seconds of this process (``time.process_time``: the
+machine is shared, and the wall time of a run that waits for a core says little), wall seconds
+beside them. The inertial integrator (St = 0.01, the same k_n) is sheared ``--warmup`` strain from
+the same packing and then timed over ``--inertial-steps`` steps, scaled to a unit strain. Compilation is not timed. The 1-minute load
+average is printed per state point.
 """
 
 from __future__ import annotations
 
+import argparse
+import copy
+import os
 import sys
 import time
 import warnings
@@ -18,17 +35,37 @@ import warnings
 import numpy as np
 
 from simulator import SimulationConfig, measure
-from simulator.overdamped import W_ITERATIONS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
+from simulator.integrators import InertialVerlet
+from simulator.overdamped import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
 from simulator.run import initial_system
 
+VARIANTS = {
+    "block Jacobi (before)": dict(preconditioner="jacobi", deflate=False, refresh_every=1),
+    "block Jacobi + deflation": dict(preconditioner="jacobi", deflate=True, refresh_every=1),
+    "SGS + deflation": dict(preconditioner="sgs", deflate=True, refresh_every=1, strong=5.0),
+    "DILU + deflation": dict(preconditioner="dilu", deflate=True, refresh_every=1, strong=25.0),
+    "DILU + deflation, refresh 8": dict(preconditioner="dilu", deflate=True, refresh_every=8, strong=25.0),
+}
+"""Label -> OverdampedImplicit options. The first is the solver before the preconditioner work (it
+differs from it only by a faster assembly of the same blocks)."""
 
-def main(N: int = 150, strain: float = 0.3) -> None:
+STATE_POINTS = [(None, 90.0), (1.0e7, 90.0), (None, 800.0), (1.0e7, 800.0)]
+"""(k_n, f_r): None is the default stiffness (4.16e7 at phi = 0.56)."""
+
+
+def _config(N: int, k_n, f_r: float, **kw) -> SimulationConfig:
+    base = dict(phi=0.56, N=N, f_r=f_r, strain=1.0, seed=3, integrator="overdamped", stokes_number=0.0, k_n=k_n,
+                sample_every=0.01)
+    base.update(kw)
+    return SimulationConfig(**base)
+
+
+def stiffness(N: int = 150, strain: float = 0.3) -> None:
     warnings.simplefilter("ignore")
     print("| k_n | wall time (s) | s / strain | eta_r (last 2/3) | largest overlap / a | substeps / strain | CG its / substep | unconverged solves |")
     print("|---|---|---|---|---|---|---|---|")
     for k_n in (None, 1.0e7):
-        config = SimulationConfig(phi=0.56, N=N, f_r=90.0, strain=strain, seed=3, integrator="overdamped",
-                                  stokes_number=0.0, k_n=k_n, sample_every=0.01)
+        config = _config(N, k_n, 90.0, strain=strain)
         system = initial_system(config)
         integrator = OverdampedImplicit()
         integrator.prepare(system)
@@ -51,5 +88,75 @@ def main(N: int = 150, strain: float = 0.3) -> None:
               f"{its / max(sub, 1):.1f} | {int(integrator.work[W_UNCONVERGED])} |", flush=True)
 
 
+def _timed(run) -> tuple[float, float]:
+    cpu, wall = time.process_time(), time.perf_counter()
+    run()
+    return time.process_time() - cpu, time.perf_counter() - wall
+
+
+def _inertial_cost(config: SimulationConfig, warmup: float, steps: int) -> float:
+    """CPU seconds per unit strain of InertialVerlet at St = 0.01 and the same k_n, timed over ``steps``
+    steps after ``warmup`` strain of its own from the same packing."""
+    inertial = config.replace(integrator="inertial", stokes_number=0.01, k_n=config.normal_stiffness)
+    system = initial_system(inertial)
+    integrator = InertialVerlet()
+    integrator.advance(system, max(1, int(round(warmup / (inertial.shear_rate * system.dt)))), inertial.max_overlap_abort)
+    cpu, _ = _timed(lambda: integrator.advance(system, steps, inertial.max_overlap_abort))
+    return cpu / (steps * system.dt * inertial.shear_rate)
+
+
+def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: int) -> None:
+    warnings.simplefilter("ignore")
+    print(f"N = {N}, {strain} strain per run after {warmup} strain of warm-up, fastest of {repeat}; CPU s / strain "
+          "(wall s / strain)")
+    print("| k_n | f_r | solver | CPU s / strain (wall) | vs block Jacobi | vs inertial | CG its / substep | "
+          "CG its / solve | re-solves / substep | unconverged |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for k_n, f_r in STATE_POINTS:
+        config = _config(N, k_n, f_r)
+        base = initial_system(config)
+        warm = OverdampedImplicit()
+        warm.advance(base, max(1, int(round(warmup / (config.shear_rate * base.dt)))), config.max_overlap_abort)
+        steps = max(1, int(round(strain / (config.shear_rate * base.dt))))
+        done = steps * base.dt * config.shear_rate
+        cost = {name: [] for name in VARIANTS}
+        work = {}
+        for _ in range(repeat):
+            for name, options in VARIANTS.items():
+                system = copy.deepcopy(base)
+                integrator = OverdampedImplicit(**options)
+                integrator.prepare(system)
+                cpu, wall = _timed(lambda: integrator.advance(system, steps, config.max_overlap_abort))
+                cost[name].append((cpu / done, wall / done))
+                work[name] = integrator.work.copy()
+        inertial = _inertial_cost(config, warmup, inertial_steps)
+        load = os.getloadavg()[0]
+        reference = min(cost[next(iter(VARIANTS))])[0]
+        for name in VARIANTS:
+            cpu, wall = min(cost[name])
+            w = work[name]
+            sub = max(int(w[W_SUBSTEPS]), 1)
+            solves = sub + int(w[W_RESTICKS])
+            print(f"| {config.normal_stiffness:.3g} | {f_r:g} | {name} | {cpu:.1f} ({wall:.1f}) | {reference / cpu:.2f}x | "
+                  f"{inertial / cpu:.2f}x | {w[W_ITERATIONS] / sub:.1f} | {w[W_ITERATIONS] / solves:.1f} | "
+                  f"{w[W_RESTICKS] / sub:.2f} | {int(w[W_UNCONVERGED])} |", flush=True)
+        print(f"| {config.normal_stiffness:.3g} | {f_r:g} | inertial St 0.01 ({inertial_steps} steps) | {inertial:.1f} | "
+              f"| 1 | | | | |   load {load:.2f}", flush=True)
+
+
+def main(argv: list[str]) -> None:
+    if argv and argv[0] == "compare":
+        p = argparse.ArgumentParser(prog="bench_overdamped_stiffness.py compare")
+        p.add_argument("--N", type=int, default=150)
+        p.add_argument("--strain", type=float, default=0.05)
+        p.add_argument("--warmup", type=float, default=0.02)
+        p.add_argument("--repeat", type=int, default=2)
+        p.add_argument("--inertial-steps", type=int, default=2000)
+        args = p.parse_args(argv[1:])
+        compare(args.N, args.strain, args.warmup, args.repeat, args.inertial_steps)
+    else:
+        stiffness(*(int(argv[0]),) if argv else (), *(float(argv[1]),) if len(argv) > 1 else ())
+
+
 if __name__ == "__main__":
-    main(*(int(sys.argv[1]),) if len(sys.argv) > 1 else (), *(float(sys.argv[2]),) if len(sys.argv) > 2 else ())
+    main(sys.argv[1:])

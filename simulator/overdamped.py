@@ -1,4 +1,4 @@
-"""The overdamped (St → 0) integrator: solve R·(U − U∞) = F each step with block-Jacobi CG.
+"""The overdamped (St → 0) integrator: solve R·(U − U∞) = F each step by preconditioned CG.
 
 In the St → 0 limit of PHYSICS.md 2, every particle is force- and torque-free at every instant:
 
@@ -18,10 +18,28 @@ U∞. So at any velocity the forces here are exactly those of ``forces.pair_forc
 ``forces.drag_forces``: the two integrators describe the same model.
 
 R is symmetric positive definite (drag > 0, each pair block Bᵀ C B ≥ 0). It is applied matrix-free
-pair by pair over the neighbour list and inverted by preconditioned conjugate gradients, with a
-6 × 6 block-Jacobi preconditioner (drag plus the pair blocks of each particle, Cholesky-factored
-once per step), warm-started from the previous step's velocities (linearly extrapolated from the two
-previous substeps within an outer step).
+pair by pair over the neighbour list and inverted by preconditioned conjugate gradients,
+warm-started from the previous step's velocities (linearly extrapolated from the two previous
+substeps within an outer step). The preconditioner works on 6 × 6 blocks, one per particle, in
+particle order, R = D + L + Lᵀ:
+
+* ``"dilu"`` (default): block DILU, M = (D̃ + L_s) D̃⁻¹ (D̃ + L_s)ᵀ, where L_s keeps the pairs whose
+  resistance is at least ``strong`` (25) times the drag 6π η_f a' (contacts and gaps below about
+  1 % of a; half the pairs at phi = 0.56) and D̃_k = D_k − Σ_(i<k) A_ki D̃_i⁻¹ A_ik are the pivots of
+  the incomplete block factorisation over those pairs (exact where the coupled pairs form a tree);
+* ``"sgs"``: the same with D̃ = D, symmetric block Gauss–Seidel;
+* ``"jacobi"``: D alone (the preconditioner before the DILU one).
+
+M is symmetric positive definite whenever the pivots are, and they are (:func:`_dilu_factor`), so CG
+stays valid; its blocks are set up again every ``refresh_every`` (8) solves of an outer step and
+used with the current L_s in between (still SPD). With ``deflate`` (default) the three uniform
+translations, which no pair resists and which are therefore the slowest modes once the contact
+network spans the box, are solved exactly and projected out of the search directions (deflated
+CG). Why this is needed at the default stiffness (docs/benchmarks/integrators.md): the
+conditioning of R hardly depends on k_n (the clamped lubrication of touching pairs dominates it),
+but at k_n = 4.16e7 the sliding contacts that re-stick (below) flip between sliding and sticking
+from substep to substep, so the warm start is off by about 30 % where at k_n = 1e7 it is nearly
+converged; block Jacobi then needs about 47 iterations per solve, DILU with deflation about 15.
 
 Contacts and repulsion are stiff. By default (``implicit_contacts=True``) they are linearised over
 the step (linearly implicit Euler): a contact with normal stiffness k_n and (sticking) tangential
@@ -79,6 +97,19 @@ larger substeps need disproportionately more CG iterations (the contact stiffnes
 
 SPRING_SAFETY = 0.5
 """Explicit-contact mode: δ <= SPRING_SAFETY · ζ / k for every contact (and repulsive) pair."""
+
+PRECONDITIONER = "dilu"
+"""Default CG preconditioner (see :data:`PRECONDITIONERS`)."""
+
+DEFLATE = True
+"""Default: solve the three uniform translations exactly inside CG (see :func:`solve_resistance`)."""
+
+REFRESH_EVERY = 8
+"""Default: the preconditioner's blocks are set up again every this many CG solves (see :func:`prepare_preconditioner`)."""
+
+STRONG = 25.0
+"""Default: the Gauss–Seidel and DILU sweeps couple only pairs with a resistance of at least this
+many times the drag 6π η_f a' (see :func:`pair_incidence`; 0: all pairs)."""
 
 MAX_ITERATIONS = 2000
 """CG iterations per solve before giving up (counted in ``work[W_UNCONVERGED]``)."""
@@ -291,44 +322,102 @@ def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n,
         out[j, 5] += a_j * mz
 
 
-@njit(cache=True)
-def _b_column(c, s, a, nx, ny, nz):
-    """Column c of B_s = [s I, a [n]x]: a translation s e_c (c < 3) or a rotation a (n x e_(c-3))."""
-    if c < 3:
-        return (s if c == 0 else 0.0), (s if c == 1 else 0.0), (s if c == 2 else 0.0)
-    e = c - 3
-    ex = 1.0 if e == 0 else 0.0
-    ey = 1.0 if e == 1 else 0.0
-    ez = 1.0 if e == 2 else 0.0
-    return a * (ny * ez - nz * ey), a * (nz * ex - nx * ez), a * (nx * ey - ny * ex)
+# ---------------------------------------------------------------------------------------------
+# preconditioners
+# ---------------------------------------------------------------------------------------------
+# R = D + L + Lᵀ in 6 × 6 blocks, particles in index order (the neighbour list has pair_i < pair_j,
+# so each pair's lower index is pair_i). The pair blocks follow from B_s = [s I, a [n]×] (s = −1 at
+# pair_i, +1 at pair_j; [n]× w = n × w) and C = ζ_n nn + ζ_t (I − nn), using C [n]× = ζ_t [n]× and
+# [n]×ᵀ C [n]× = ζ_t (I − nn): B_rᵀ C B_c = [[s_r s_c C, s_r a_c ζ_t [n]×], [−a_r s_c ζ_t [n]×, a_r a_c ζ_t (I − nn)]].
+PRECONDITIONERS = {"jacobi": 0, "sgs": 1, "dilu": 2}
+"""Preconditioner names and their codes in the kernels (see :func:`prepare_preconditioner`)."""
+PC_JACOBI = 0
+PC_SGS = 1
+PC_DILU = 2
 
 
 @njit(cache=True)
-def _add_block(block, s, a, cn, ct, nx, ny, nz):
-    """block += B_sᵀ C B_s for one end of a pair, B_s = [s I, a [n]×] (s = −1 for i, +1 for j)."""
-    for c1 in range(6):
-        b1x, b1y, b1z = _b_column(c1, s, a, nx, ny, nz)
-        dn = b1x * nx + b1y * ny + b1z * nz
-        cx = ct * b1x + (cn - ct) * dn * nx
-        cy = ct * b1y + (cn - ct) * dn * ny
-        cz = ct * b1z + (cn - ct) * dn * nz
-        for c2 in range(6):
-            b2x, b2y, b2z = _b_column(c2, s, a, nx, ny, nz)
-            block[c1, c2] += cx * b2x + cy * b2y + cz * b2z
+def _add_pair_block(block, i, s_r, a_r, s_c, a_c, cn, ct, nx, ny, nz):
+    """block[i] += B_rᵀ C B_c (6 × 6): rows for the pair end r, columns for the end c (r = c: its diagonal part)."""
+    nv = (nx, ny, nz)
+    d = cn - ct
+    for u in range(3):
+        for v in range(3):
+            delta = 1.0 if u == v else 0.0
+            block[i, u, v] += s_r * s_c * (ct * delta + d * nv[u] * nv[v])
+            block[i, 3 + u, 3 + v] += a_r * a_c * ct * (delta - nv[u] * nv[v])
+    for u in range(3):
+        v = (u + 1) % 3
+        w = (u + 2) % 3
+        # [n]×[u, v] = −n_w, [n]×[u, w] = +n_v (cyclic u, v, w)
+        block[i, u, 3 + v] += -s_r * a_c * ct * nv[w]
+        block[i, u, 3 + w] += s_r * a_c * ct * nv[v]
+        block[i, 3 + u, v] += a_r * s_c * ct * nv[w]
+        block[i, 3 + u, w] += -a_r * s_c * ct * nv[v]
 
 
 @njit(cache=True)
-def block_jacobi(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor):
-    """Cholesky factors (lower, in place) of the 6 × 6 diagonal blocks of R, one per particle."""
+def _invert_spd(m, i, work):
+    """m[i]⁻¹ of the symmetric positive definite 6 × 6 block m[i], in place, through its Cholesky
+    factor (``work`` a 6 × 6 scratch array). An explicit inverse makes each later solve 36
+    multiply-adds. (The blocks are indexed, not sliced: views cost more than the arithmetic here.)"""
+    # Cholesky factor L in the lower triangle of work (multiplications by 1/L_cc, not divisions)
+    for c in range(6):
+        d = m[i, c, c]
+        for k in range(c):
+            d -= work[c, k] * work[c, k]
+        d = math.sqrt(d)
+        inv_d = 1.0 / d
+        work[c, c] = d
+        for r in range(c + 1, 6):
+            v = m[i, r, c]
+            for k in range(c):
+                v -= work[r, k] * work[c, k]
+            work[r, c] = v * inv_d
+    # L⁻¹ in the lower triangle of m[i] (its diagonal first: the reciprocals the rows below need)
+    for c in range(6):
+        m[i, c, c] = 1.0 / work[c, c]
+    for c in range(6):
+        for r in range(c + 1, 6):
+            s = 0.0
+            for k in range(c, r):
+                s -= work[r, k] * m[i, k, c]
+            m[i, r, c] = s * m[i, r, r]
+    # m⁻¹ = L⁻ᵀ L⁻¹, row by row from the top: entry (r, c >= r) needs L⁻¹ rows >= c only,
+    # so write it into the upper triangle first and mirror it at the end
+    for r in range(6):
+        for c in range(r, 6):
+            s = 0.0
+            for k in range(c, 6):
+                s += m[i, k, r] * m[i, k, c]
+            work[r, c] = s
+    for r in range(6):
+        for c in range(r, 6):
+            m[i, r, c] = work[r, c]
+            m[i, c, r] = work[r, c]
+
+
+@njit(cache=True)
+def _block_apply(m, i, v, k):
+    """v[k] = m[i] v[k] in place for a 6 × 6 block m[i] (an inverse from :func:`_invert_spd`)."""
+    v0, v1, v2, v3, v4, v5 = v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5]
+    for c in range(6):
+        v[k, c] = (m[i, c, 0] * v0 + m[i, c, 1] * v1 + m[i, c, 2] * v2 + m[i, c, 3] * v3 + m[i, c, 4] * v4
+                   + m[i, c, 5] * v5)
+
+
+@njit(cache=True)
+def diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, block):
+    """The 6 × 6 diagonal blocks of R, one per particle: drag plus B_sᵀ C B_s of each pair end."""
     n = radius.shape[0]
     for i in range(n):
         a = radius[i]
         for r in range(6):
             for c in range(6):
-                factor[i, r, c] = 0.0
+                block[i, r, c] = 0.0
         for c in range(3):
-            factor[i, c, c] = 6.0 * math.pi * eta_f * a
-            factor[i, 3 + c, 3 + c] = 8.0 * math.pi * eta_f * a * a * a
+            block[i, c, c] = 6.0 * math.pi * eta_f * a
+            block[i, 3 + c, 3 + c] = 8.0 * math.pi * eta_f * a * a * a
     for p in range(n_pairs):
         cn = coef_n[p]
         ct = coef_t[p]
@@ -336,40 +425,246 @@ def block_jacobi(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f,
             continue
         i = pair_i[p]
         j = pair_j[p]
-        _add_block(factor[i], -1.0, radius[i], cn, ct, normal[p, 0], normal[p, 1], normal[p, 2])
-        _add_block(factor[j], 1.0, radius[j], cn, ct, normal[p, 0], normal[p, 1], normal[p, 2])
-    for i in range(n):
-        m = factor[i]
-        for c in range(6):
-            d = m[c, c]
-            for k in range(c):
-                d -= m[c, k] * m[c, k]
-            d = math.sqrt(d)
-            m[c, c] = d
-            for r in range(c + 1, 6):
-                v = m[r, c]
-                for k in range(c):
-                    v -= m[r, k] * m[c, k]
-                m[r, c] = v / d
-            for r in range(c):
-                m[r, c] = 0.0
+        nx, ny, nz = normal[p, 0], normal[p, 1], normal[p, 2]
+        _add_pair_block(block, i, -1.0, radius[i], -1.0, radius[i], cn, ct, nx, ny, nz)
+        _add_pair_block(block, j, 1.0, radius[j], 1.0, radius[j], cn, ct, nx, ny, nz)
 
 
 @njit(cache=True)
-def _precondition(factor, r, z):
-    """z = M⁻¹ r with M the block diagonal of R (forward and back substitution per particle)."""
+def block_jacobi(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor, work):
+    """Inverses of the 6 × 6 diagonal blocks of R, one per particle (``work`` a 6 × 6 scratch array)."""
+    diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor)
+    for i in range(radius.shape[0]):
+        _invert_spd(factor, i, work)
+
+
+@njit(cache=True)
+def pair_incidence(radius, pair_i, pair_j, n_pairs, coef_n, coef_t, eta_f, strong, start, order):
+    """The strongly coupled pairs grouped by their lower end pair_i (CSR): ``order[start[k]:start[k + 1]]``
+    are the pairs with pair_i = k and max(ζ_n + δ k_n, ζ_t + δ k_t) >= ``strong`` · 6π η_f a'
+    (``strong`` = 0: every pair with a coefficient)."""
+    n = radius.shape[0]
+    for k in range(n + 1):
+        start[k] = 0
+    for p in range(n_pairs):
+        if _is_strong(radius, pair_i, pair_j, p, coef_n, coef_t, eta_f, strong):
+            start[pair_i[p] + 1] += 1
+    for k in range(n):
+        start[k + 1] += start[k]
+    # counting sort with start[k] as the cursor of group k, then shifted back by one group
+    for p in range(n_pairs):
+        if _is_strong(radius, pair_i, pair_j, p, coef_n, coef_t, eta_f, strong):
+            k = pair_i[p]
+            order[start[k]] = p
+            start[k] += 1
+    for k in range(n, 0, -1):
+        start[k] = start[k - 1]
+    start[0] = 0
+
+
+@njit(cache=True)
+def _is_strong(radius, pair_i, pair_j, p, coef_n, coef_t, eta_f, strong):
+    c = max(coef_n[p], coef_t[p])
+    return c > 0.0 and c >= strong * 6.0 * math.pi * eta_f * min(radius[pair_i[p]], radius[pair_j[p]])
+
+
+@njit(cache=True)
+def _coupling(x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx, ny, nz):
+    """The off-diagonal block of one pair applied to the source end: B_dstᵀ C B_src x_src (6 values)."""
+    wx = x[src, 3]
+    wy = x[src, 4]
+    wz = x[src, 5]
+    # B_src x_src = s u + a n × ω
+    sx = s_src * x[src, 0] + a_src * (ny * wz - nz * wy)
+    sy = s_src * x[src, 1] + a_src * (nz * wx - nx * wz)
+    sz = s_src * x[src, 2] + a_src * (nx * wy - ny * wx)
+    fx, fy, fz, tx, ty, tz = _pair_force(cn, ct, nx, ny, nz, sx, sy, sz)
+    # B_dstᵀ F = (s F, a [n]×ᵀ F) = (s F, −a n × F_t)
+    return (s_dst * fx, s_dst * fy, s_dst * fz,
+            -a_dst * (ny * tz - nz * ty), -a_dst * (nz * tx - nx * tz), -a_dst * (nx * ty - ny * tx))
+
+
+@njit(cache=True)
+def _b_rows(tmp, s, a, nx, ny, nz):
+    """The three rows of B_s = [s I, a [n]×] as 6-vectors in tmp[0:3] (row c of [n]× is −(n × e_c))."""
+    for c in range(3):
+        for e in range(6):
+            tmp[c, e] = 0.0
+        tmp[c, c] = s
+    tmp[0, 3], tmp[0, 4], tmp[0, 5] = 0.0, -a * nz, a * ny
+    tmp[1, 3], tmp[1, 4], tmp[1, 5] = a * nz, 0.0, -a * nx
+    tmp[2, 3], tmp[2, 4], tmp[2, 5] = -a * ny, a * nx, 0.0
+
+
+@njit(cache=True)
+def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, tmp):
+    """Block DILU in place: ``factor`` holds the diagonal blocks D on entry and the inverses of the pivots
+    D̃_k = D_k − Σ_(i<k, pair (i, k)) A_ki D̃_i⁻¹ A_ik on exit (particles in index order, over the
+    pairs of the incidence ``start``/``order``).
+
+    For a pair (i, k), A_ki D̃_i⁻¹ A_ik = B_kᵀ S B_k with the 3 × 3 S = C (B_i D̃_i⁻¹ B_iᵀ) C. Each
+    D̃_i >= drag + Σ over its pairs (i, k > i) of B_iᵀ C B_i, so every subtraction takes at most the
+    pair's own B_kᵀ C B_k out of D_k: D̃_k >= drag_k > 0, the factorisation never breaks down.
+    ``tmp`` is a (16, 6) scratch array.
+    """
+    n = radius.shape[0]
+    for i in range(n):
+        _invert_spd(factor, i, tmp[10:16])
+        a_i = radius[i]
+        for q in range(start[i], start[i + 1]):
+            p = order[q]
+            cn = coef_n[p]
+            ct = coef_t[p]
+            if cn == 0.0 and ct == 0.0:
+                continue
+            k = pair_j[p]
+            a_k = radius[k]
+            nx = normal[p, 0]
+            ny = normal[p, 1]
+            nz = normal[p, 2]
+            # rows of B_i (tmp[0:3]) and D̃_i⁻¹ times them (tmp[3:6])
+            _b_rows(tmp, -1.0, a_i, nx, ny, nz)
+            for c in range(3):
+                for e in range(6):
+                    tmp[3 + c, e] = tmp[c, e]
+                _block_apply(factor, i, tmp, 3 + c)
+            # X = B_i D̃_i⁻¹ B_iᵀ in tmp[6:9, :3]; CX in tmp[9:12, :3]; S = C X C in tmp[12:15, :3]
+            for u in range(3):
+                for v in range(3):
+                    s = 0.0
+                    for e in range(6):
+                        s += tmp[u, e] * tmp[3 + v, e]
+                    tmp[6 + u, v] = s
+            d = cn - ct
+            for v in range(3):
+                nxv = nx * tmp[6, v] + ny * tmp[7, v] + nz * tmp[8, v]
+                tmp[9, v] = ct * tmp[6, v] + d * nx * nxv
+                tmp[10, v] = ct * tmp[7, v] + d * ny * nxv
+                tmp[11, v] = ct * tmp[8, v] + d * nz * nxv
+            for u in range(3):
+                cxn = tmp[9 + u, 0] * nx + tmp[9 + u, 1] * ny + tmp[9 + u, 2] * nz
+                tmp[12 + u, 0] = ct * tmp[9 + u, 0] + d * cxn * nx
+                tmp[12 + u, 1] = ct * tmp[9 + u, 1] + d * cxn * ny
+                tmp[12 + u, 2] = ct * tmp[9 + u, 2] + d * cxn * nz
+            # D̃_k −= B_kᵀ S B_k: (B_kᵀ S B_k)[e1, e2] = Σ_uv B_k[u, e1] S[u, v] B_k[v, e2], S B_k in tmp[3:6]
+            _b_rows(tmp, 1.0, a_k, nx, ny, nz)
+            for u in range(3):
+                for e in range(6):
+                    tmp[3 + u, e] = tmp[12 + u, 0] * tmp[0, e] + tmp[12 + u, 1] * tmp[1, e] + tmp[12 + u, 2] * tmp[2, e]
+            for e1 in range(6):
+                for e2 in range(6):
+                    factor[k, e1, e2] -= tmp[0, e1] * tmp[3, e2] + tmp[1, e1] * tmp[4, e2] + tmp[2, e1] * tmp[5, e2]
+
+
+@njit(cache=True)
+def prepare_preconditioner(kind, refresh, strong, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f,
+                           factor, start, order, tmp):
+    """Set up the preconditioner ``kind`` (PC_JACOBI, PC_SGS or PC_DILU) for the current coefficients.
+
+    Fills ``factor`` (N, 6, 6) with the inverses of the diagonal blocks D of R (Jacobi and symmetric
+    Gauss–Seidel) or of the DILU pivots D̃ (:func:`_dilu_factor`), and, except for
+    Jacobi, the pair incidence ``start`` (N + 1,), ``order`` (capacity,) of :func:`pair_incidence`.
+    """
+    if kind != PC_JACOBI:
+        pair_incidence(radius, pair_i, pair_j, n_pairs, coef_n, coef_t, eta_f, strong, start, order)
+    if not refresh:
+        return
+    if kind == PC_DILU:
+        diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor)
+        _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, tmp)
+    else:
+        block_jacobi(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor, tmp[10:16])
+
+
+@njit(cache=True)
+def _precondition_jacobi(factor, r, z):
+    """z = D⁻¹ r with D the block diagonal of R."""
     for i in range(r.shape[0]):
-        m = factor[i]
         for c in range(6):
-            v = r[i, c]
-            for k in range(c):
-                v -= m[c, k] * z[i, k]
-            z[i, c] = v / m[c, c]
-        for c in range(5, -1, -1):
-            v = z[i, c]
-            for k in range(c + 1, 6):
-                v -= m[k, c] * z[i, k]
-            z[i, c] = v / m[c, c]
+            z[i, c] = r[i, c]
+        _block_apply(factor, i, z, i)
+
+
+@njit(cache=True)
+def _precondition_sweeps(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp):
+    """z = M⁻¹ r, M = (F + L) F⁻¹ (F + L)ᵀ: a forward and a backward block sweep in particle order.
+
+    F are the blocks of ``factor`` (F = D: symmetric Gauss–Seidel; F = D̃: DILU) and L the strictly
+    lower block triangle of R, applied pair by pair (:func:`_coupling`). M is symmetric positive
+    definite whenever every F_i is.
+    """
+    n = r.shape[0]
+    for i in range(n):
+        for c in range(6):
+            z[i, c] = r[i, c]
+    # (F + L) y = r, y in z
+    for k in range(n):
+        _block_apply(factor, k, z, k)
+        a_k = radius[k]
+        for q in range(start[k], start[k + 1]):
+            p = order[q]
+            cn = coef_n[p]
+            ct = coef_t[p]
+            if cn == 0.0 and ct == 0.0:
+                continue
+            j = pair_j[p]
+            c0, c1, c2, c3, c4, c5 = _coupling(z, k, -1.0, a_k, 1.0, radius[j], cn, ct,
+                                               normal[p, 0], normal[p, 1], normal[p, 2])
+            z[j, 0] -= c0
+            z[j, 1] -= c1
+            z[j, 2] -= c2
+            z[j, 3] -= c3
+            z[j, 4] -= c4
+            z[j, 5] -= c5
+    # (F + Lᵀ) z = F y: z_i = y_i − F_i⁻¹ Σ_(j>i) A_ij z_j
+    for i in range(n - 1, -1, -1):
+        for c in range(6):
+            tmp[0, c] = 0.0
+        a_i = radius[i]
+        for q in range(start[i], start[i + 1]):
+            p = order[q]
+            cn = coef_n[p]
+            ct = coef_t[p]
+            if cn == 0.0 and ct == 0.0:
+                continue
+            j = pair_j[p]
+            c0, c1, c2, c3, c4, c5 = _coupling(z, j, 1.0, radius[j], -1.0, a_i, cn, ct,
+                                               normal[p, 0], normal[p, 1], normal[p, 2])
+            tmp[0, 0] += c0
+            tmp[0, 1] += c1
+            tmp[0, 2] += c2
+            tmp[0, 3] += c3
+            tmp[0, 4] += c4
+            tmp[0, 5] += c5
+        _block_apply(factor, i, tmp, 0)
+        for c in range(6):
+            z[i, c] -= tmp[0, c]
+
+
+@njit(cache=True)
+def precondition(kind, factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp):
+    """z = M⁻¹ r for the preconditioner set up by :func:`prepare_preconditioner`."""
+    if kind == PC_JACOBI:
+        _precondition_jacobi(factor, r, z)
+    else:
+        _precondition_sweeps(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp)
+
+
+@njit(cache=True)
+def _mean_translation(radius, eta_f, v, weighted):
+    """(Σ_i w_i v_i)/(Σ_i ζ_i) over the translational entries, ζ_i = 6π η_f a_i, w_i = ζ_i if weighted else 1."""
+    total = 0.0
+    ux = 0.0
+    uy = 0.0
+    uz = 0.0
+    for i in range(v.shape[0]):
+        zeta = 6.0 * math.pi * eta_f * radius[i]
+        w = zeta if weighted else 1.0
+        total += zeta
+        ux += w * v[i, 0]
+        uy += w * v[i, 1]
+        uz += w * v[i, 2]
+    return ux / total, uy / total, uz / total
 
 
 @njit(cache=True)
@@ -382,12 +677,27 @@ def _dot(x, y):
 
 
 @njit(cache=True)
-def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor,
-                     r, z, p, q, tolerance, max_iterations):
-    """Solve R x = b by block-Jacobi preconditioned CG, starting from the given x.
+def _search_direction(kind, deflate, factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp):
+    """z = M⁻¹ r, then with ``deflate`` z −= Z (Zᵀ R Z)⁻¹ (R Z)ᵀ z: R-orthogonal to the uniform translations Z."""
+    precondition(kind, factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp)
+    if deflate:
+        ux, uy, uz = _mean_translation(radius, eta_f, z, True)
+        for i in range(z.shape[0]):
+            z[i, 0] -= ux
+            z[i, 1] -= uy
+            z[i, 2] -= uz
 
-    ``factor`` must hold :func:`block_jacobi` of the same coefficients; r, z, p, q are (N, 6)
-    scratch arrays. Stops when |b − R x| <= tolerance |b|.
+
+@njit(cache=True)
+def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, kind, deflate,
+                     factor, start, order, r, z, p, q, tmp, tolerance, max_iterations):
+    """Solve R x = b by preconditioned CG, starting from the given x.
+
+    ``factor``, ``start``, ``order`` must hold :func:`prepare_preconditioner` of the same ``kind``
+    and coefficients; r, z, p, q are (N, 6) and tmp (16, 6) scratch arrays. With ``deflate`` the
+    three uniform translations Z (R Z = drag, pairs do not resist them: the slowest modes of a
+    contact network spanning the box) are solved exactly and projected out of the search
+    directions (deflated CG, Saad et al. 2000). Stops when |b − R x| <= tolerance |b|.
 
     Returns
     -------
@@ -403,10 +713,21 @@ def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef
     for i in range(n):
         for c in range(6):
             r[i, c] = b[i, c] - q[i, c]
+    if deflate:
+        # x += Z (Zᵀ R Z)⁻¹ Zᵀ r: the uniform velocity that balances the net force, so that Zᵀ r = 0
+        ux, uy, uz = _mean_translation(radius, eta_f, r, False)
+        for i in range(n):
+            zeta = 6.0 * math.pi * eta_f * radius[i]
+            x[i, 0] += ux
+            x[i, 1] += uy
+            x[i, 2] += uz
+            r[i, 0] -= zeta * ux
+            r[i, 1] -= zeta * uy
+            r[i, 2] -= zeta * uz
     target = tolerance * b_norm
     if math.sqrt(_dot(r, r)) <= target:
         return 0
-    _precondition(factor, r, z)
+    _search_direction(kind, deflate, factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp)
     for i in range(n):
         for c in range(6):
             p[i, c] = z[i, c]
@@ -414,13 +735,15 @@ def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef
     for it in range(max_iterations):
         apply_resistance(p, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, q)
         alpha = rz / _dot(p, q)
+        rr = 0.0
         for i in range(n):
             for c in range(6):
                 x[i, c] += alpha * p[i, c]
                 r[i, c] -= alpha * q[i, c]
-        if math.sqrt(_dot(r, r)) <= target:
+                rr += r[i, c] * r[i, c]
+        if math.sqrt(rr) <= target:
             return it + 1
-        _precondition(factor, r, z)
+        _search_direction(kind, deflate, factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp)
         rz_new = _dot(r, z)
         beta = rz_new / rz
         rz = rz_new
@@ -543,9 +866,10 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
                         pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
                         cell_head, cell_next, n_cells, skin, reach, max_range,
                         params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort,
-                        external, x, previous, b, r, z, p, q, factor, normal, distance, zeta_n, zeta_t, stiff_n, stiff_t,
-                        coef_n, coef_t, sub_params, explicit_flags, scratch_stress,
-                        tolerance, max_iterations, max_displacement, implicit_contacts, spring_safety, work):
+                        external, x, previous, b, r, z, p, q, factor, start, order, tmp, normal, distance, zeta_n,
+                        zeta_t, stiff_n, stiff_t, coef_n, coef_t, sub_params, explicit_flags, scratch_stress,
+                        tolerance, max_iterations, max_displacement, implicit_contacts, spring_safety,
+                        preconditioner, deflate, refresh_every, strong, work):
     n = pos.shape[0]
     big_dt = params[fk.P_DT]
     shear_rate = params[fk.P_SHEAR]
@@ -579,6 +903,7 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
         t0 = step * big_dt
         have_previous = False
         previous_dt = 1.0
+        solves = 0  # within this outer step: the preconditioner's refresh cycle
         while elapsed < big_dt:
             n_pair = n_pairs[0]
             rate_limit = pair_geometry(pos, radius, pair_i, pair_j, n_pair, sliding, params, flags, normal, distance,
@@ -632,9 +957,12 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
                         for i in range(n):
                             b[i, c] += f_a * (orientation[i, c] - mean)
                 background_forces(radius, pair_i, pair_j, n_pair, normal, distance, coef_n, coef_t, shear_rate, b)
-                block_jacobi(radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f, factor)
-                its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f, factor,
-                                       r, z, p, q, tolerance, max_iterations)
+                prepare_preconditioner(preconditioner, solves % refresh_every == 0, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                                       factor, start, order, tmp)
+                its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                                       preconditioner, deflate, factor, start, order, r, z, p, q, tmp,
+                                       tolerance, max_iterations)
+                solves += 1
                 if its < 0:
                     work[W_UNCONVERGED] += 1
                     work[W_ITERATIONS] += max_iterations
@@ -696,7 +1024,7 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
 
 
 class OverdampedImplicit(Integrator):
-    """Overdamped (St → 0) dynamics: velocities from R·(U − U∞) = F by block-Jacobi CG each substep.
+    """Overdamped (St → 0) dynamics: velocities from R·(U − U∞) = F by preconditioned CG each substep.
 
     Parameters
     ----------
@@ -714,23 +1042,48 @@ class OverdampedImplicit(Integrator):
         ``work[W_UNCONVERGED]`` counts it).
     external : (N, 6) array, optional
         A constant external force (code_force) and torque on each particle, e.g. for tests.
+    preconditioner : {"dilu", "sgs", "jacobi"}
+        CG preconditioner (module docstring). ``preconditioner="jacobi", deflate=False,
+        refresh_every=1`` is the solver as it was before the DILU preconditioner.
+    deflate : bool
+        Solve the uniform translations exactly inside CG (:func:`solve_resistance`).
+    refresh_every : int
+        Set the preconditioner's diagonal blocks (D or the DILU pivots) up again every this many CG
+        solves within an outer step (1: every solve).
+    strong : float
+        The Gauss–Seidel and DILU sweeps couple the pairs with max(ζ_n + δ k_n, ζ_t + δ k_t) at least
+        ``strong`` times 6π η_f a' (0: all pairs); the others enter only through D.
 
     Attributes
     ----------
     work : int64 array (N_WORK,)
-        Substeps, CG iterations, unconverged solves and mid-step list overflows since creation
-        (diagnostics only; not part of the physical state).
+        Substeps, CG iterations, unconverged solves, mid-step list overflows and re-solves after
+        re-sticking since creation (diagnostics only; not part of the physical state). CG solves =
+        substeps + re-solves.
     """
 
     name = "overdamped"
 
     def __init__(self, tolerance: float = TOLERANCE, max_displacement: float = MAX_DISPLACEMENT,
                  implicit_contacts: bool = True, spring_safety: float = SPRING_SAFETY,
-                 max_iterations: int = MAX_ITERATIONS, external: np.ndarray | None = None):
+                 max_iterations: int = MAX_ITERATIONS, external: np.ndarray | None = None,
+                 preconditioner: str = PRECONDITIONER, deflate: bool = DEFLATE, refresh_every: int = REFRESH_EVERY,
+                 strong: float = STRONG):
         if not (tolerance > 0 and max_displacement > 0 and spring_safety > 0 and max_iterations >= 1):
             raise ValueError(
                 f"OverdampedImplicit: tolerance = {tolerance}, max_displacement = {max_displacement}, "
                 f"spring_safety = {spring_safety}, max_iterations = {max_iterations}: all must be > 0")
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"OverdampedImplicit: preconditioner = {preconditioner!r}; "
+                             f"expected one of {', '.join(map(repr, PRECONDITIONERS))}")
+        self.preconditioner = preconditioner
+        self.deflate = bool(deflate)
+        if not refresh_every >= 1:
+            raise ValueError(f"OverdampedImplicit: refresh_every = {refresh_every}; must be >= 1")
+        self.refresh_every = int(refresh_every)
+        if not strong >= 0:
+            raise ValueError(f"OverdampedImplicit: strong = {strong}; must be >= 0")
+        self.strong = float(strong)
         self.tolerance = float(tolerance)
         self.max_displacement = float(max_displacement)
         self.implicit_contacts = bool(implicit_contacts)
@@ -748,6 +1101,8 @@ class OverdampedImplicit(Integrator):
         if s is None or s["x"].shape[0] != n:
             s = {name: np.zeros((n, 6)) for name in ("x", "previous", "b", "r", "z", "p", "q")}
             s["factor"] = np.zeros((n, 6, 6))
+            s["start"] = np.zeros(n + 1, np.int64)
+            s["tmp"] = np.zeros((16, 6))
             s["sub_params"] = np.zeros(fk.N_PARAMS)
             s["explicit_flags"] = np.zeros(fk.N_FLAGS, np.int64)
             s["scratch_stress"] = np.zeros((3, 6))
@@ -760,6 +1115,7 @@ class OverdampedImplicit(Integrator):
                 s["external"] = self.external
         if s["capacity"] != capacity:
             s["normal"] = np.zeros((capacity, 3))
+            s["order"] = np.zeros(capacity, np.int64)
             for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "coef_n", "coef_t"):
                 s[name] = np.zeros(capacity)
             s["capacity"] = capacity
@@ -798,11 +1154,12 @@ class OverdampedImplicit(Integrator):
             *list_args(nl), system.max_range,
             system.params, system.flags, system.counters, system.stress, system.stats,
             system.seed, system.tumble_steps, n_steps, overlap_abort,
-            s["external"], s["x"], s["previous"], s["b"], s["r"], s["z"], s["p"], s["q"], s["factor"], s["normal"], s["distance"],
+            s["external"], s["x"], s["previous"], s["b"], s["r"], s["z"], s["p"], s["q"], s["factor"], s["start"],
+            s["order"], s["tmp"], s["normal"], s["distance"],
             s["zeta_n"], s["zeta_t"], s["stiff_n"], s["stiff_t"], s["coef_n"], s["coef_t"],
             s["sub_params"], s["explicit_flags"], s["scratch_stress"],
             self.tolerance, self.max_iterations, self.max_displacement, self.implicit_contacts,
-            self.spring_safety, self.work)
+            self.spring_safety, PRECONDITIONERS[self.preconditioner], self.deflate, self.refresh_every, self.strong, self.work)
 
 
 INTEGRATORS[OverdampedImplicit.name] = OverdampedImplicit

@@ -17,12 +17,15 @@ from simulator.config import SimulationConfig
 from simulator.integrators import InertialVerlet
 from simulator.neighbours import allocate, rebuild
 from simulator.overdamped import (
+    PRECONDITIONERS,
     OverdampedImplicit,
     apply_resistance,
     background_forces,
     block_jacobi,
     pair_coefficients,
     pair_geometry,
+    precondition,
+    prepare_preconditioner,
     solve_resistance,
 )
 from simulator.packing import make_packing
@@ -148,16 +151,87 @@ def test_matrix_free_resistance_equals_dense_assembly_and_is_spd(seed):
     np.testing.assert_allclose(matrix, dense, rtol=0, atol=1e-11 * scale)
     np.testing.assert_allclose(matrix, matrix.T, rtol=0, atol=1e-11 * scale)
     assert np.linalg.eigvalsh(matrix).min() > 0
-    # the block-Jacobi factors are those of the diagonal blocks
+    # block Jacobi holds the inverses of the diagonal blocks
     factor = np.zeros((n, 6, 6))
-    block_jacobi(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor)
+    block_jacobi(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor, np.zeros((6, 6)))
     for i in rng.choice(n, 5, replace=False):
         block = dense[6 * i:6 * i + 6, 6 * i:6 * i + 6]
-        np.testing.assert_allclose(factor[i] @ factor[i].T, block, rtol=0, atol=1e-11 * np.abs(block).max())
+        np.testing.assert_allclose(factor[i] @ block, np.eye(6), rtol=0, atol=1e-11)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_cg_converges_to_the_dense_solution(seed):
+def _dense_preconditioner(dense, kind, coupled=None):
+    """M of ``kind`` from the dense R in NumPy: D (jacobi), (D + L) D⁻¹ (D + L)ᵀ (sgs) or the same with
+    the DILU pivots D̃_k = D_k − Σ_(i<k) A_ki D̃_i⁻¹ A_ik (dilu), L and the sum over the particle pairs
+    in ``coupled`` (a boolean N × N matrix; default: every nonzero block)."""
+    n = dense.shape[0] // 6
+    blocks = dense.reshape(n, 6, n, 6).transpose(0, 2, 1, 3)
+    if coupled is None:
+        coupled = np.abs(blocks).max(axis=(2, 3)) > 0
+    pivots = [blocks[i, i].copy() for i in range(n)]
+    if kind == "dilu":
+        for k in range(n):
+            for i in range(k):
+                if coupled[k, i]:
+                    pivots[k] -= blocks[k, i] @ np.linalg.solve(pivots[i], blocks[i, k])
+    diagonal = np.zeros_like(dense)
+    lower = np.zeros_like(dense)
+    for i in range(n):
+        diagonal[6 * i:6 * i + 6, 6 * i:6 * i + 6] = pivots[i]
+        for j in range(i):
+            if coupled[i, j]:
+                lower[6 * i:6 * i + 6, 6 * j:6 * j + 6] = blocks[i, j]
+    if kind == "jacobi":
+        return diagonal
+    return (diagonal + lower) @ np.linalg.solve(diagonal, (diagonal + lower).T)
+
+
+def _preconditioner_arrays(n, capacity, kind, radius, nl, m, normal, coef_n, coef_t, strong=0.0):
+    factor, start, order, tmp = np.zeros((n, 6, 6)), np.zeros(n + 1, np.int64), np.zeros(capacity, np.int64), np.zeros((16, 6))
+    prepare_preconditioner(PRECONDITIONERS[kind], True, strong, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t,
+                           1.0, factor, start, order, tmp)
+    return factor, start, order, tmp
+
+
+@pytest.mark.parametrize("strong", [0.0, 25.0])
+@pytest.mark.parametrize("kind", sorted(PRECONDITIONERS))
+@pytest.mark.parametrize("seed", range(5))
+def test_preconditioners_apply_the_inverse_of_their_dense_assembly_which_is_spd(seed, kind, strong):
+    pos, radius, nl, m, params, rng = _random_scene(300 + seed)
+    flags = _flags(friction=int(seed % 3 != 0), repulsion=int(seed % 2))
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, 1e-3)
+    n = len(radius)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, 1e-3)
+    # the sweeps couple the pairs with max(coef_n, coef_t) >= strong · 6π η_f a'
+    pi, pj = nl.pair_i[:m], nl.pair_j[:m]
+    resistance = np.maximum(coef_n[:m], coef_t[:m])
+    keep = (resistance > 0) & (resistance >= strong * 6 * math.pi * np.minimum(radius[pi], radius[pj]))
+    assert 0 < keep.sum() < (resistance > 0).sum() or strong == 0
+    coupled = np.zeros((n, n), bool)
+    coupled[pi[keep], pj[keep]] = coupled[pj[keep], pi[keep]] = True
+    # shuffled pair order: the incidence, not the list order, must decide the sweeps
+    shuffle = rng.permutation(m)
+    nl.pair_i[:m], nl.pair_j[:m] = pi[shuffle], pj[shuffle]
+    normal[:m], coef_n[:m], coef_t[:m] = normal[:m][shuffle], coef_n[:m][shuffle], coef_t[:m][shuffle]
+    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, kind, radius, nl, m, normal, coef_n, coef_t, strong)
+    inverse = np.zeros((6 * n, 6 * n))
+    e, z = np.zeros((n, 6)), np.zeros((n, 6))
+    for col in range(6 * n):
+        e[:] = 0.0
+        e.flat[col] = 1.0
+        precondition(PRECONDITIONERS[kind], factor, radius, nl.pair_j, start, order, normal, coef_n, coef_t, e, z, tmp)
+        inverse[:, col] = z.ravel()
+    M = _dense_preconditioner(dense, kind, coupled)
+    np.testing.assert_allclose(M @ inverse, np.eye(6 * n), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(inverse, inverse.T, rtol=0, atol=1e-10 * np.abs(inverse).max())
+    assert np.linalg.eigvalsh(M).min() > 0
+    if kind != "jacobi":  # a preconditioner that sees the pairs, not the diagonal alone
+        assert np.abs(M - _dense_preconditioner(dense, "jacobi")).max() > 1e-3 * np.abs(dense).max()
+
+
+@pytest.mark.parametrize("deflate", [False, True])
+@pytest.mark.parametrize("kind", sorted(PRECONDITIONERS))
+@pytest.mark.parametrize("seed", range(4))
+def test_cg_converges_to_the_dense_solution(seed, kind, deflate):
     pos, radius, nl, m, params, rng = _random_scene(100 + seed)
     flags = _flags()
     dt = 1e-3
@@ -166,16 +240,25 @@ def test_cg_converges_to_the_dense_solution(seed):
     dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt)
     b = rng.normal(size=(n, 6))
     exact = np.linalg.solve(dense, b.ravel()).reshape(n, 6)
-    factor = np.zeros((n, 6, 6))
-    block_jacobi(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor)
+    strong = 25.0 if seed % 2 else 0.0
+    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, kind, radius, nl, m, normal, coef_n, coef_t, strong)
     x = rng.normal(size=(n, 6))  # a poor start
     scratch = [np.zeros((n, 6)) for _ in range(4)]
-    its = solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor, *scratch, 1e-12, 5000)
+
+    def solve(tolerance):
+        return solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, PRECONDITIONERS[kind],
+                                deflate, factor, start, order, *scratch, tmp, tolerance, 5000)
+
+    its = solve(1e-10)  # near the round-off floor of the true residual (~2e-12 here)
     assert its > 0
-    np.testing.assert_allclose(x, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+    np.testing.assert_allclose(x, exact, rtol=0, atol=1e-7 * np.abs(exact).max())
     # a warm start at the answer needs (almost) no iterations
-    its_warm = solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, factor, *scratch, 1e-6, 5000)
-    assert its_warm <= 1
+    assert solve(1e-6) <= 1
+    # from a poor start to the default tolerance: the true residual meets it
+    x[:] = rng.normal(size=(n, 6))
+    its = solve(1e-4)
+    assert its > 0
+    assert np.linalg.norm(b.ravel() - dense @ x.ravel()) <= 1e-4 * np.linalg.norm(b)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -365,3 +448,29 @@ def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
     stiff_t = np.zeros(1)
     assert restick(x, radius, pair_i, pair_j, 1, normal, np.array([2.01]), xi, sliding, stiff_t, 7.0, 1.0) == 0
     assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, np.array([0], np.int8), stiff_t, 7.0, 1.0) == 0
+
+
+def test_a_better_preconditioner_gives_the_jacobi_trajectory_within_the_solver_tolerance():
+    """Over a short window (before the trajectories of a dense suspension diverge), the default and
+    the block-Jacobi solves stay as close to a tightly converged run as the CG tolerance allows."""
+    from simulator.overdamped import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
+
+    config = SimulationConfig(phi=0.56, N=40, f_r=2.0, mu_p=1.0, seed=5, sample_every=0.01, stokes_number=0.0,
+                              integrator="overdamped")
+    strain = 0.1
+    runs = {}
+    for label, integrator in (("tight", OverdampedImplicit(tolerance=1e-8)),
+                              ("jacobi", OverdampedImplicit(preconditioner="jacobi", deflate=False, refresh_every=1)),
+                              ("default", OverdampedImplicit())):
+        eta, n_fc = _eta_series(integrator, config, strain)
+        runs[label] = eta, integrator.work.copy()
+    tight = runs["tight"][0]
+    assert runs["tight"][1][W_RESTICKS] > 0 and tight.mean() > 20  # frictional contacts that stick and slip
+    error = {label: np.abs(runs[label][0] - tight) / tight for label in ("jacobi", "default")}
+    assert error["jacobi"].max() < 1e-2  # the tolerance's effect on this window
+    assert error["default"].max() < 1e-2
+    assert error["default"].max() <= 4 * error["jacobi"].max()
+    assert abs(runs["default"][0].mean() - tight.mean()) < 2e-3 * tight.mean()
+    # and it is the point: far fewer iterations per substep than block Jacobi
+    its = {label: runs[label][1][W_ITERATIONS] / runs[label][1][W_SUBSTEPS] for label in ("jacobi", "default")}
+    assert its["default"] < 0.6 * its["jacobi"]
