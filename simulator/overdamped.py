@@ -469,8 +469,8 @@ def _is_strong(radius, pair_i, pair_j, p, coef_n, coef_t, eta_f, strong):
 
 
 @njit(cache=True)
-def _coupling(x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx, ny, nz):
-    """The off-diagonal block of one pair applied to the source end: B_dstᵀ C B_src x_src (6 values)."""
+def _add_coupling(out, row, sign, x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx, ny, nz):
+    """out[row] += sign · B_dstᵀ C B_src x[src]: one pair's off-diagonal block applied to its source end."""
     wx = x[src, 3]
     wy = x[src, 4]
     wz = x[src, 5]
@@ -480,8 +480,14 @@ def _coupling(x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx, ny, nz):
     sz = s_src * x[src, 2] + a_src * (nx * wy - ny * wx)
     fx, fy, fz, tx, ty, tz = _pair_force(cn, ct, nx, ny, nz, sx, sy, sz)
     # B_dstᵀ F = (s F, a [n]×ᵀ F) = (s F, −a n × F_t)
-    return (s_dst * fx, s_dst * fy, s_dst * fz,
-            -a_dst * (ny * tz - nz * ty), -a_dst * (nz * tx - nx * tz), -a_dst * (nx * ty - ny * tx))
+    f = sign * s_dst
+    m = -sign * a_dst
+    out[row, 0] += f * fx
+    out[row, 1] += f * fy
+    out[row, 2] += f * fz
+    out[row, 3] += m * (ny * tz - nz * ty)
+    out[row, 4] += m * (nz * tx - nx * tz)
+    out[row, 5] += m * (nx * ty - ny * tx)
 
 
 @njit(cache=True)
@@ -515,8 +521,6 @@ def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, t
             p = order[q]
             cn = coef_n[p]
             ct = coef_t[p]
-            if cn == 0.0 and ct == 0.0:
-                continue
             k = pair_j[p]
             a_k = radius[k]
             nx = normal[p, 0]
@@ -590,52 +594,31 @@ def _precondition_sweeps(factor, radius, pair_j, start, order, normal, coef_n, c
     """z = M⁻¹ r, M = (F + L) F⁻¹ (F + L)ᵀ: a forward and a backward block sweep in particle order.
 
     F are the blocks of ``factor`` (F = D: symmetric Gauss–Seidel; F = D̃: DILU) and L the strictly
-    lower block triangle of R, applied pair by pair (:func:`_coupling`). M is symmetric positive
+    lower block triangle of R over the pairs of the incidence ``start``/``order`` (all with a
+    nonzero coefficient), applied pair by pair (:func:`_add_coupling`). M is symmetric positive
     definite whenever every F_i is.
     """
     n = r.shape[0]
     for i in range(n):
         for c in range(6):
             z[i, c] = r[i, c]
-    # (F + L) y = r, y in z
+    # (F + L) y = r, y in z: pushed from each particle k to its later neighbours j
     for k in range(n):
         _block_apply(factor, k, z, k)
-        a_k = radius[k]
         for q in range(start[k], start[k + 1]):
             p = order[q]
-            cn = coef_n[p]
-            ct = coef_t[p]
-            if cn == 0.0 and ct == 0.0:
-                continue
             j = pair_j[p]
-            c0, c1, c2, c3, c4, c5 = _coupling(z, k, -1.0, a_k, 1.0, radius[j], cn, ct,
-                                               normal[p, 0], normal[p, 1], normal[p, 2])
-            z[j, 0] -= c0
-            z[j, 1] -= c1
-            z[j, 2] -= c2
-            z[j, 3] -= c3
-            z[j, 4] -= c4
-            z[j, 5] -= c5
+            _add_coupling(z, j, -1.0, z, k, -1.0, radius[k], 1.0, radius[j], coef_n[p], coef_t[p],
+                          normal[p, 0], normal[p, 1], normal[p, 2])
     # (F + Lᵀ) z = F y: z_i = y_i − F_i⁻¹ Σ_(j>i) A_ij z_j
     for i in range(n - 1, -1, -1):
         for c in range(6):
             tmp[0, c] = 0.0
-        a_i = radius[i]
         for q in range(start[i], start[i + 1]):
             p = order[q]
-            cn = coef_n[p]
-            ct = coef_t[p]
-            if cn == 0.0 and ct == 0.0:
-                continue
             j = pair_j[p]
-            c0, c1, c2, c3, c4, c5 = _coupling(z, j, 1.0, radius[j], -1.0, a_i, cn, ct,
-                                               normal[p, 0], normal[p, 1], normal[p, 2])
-            tmp[0, 0] += c0
-            tmp[0, 1] += c1
-            tmp[0, 2] += c2
-            tmp[0, 3] += c3
-            tmp[0, 4] += c4
-            tmp[0, 5] += c5
+            _add_coupling(tmp, 0, 1.0, z, j, 1.0, radius[j], -1.0, radius[i], coef_n[p], coef_t[p],
+                          normal[p, 0], normal[p, 1], normal[p, 2])
         _block_apply(factor, i, tmp, 0)
         for c in range(6):
             z[i, c] -= tmp[0, c]
