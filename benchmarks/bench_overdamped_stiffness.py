@@ -36,15 +36,15 @@ import numpy as np
 
 from simulator import SimulationConfig, measure
 from simulator.integrators import InertialVerlet
-from simulator.overdamped import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
+from simulator.overdamped import W_ITERATIONS, W_REFRESHES, W_RESTICKS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
 from simulator.run import initial_system
 
 VARIANTS = {
     "block Jacobi (before)": dict(preconditioner="jacobi", deflate=False, refresh_every=1),
     "block Jacobi + deflation": dict(preconditioner="jacobi", deflate=True, refresh_every=1),
     "SGS + deflation": dict(preconditioner="sgs", deflate=True, refresh_every=1, strong=5.0),
-    "DILU + deflation": dict(preconditioner="dilu", deflate=True, refresh_every=1, strong=25.0),
-    "DILU + deflation, refresh 8": dict(preconditioner="dilu", deflate=True, refresh_every=8, strong=25.0),
+    "DILU + deflation, set up every solve": dict(preconditioner="dilu", deflate=True, refresh_every=1, strong=25.0),
+    "DILU + deflation, adaptive set-up (default)": dict(),
 }
 """Label -> OverdampedImplicit options. The first is the solver before the preconditioner work (it
 differs from it only by a faster assembly of the same blocks)."""
@@ -110,8 +110,8 @@ def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: i
     print(f"N = {N}, {strain} strain per run after {warmup} strain of warm-up, fastest of {repeat}; CPU s / strain "
           "(wall s / strain)")
     print("| k_n | f_r | solver | CPU s / strain (wall) | vs block Jacobi | vs inertial | CG its / substep | "
-          "CG its / solve | re-solves / substep | unconverged |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "CG its / solve | re-solves / substep | solves / set-up | unconverged |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for k_n, f_r in STATE_POINTS:
         config = _config(N, k_n, f_r)
         base = initial_system(config)
@@ -139,9 +139,10 @@ def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: i
             solves = sub + int(w[W_RESTICKS])
             print(f"| {config.normal_stiffness:.3g} | {f_r:g} | {name} | {cpu:.1f} ({wall:.1f}) | {reference / cpu:.2f}x | "
                   f"{inertial / cpu:.2f}x | {w[W_ITERATIONS] / sub:.1f} | {w[W_ITERATIONS] / solves:.1f} | "
-                  f"{w[W_RESTICKS] / sub:.2f} | {int(w[W_UNCONVERGED])} |", flush=True)
+                  f"{w[W_RESTICKS] / sub:.2f} | {solves / max(int(w[W_REFRESHES]), 1):.1f} | {int(w[W_UNCONVERGED])} |",
+                  flush=True)
         print(f"| {config.normal_stiffness:.3g} | {f_r:g} | inertial St 0.01 ({inertial_steps} steps) | {inertial:.1f} | "
-              f"| 1 | | | | |   load {load:.2f}", flush=True)
+              f"| 1 | | | | | |   load {load:.2f}", flush=True)
 
 
 def main(argv: list[str]) -> None:

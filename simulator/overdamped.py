@@ -31,8 +31,11 @@ particle order, R = D + L + Lᵀ:
 * ``"jacobi"``: D alone (the preconditioner before the DILU one).
 
 M is symmetric positive definite whenever the pivots are, and they are (:func:`_dilu_factor`), so CG
-stays valid; its blocks are set up again every ``refresh_every`` (8) solves of an outer step and
-used with the current L_s in between (still SPD). With ``deflate`` (default) the three uniform
+stays valid. Its blocks (D or D̃) are set up again at the first solve of an outer step, after a
+rebuild of the neighbour list, when a pair's coefficient has changed by more than a factor
+``refresh_change`` (2) since the last set-up (a contact that starts or stops sliding, a gap that
+halves), and at least every ``refresh_every`` (32) solves; in between they are used with the
+current L_s (M is still SPD). With ``deflate`` (default) the three uniform
 translations, which no pair resists and which are therefore the slowest modes once the contact
 network spans the box, are solved exactly and projected out of the search directions (deflated
 CG). Why this is needed at the default stiffness (docs/benchmarks/integrators.md): the
@@ -84,7 +87,7 @@ from simulator import forces as fk
 from simulator.box import minimum_image, wrap_particle
 from simulator.integrators import INTEGRATORS, OK, OVERFLOW, OVERLAP, Integrator, list_args, grow_list, rebuild_list, start_list
 from simulator.neighbours import needs_rebuild
-from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
 TOLERANCE = 1e-4
 """Default CG stopping rule: |b − R W| <= TOLERANCE |b| (Euclidean norm over the 6N force/torque entries).
@@ -104,8 +107,13 @@ PRECONDITIONER = "dilu"
 DEFLATE = True
 """Default: solve the three uniform translations exactly inside CG (see :func:`solve_resistance`)."""
 
-REFRESH_EVERY = 8
-"""Default: the preconditioner's blocks are set up again every this many CG solves (see :func:`prepare_preconditioner`)."""
+REFRESH_EVERY = 32
+"""Default: the preconditioner's blocks are set up again after at most this many CG solves."""
+
+REFRESH_CHANGE = 2.0
+"""Default: ... and whenever a pair's coefficient (ζ + δ k, normal or tangential) has changed by more
+than this factor since the last set-up (a contact that starts or stops sliding, a gap that halves),
+or the neighbour list was rebuilt (see :func:`coefficients_changed`)."""
 
 STRONG = 25.0
 """Default: the Gauss–Seidel and DILU sweeps couple only pairs with a resistance of at least this
@@ -120,7 +128,8 @@ W_ITERATIONS = 1
 W_UNCONVERGED = 2
 W_MIDSTEP_OVERFLOWS = 3
 W_RESTICKS = 4
-N_WORK = 5
+W_REFRESHES = 5
+N_WORK = 6
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
@@ -561,6 +570,18 @@ def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, t
 
 
 @njit(cache=True)
+def coefficients_changed(n_pairs, coef_n, coef_t, refresh_n, refresh_t, factor):
+    """Whether any pair's coefficient differs from its value at the last set-up (``refresh_n``,
+    ``refresh_t``) by more than ``factor`` either way (zero against nonzero counts as a change)."""
+    for p in range(n_pairs):
+        if coef_n[p] > factor * refresh_n[p] or refresh_n[p] > factor * coef_n[p]:
+            return True
+        if coef_t[p] > factor * refresh_t[p] or refresh_t[p] > factor * coef_t[p]:
+            return True
+    return False
+
+
+@njit(cache=True)
 def prepare_preconditioner(kind, refresh, strong, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f,
                            factor, start, order, tmp):
     """Set up the preconditioner ``kind`` (PC_JACOBI, PC_SGS or PC_DILU) for the current coefficients.
@@ -852,7 +873,7 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
                         external, x, previous, b, r, z, p, q, factor, start, order, tmp, normal, distance, zeta_n,
                         zeta_t, stiff_n, stiff_t, coef_n, coef_t, sub_params, explicit_flags, scratch_stress,
                         tolerance, max_iterations, max_displacement, implicit_contacts, spring_safety,
-                        preconditioner, deflate, refresh_every, strong, work):
+                        preconditioner, deflate, refresh_every, refresh_change, refresh_n, refresh_t, strong, work):
     n = pos.shape[0]
     big_dt = params[fk.P_DT]
     shear_rate = params[fk.P_SHEAR]
@@ -886,7 +907,8 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
         t0 = step * big_dt
         have_previous = False
         previous_dt = 1.0
-        solves = 0  # within this outer step: the preconditioner's refresh cycle
+        since_refresh = refresh_every  # the first solve of an outer step sets the preconditioner up
+        builds_at_refresh = counters[C_BUILDS]
         while elapsed < big_dt:
             n_pair = n_pairs[0]
             rate_limit = pair_geometry(pos, radius, pair_i, pair_j, n_pair, sliding, params, flags, normal, distance,
@@ -940,12 +962,21 @@ def _advance_overdamped(pos, vel, omega, radius, orientation, disp, force, torqu
                         for i in range(n):
                             b[i, c] += f_a * (orientation[i, c] - mean)
                 background_forces(radius, pair_i, pair_j, n_pair, normal, distance, coef_n, coef_t, shear_rate, b)
-                prepare_preconditioner(preconditioner, solves % refresh_every == 0, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                refresh = (since_refresh >= refresh_every or counters[C_BUILDS] != builds_at_refresh
+                           or coefficients_changed(n_pair, coef_n, coef_t, refresh_n, refresh_t, refresh_change))
+                if refresh:
+                    since_refresh = 0
+                    builds_at_refresh = counters[C_BUILDS]
+                    for k in range(n_pair):
+                        refresh_n[k] = coef_n[k]
+                        refresh_t[k] = coef_t[k]
+                    work[W_REFRESHES] += 1
+                since_refresh += 1
+                prepare_preconditioner(preconditioner, refresh, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
                                        factor, start, order, tmp)
                 its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
                                        preconditioner, deflate, factor, start, order, r, z, p, q, tmp,
                                        tolerance, max_iterations)
-                solves += 1
                 if its < 0:
                     work[W_UNCONVERGED] += 1
                     work[W_ITERATIONS] += max_iterations
@@ -1030,9 +1061,10 @@ class OverdampedImplicit(Integrator):
         refresh_every=1`` is the solver as it was before the DILU preconditioner.
     deflate : bool
         Solve the uniform translations exactly inside CG (:func:`solve_resistance`).
-    refresh_every : int
-        Set the preconditioner's diagonal blocks (D or the DILU pivots) up again every this many CG
-        solves within an outer step (1: every solve).
+    refresh_every, refresh_change : int, float
+        Set the preconditioner's diagonal blocks (D or the DILU pivots) up again after at most
+        ``refresh_every`` CG solves (1: every solve), or when a pair coefficient has changed by more
+        than the factor ``refresh_change`` since the last set-up (module docstring).
     strong : float
         The Gauss–Seidel and DILU sweeps couple the pairs with max(ζ_n + δ k_n, ζ_t + δ k_t) at least
         ``strong`` times 6π η_f a' (0: all pairs); the others enter only through D.
@@ -1040,9 +1072,9 @@ class OverdampedImplicit(Integrator):
     Attributes
     ----------
     work : int64 array (N_WORK,)
-        Substeps, CG iterations, unconverged solves, mid-step list overflows and re-solves after
-        re-sticking since creation (diagnostics only; not part of the physical state). CG solves =
-        substeps + re-solves.
+        Substeps, CG iterations, unconverged solves, mid-step list overflows, re-solves after
+        re-sticking and preconditioner set-ups since creation (diagnostics only; not part of the
+        physical state). CG solves = substeps + re-solves.
     """
 
     name = "overdamped"
@@ -1051,7 +1083,7 @@ class OverdampedImplicit(Integrator):
                  implicit_contacts: bool = True, spring_safety: float = SPRING_SAFETY,
                  max_iterations: int = MAX_ITERATIONS, external: np.ndarray | None = None,
                  preconditioner: str = PRECONDITIONER, deflate: bool = DEFLATE, refresh_every: int = REFRESH_EVERY,
-                 strong: float = STRONG):
+                 refresh_change: float = REFRESH_CHANGE, strong: float = STRONG):
         if not (tolerance > 0 and max_displacement > 0 and spring_safety > 0 and max_iterations >= 1):
             raise ValueError(
                 f"OverdampedImplicit: tolerance = {tolerance}, max_displacement = {max_displacement}, "
@@ -1064,6 +1096,9 @@ class OverdampedImplicit(Integrator):
         if not refresh_every >= 1:
             raise ValueError(f"OverdampedImplicit: refresh_every = {refresh_every}; must be >= 1")
         self.refresh_every = int(refresh_every)
+        if not refresh_change > 1:
+            raise ValueError(f"OverdampedImplicit: refresh_change = {refresh_change}; must be > 1")
+        self.refresh_change = float(refresh_change)
         if not strong >= 0:
             raise ValueError(f"OverdampedImplicit: strong = {strong}; must be >= 0")
         self.strong = float(strong)
@@ -1099,7 +1134,7 @@ class OverdampedImplicit(Integrator):
         if s["capacity"] != capacity:
             s["normal"] = np.zeros((capacity, 3))
             s["order"] = np.zeros(capacity, np.int64)
-            for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "coef_n", "coef_t"):
+            for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "coef_n", "coef_t", "refresh_n", "refresh_t"):
                 s[name] = np.zeros(capacity)
             s["capacity"] = capacity
         self._scratch = s
@@ -1142,7 +1177,8 @@ class OverdampedImplicit(Integrator):
             s["zeta_n"], s["zeta_t"], s["stiff_n"], s["stiff_t"], s["coef_n"], s["coef_t"],
             s["sub_params"], s["explicit_flags"], s["scratch_stress"],
             self.tolerance, self.max_iterations, self.max_displacement, self.implicit_contacts,
-            self.spring_safety, PRECONDITIONERS[self.preconditioner], self.deflate, self.refresh_every, self.strong, self.work)
+            self.spring_safety, PRECONDITIONERS[self.preconditioner], self.deflate, self.refresh_every,
+            self.refresh_change, s["refresh_n"], s["refresh_t"], self.strong, self.work)
 
 
 INTEGRATORS[OverdampedImplicit.name] = OverdampedImplicit

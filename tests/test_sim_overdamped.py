@@ -20,6 +20,7 @@ from simulator.overdamped import (
     PRECONDITIONERS,
     OverdampedImplicit,
     apply_resistance,
+    coefficients_changed,
     background_forces,
     block_jacobi,
     pair_coefficients,
@@ -474,3 +475,18 @@ def test_a_better_preconditioner_gives_the_jacobi_trajectory_within_the_solver_t
     # and it is the point: far fewer iterations per substep than block Jacobi
     its = {label: runs[label][1][W_ITERATIONS] / runs[label][1][W_SUBSTEPS] for label in ("jacobi", "default")}
     assert its["default"] < 0.6 * its["jacobi"]
+
+
+def test_the_preconditioner_is_set_up_again_when_a_coefficient_changes_by_the_factor():
+    coef_n, coef_t = np.array([10.0, 0.0, 5.0]), np.array([1.0, 2.0, 0.0])
+    assert not coefficients_changed(3, coef_n, coef_t, coef_n.copy(), coef_t.copy(), 2.0)
+    for which, p, value, changed in (("n", 0, 19.9, False), ("n", 0, 20.1, True), ("n", 0, 4.9, True),
+                                     ("t", 1, 1.01, False), ("t", 1, 0.99, True), ("t", 2, 1e-9, True),
+                                     ("n", 1, 1e-9, True)):
+        now_n, now_t = coef_n.copy(), coef_t.copy()
+        (now_n if which == "n" else now_t)[p] = value
+        assert coefficients_changed(3, now_n, now_t, coef_n, coef_t, 2.0) == changed, (which, p, value)
+    # only the first n_pairs count
+    now_t = coef_t.copy()
+    now_t[2] = 1.0
+    assert not coefficients_changed(2, coef_n, now_t, coef_n, coef_t, 2.0)
