@@ -19,7 +19,8 @@ times in turn (variants interleaved, so that a change of the machine's load hits
 the fastest repeat is kept. Times are CPU seconds of this process (``time.process_time``: the
 machine is shared, and the wall time of a run that waits for a core says little), wall seconds
 beside them. The inertial integrator (St = 0.01, the same k_n) is sheared ``--warmup`` strain from
-the same packing and then timed over ``--inertial-steps`` steps, scaled to a unit strain. Compilation is not timed. The 1-minute load
+the same packing and then timed over ``--inertial-steps`` steps in each round (after the
+overdamped variants), scaled to a unit strain. Compilation is not timed. The 1-minute load
 average is printed per state point.
 """
 
@@ -94,15 +95,13 @@ def _timed(run) -> tuple[float, float]:
     return time.process_time() - cpu, time.perf_counter() - wall
 
 
-def _inertial_cost(config: SimulationConfig, warmup: float, steps: int) -> float:
-    """CPU seconds per unit strain of InertialVerlet at St = 0.01 and the same k_n, timed over ``steps``
-    steps after ``warmup`` strain of its own from the same packing."""
+def _inertial_run(config: SimulationConfig, warmup: float):
+    """InertialVerlet at St = 0.01 and the same k_n, sheared ``warmup`` strain from the same packing."""
     inertial = config.replace(integrator="inertial", stokes_number=0.01, k_n=config.normal_stiffness)
     system = initial_system(inertial)
     integrator = InertialVerlet()
     integrator.advance(system, max(1, int(round(warmup / (inertial.shear_rate * system.dt)))), inertial.max_overlap_abort)
-    cpu, _ = _timed(lambda: integrator.advance(system, steps, inertial.max_overlap_abort))
-    return cpu / (steps * system.dt * inertial.shear_rate)
+    return inertial, system, integrator
 
 
 def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: int) -> None:
@@ -121,6 +120,8 @@ def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: i
         done = steps * base.dt * config.shear_rate
         cost = {name: [] for name in VARIANTS}
         work = {}
+        inertial_config, inertial_base, _ = _inertial_run(config, warmup)
+        inertial_cost = []
         for _ in range(repeat):
             for name, options in VARIANTS.items():
                 system = copy.deepcopy(base)
@@ -129,7 +130,12 @@ def compare(N: int, strain: float, warmup: float, repeat: int, inertial_steps: i
                 cpu, wall = _timed(lambda: integrator.advance(system, steps, config.max_overlap_abort))
                 cost[name].append((cpu / done, wall / done))
                 work[name] = integrator.work.copy()
-        inertial = _inertial_cost(config, warmup, inertial_steps)
+            system = copy.deepcopy(inertial_base)
+            integrator = InertialVerlet()
+            integrator.prepare(system)
+            cpu, _ = _timed(lambda: integrator.advance(system, inertial_steps, inertial_config.max_overlap_abort))
+            inertial_cost.append(cpu / (inertial_steps * system.dt * inertial_config.shear_rate))
+        inertial = min(inertial_cost)
         load = os.getloadavg()[0]
         reference = min(cost[next(iter(VARIANTS))])[0]
         for name in VARIANTS:
@@ -152,7 +158,7 @@ def main(argv: list[str]) -> None:
         p.add_argument("--strain", type=float, default=0.05)
         p.add_argument("--warmup", type=float, default=0.02)
         p.add_argument("--repeat", type=int, default=2)
-        p.add_argument("--inertial-steps", type=int, default=2000)
+        p.add_argument("--inertial-steps", type=int, default=5000)
         args = p.parse_args(argv[1:])
         compare(args.N, args.strain, args.warmup, args.repeat, args.inertial_steps)
     else:
