@@ -35,10 +35,9 @@ stays valid. Its blocks (D or D̃) are set up again at the first solve of an out
 rebuild of the neighbour list, when a pair's coefficient has changed by more than a factor
 ``refresh_change`` (4) since the last set-up (a contact that starts or stops sliding or touching),
 and at least every ``refresh_every`` (32) solves; in between they are used with the current L_s
-(M is still SPD). With ``deflate`` (default) the three uniform
-translations, which no pair resists and which are therefore the slowest modes once the contact
-network spans the box, are solved exactly and projected out of the search directions (deflated
-CG). Why this is needed at the default stiffness (docs/benchmarks/integrators.md): the
+(M is still SPD). With ``deflate`` (default) the three uniform translations, which no pair
+resists and which are therefore close to the slowest modes once the contact network spans the
+box, are solved exactly and projected out of the search directions (deflated CG). Why this is needed at the default stiffness (docs/benchmarks/integrators.md): the
 conditioning of R hardly depends on k_n (the clamped lubrication of touching pairs dominates it),
 but at k_n = 4.16e7 the sliding contacts that re-stick (below) flip between sliding and sticking
 from substep to substep, so the warm start is off by about 30 % where at k_n = 1e7 it is nearly
@@ -111,9 +110,10 @@ REFRESH_EVERY = 32
 """Default: the preconditioner's blocks are set up again after at most this many CG solves."""
 
 REFRESH_CHANGE = 4.0
-"""Default: ... and whenever a pair's coefficient (ζ + δ k, normal or tangential) has changed by more
-than this factor since the last set-up (a contact that starts or stops sliding or touching), or the
-neighbour list was rebuilt (see :func:`coefficients_changed`). 2 instead of 4 set it up about twice
+"""Default: the preconditioner's blocks are also set up again when a pair's coefficient (ζ + δ k,
+normal or tangential) has changed by more than this factor since the last set-up (a contact that
+starts or stops sliding or touching), or when the neighbour list was rebuilt (see
+:func:`coefficients_changed`). 2 instead of 4 set it up about twice
 as often at N = 500, k_n = 1e7, for no fewer iterations (docs/benchmarks/integrators.md)."""
 
 STRONG = 25.0
