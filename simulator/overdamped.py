@@ -113,8 +113,9 @@ REFRESH_CHANGE = 4.0
 """Default: the preconditioner's blocks are also set up again when a pair's coefficient (ζ + δ k,
 normal or tangential) has changed by more than this factor since the last set-up (a contact that
 starts or stops sliding or touching), or when the neighbour list was rebuilt (see
-:func:`coefficients_changed`). 2 instead of 4 set it up about twice
-as often at N = 500, k_n = 1e7, for no fewer iterations (docs/benchmarks/integrators.md)."""
+:func:`coefficients_changed`). 2 instead of 4 set it up more often at
+N = 500, k_n = 1e7 (every 1.9 against 2.3 solves) for the same iterations and 10 % more time
+(docs/benchmarks/integrators.md)."""
 
 STRONG = 25.0
 """Default: the Gauss–Seidel and DILU sweeps couple only pairs with a resistance of at least this
