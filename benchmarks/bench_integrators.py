@@ -180,6 +180,7 @@ VARIANTS = (
     ("od tol 1e-4", "overdamped", dict(max_displacement=5e-4, tolerance=1e-4), {}),
     ("od tol 1e-6", "overdamped", dict(max_displacement=5e-4, tolerance=1e-6), {}),
     ("od explicit contacts", "overdamped", dict(max_displacement=5e-4, implicit_contacts=False), {}),
+    ("od jacobi", "overdamped", dict(max_displacement=5e-4, preconditioner="jacobi", deflate=False), {}),
     ("inertial St 0.04", "inertial", {}, dict(stokes_number=0.04)),
     ("inertial St 0.02", "inertial", {}, dict(stokes_number=0.02)),
     ("inertial St 0.01", "inertial", {}, dict(stokes_number=0.01)),

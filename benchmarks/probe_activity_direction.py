@@ -129,7 +129,8 @@ def figure(rows: list[dict], target: Path) -> None:
     ax.set_title(f"phi = {PHI}, f_r = {F_R} (passive sigma* ~ 8)", fontsize=10)
     ax.legend(fontsize=8)
     # (b, c) eta_r and n_fc at sigma_a* = 50 against tau_p, passive level as a band
-    taus = sorted((r for r in rows if r["N"] == 200 and r["seed"] == 1 and r["sigma_a_star"] == 50.0), key=lambda r: r["tau_p"])
+    taus = sorted((r for r in rows if r["N"] == 200 and r["seed"] == 1 and r["sigma_a_star"] == 50.0
+                   and r["probe"] != "matched sigma*"), key=lambda r: r["tau_p"])
     for ax, key, name in ((axes[1], "eta_r", "eta_r"), (axes[2], "n_fc", "n_fc")):
         ax.errorbar([r["tau_p"] for r in taus], [r[key] for r in taus], [r[key + "_err"] for r in taus], marker="o", color="C3",
                     capsize=2, label="sigma_a* = 50")
@@ -139,7 +140,7 @@ def figure(rows: list[dict], target: Path) -> None:
         ax.set_xscale("log")
         ax.set_xlabel("tau_p gamma_dot")
         ax.set_ylabel(name)
-        ax.set_title(f"N = 200, seed 1: persistence time", fontsize=10)
+        ax.set_title("N = 200, seed 1: persistence time", fontsize=10)
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(target, dpi=120)
