@@ -65,12 +65,9 @@ def collect_probes(probes: Path) -> list[dict]:
     for path in sorted(probes.glob("tau_*.nc")):
         tau = float(path.stem.split("_", 1)[1])
         rows += _rows(path, probe=f"tau_p {tau:g}", N=200, seed=1, tau_p=tau)
-    if (probes / "n1000.nc").exists():
-        rows += _rows(probes / "n1000.nc", probe="N = 1000", N=1000, seed=1, tau_p=1.0)
-    if (probes / "n1000b.nc").exists():
-        rows += _rows(probes / "n1000b.nc", probe="N = 1000", N=1000, seed=1, tau_p=1.0)
-    if (probes / "matched.nc").exists():
-        rows += _rows(probes / "matched.nc", probe="matched sigma*", N=200, seed=1, tau_p=1.0)
+    for name, probe, N in (("n1000", "N = 1000", 1000), ("n1000b", "N = 1000", 1000), ("matched", "matched sigma*", 200)):
+        if (probes / f"{name}.nc").exists():
+            rows += _rows(probes / f"{name}.nc", probe=probe, N=N, seed=1, tau_p=1.0)
     if (probes / "seeds.nc").exists():
         for r in _rows(probes / "seeds.nc", N=200, tau_p=1.0):
             r["seed"] = 2 + r["replica"]

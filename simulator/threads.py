@@ -28,8 +28,10 @@ WAIT_POLICY = "PASSIVE"
 """``OMP_WAIT_POLICY`` set for numba's OpenMP threads unless the environment names one. GNU
 OpenMP's default lets a thread that waits at the end of a parallel loop spin for a while: on a
 machine whose cores are shared with other jobs the spinning threads take the cores from the
-working ones. Measured here (2 cores, load ~4): 2 threads 10x slower than 1 with spinning, 1.5x
-faster with ``PASSIVE`` (docs/benchmarks/parallel.md, which also compares ``ACTIVE``)."""
+working ones. Measured (docs/benchmarks/parallel.md, 2 cores): at load 4–7, 2 spinning (``ACTIVE``)
+threads were 1.6–2.9x slower than one thread and ``PASSIVE`` ones 1.09–1.27x faster; on a quiet
+machine the two were alike at N = 4000 (1.25x, 1.27x) and ``ACTIVE`` was better at N = 1000 (1.17x
+against 0.93x), so this default favours shared machines."""
 
 
 def check_threads(threads: int, local: bool = True) -> int:
