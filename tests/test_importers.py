@@ -75,7 +75,7 @@ def test_unit_conversions_to_schema_units():
 
 def test_unknown_unit_lists_the_known_ones():
     with pytest.raises(UnknownUnitError) as err:
-        parse_unit("furlong/fortnight")
+        parse_unit("furlongs/fortnite")
     for known in ("Pa", "mPa s", "cP", "1/s"):
         assert known in str(err.value)
 
@@ -109,7 +109,7 @@ def test_a_table_in_mpa_s_reads_back_in_pa_s(eta_mpas, dialect, encoding):
         rows.append(delimiter.join(c.replace(".", decimal) for c in cells))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "t.csv"
-        path.write_bytes("\n".join(rows).encode(encoding))
+        path.write_bytes(("\n".join(rows) + "\n").encode(encoding))
         ds = read_table(path)
     np.testing.assert_allclose(ds["eta"].values, np.array(eta_mpas) / 1000.0, rtol=1e-15)
     assert ds["eta"].attrs["units"] == "Pa s"
@@ -229,7 +229,16 @@ def test_unknown_unit_in_header():
         read_table(DATA / "broken_units.csv")
     text = str(err.value)
     assert "broken_units.csv" in text and "line 1, column 'Shear Stress [furlong]'" in text
-    assert "'furlong'" in text and "mPa s" in text
+    assert "'furlong' ([length]) for stress" in text  # pint knows the furlong, a length, not a stress
+
+
+def test_unit_pint_does_not_know(tmp_path):
+    path = tmp_path / "u.csv"
+    path.write_text("phi,Shear Stress [blorp],Viscosity [Pa s]\n0.5,1,2\n", encoding="utf-8")
+    with pytest.raises(DataFileError) as err:
+        read_table(path)
+    assert "line 1, column 'Shear Stress [blorp]': has unknown unit 'blorp' for stress" in str(err.value)
+    assert "mPa s" in str(err.value)
 
 
 def test_missing_column_lists_the_columns_there_are():
@@ -517,15 +526,22 @@ TA_STYLE = (
 def test_ta_style_export_with_units_row_and_two_steps(tmp_path):
     path = tmp_path / "trios.txt"
     path.write_text(TA_STYLE, encoding="utf-8")
-    with pytest.warns(IgnoredRowsWarning, match="ends at line 12; more rows of numbers follow from line 17"):
-        ds = read_table(path, phi=0.45, origin="TA DHR-3")
+    with pytest.raises(DataFileError) as err:  # two steps and no choice: refused, listing the steps
+        read_table(path, phi=0.45)
+    text = str(err.value)
+    assert "holds 2 tables (1: Flow ramp - 1, header at line 8, 2 rows; 2: Flow ramp - 2, header at line 15, 1 rows)" in text
+    assert "interval=K" in text
+    ds = read_table(path, phi=0.45, origin="TA DHR-3", interval=1)
     np.testing.assert_allclose(ds["eta"].values, [12.0, 3.4])
     np.testing.assert_allclose(ds["shear_rate"].values, [0.1, 1.0])
     assert list(ds["source"].values) == ["trios.txt:10", "trios.txt:11"]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         second = read_table(path, phi=0.45, skip_rows=14)
+        both = read_table(path, phi=[0.45, 0.47])
     np.testing.assert_allclose(second["eta"].values, [10.0])
+    np.testing.assert_allclose(both["phi"].values, [0.45, 0.45, 0.47])
+    assert list(both["source"].values) == ["trios.txt:10", "trios.txt:11", "trios.txt:17"]
 
 
 def test_wide_columns_given_and_constant_perturbation(tmp_path):

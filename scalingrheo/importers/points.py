@@ -24,7 +24,7 @@ from data_schema.errors import DataFileError
 from data_schema.flow_curves import FLOW_CURVES
 
 __all__ = [
-    "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "build_flow_curves", "check_invalid_option",
+    "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "TruncatedLineWarning", "build_flow_curves", "check_invalid_option",
     "concat_flow_curves", "per_file", "read_each", "warn_flagged",
 ]
 
@@ -68,6 +68,10 @@ def read_each(paths: Sequence[Path], read_one: Callable[[Path], Any]) -> list[An
     return results
 
 
+class TruncatedLineWarning(UserWarning):
+    """The last line of a file has no line break: it may have been cut inside a number, and is not read."""
+
+
 class FlaggedPointsWarning(UserWarning):
     """Some imported points were kept with ``valid = False``; the message counts them by reason."""
 
@@ -91,6 +95,8 @@ def build_flow_curves(
     provenance: Mapping[str, Any],
     perturbation_name: str | None = None,
     perturbation_units: str | None = None,
+    attrs: Mapping[str, Any] | None = None,
+    variable_attrs: Mapping[str, Mapping[str, Any]] | None = None,
     stacklevel: int = 3,
 ) -> xr.Dataset:
     """Build and validate a flow-curve set from per-point lists; warn about flagged points.
@@ -105,6 +111,10 @@ def build_flow_curves(
         Import options, stored as JSON in the ``provenance`` attribute.
     perturbation_name, perturbation_units : str, optional
         For a named ``perturbation`` variable: what it measures and its units.
+    attrs : mapping, optional
+        More global attributes (``geometry_factor``).
+    variable_attrs : mapping, optional
+        More attributes per variable (``reported_units``).
     stacklevel : int
         Passed to :func:`warnings.warn` so the warning points at the caller's code.
 
@@ -113,15 +123,17 @@ def build_flow_curves(
     xarray.Dataset
         A valid ``flow_curves`` dataset.
     """
-    attrs: dict[str, Any] = {
+    extra_attrs = dict(attrs or {})
+    attrs = {
+        **extra_attrs,
         "origin": origin,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "provenance": json.dumps(provenance, default=str, sort_keys=True),
     }
-    variable_attrs = {}
+    variable_attrs = {k: dict(v) for k, v in (variable_attrs or {}).items()}
     if "perturbation" in data:
         attrs["perturbation_name"] = perturbation_name
-        variable_attrs["perturbation"] = {"units": perturbation_units}
+        variable_attrs.setdefault("perturbation", {})["units"] = perturbation_units
     ds = FLOW_CURVES.build(dict(data), attrs, variable_attrs=variable_attrs)
     warn_flagged(ds, stacklevel=stacklevel + 1)
     return ds
@@ -185,6 +197,16 @@ def concat_flow_curves(datasets: Iterable[xr.Dataset]) -> xr.Dataset:
     joined.attrs["provenance"] = json.dumps([_loads(ds.attrs.get("provenance", "")) for ds in sets], sort_keys=True)
     for name in joined.variables:
         joined[name].attrs = dict(sets[0][name].attrs)
+    # Declared factors and reported units that differ by file are listed, not taken from the first.
+    for key in ("geometry_factor",):
+        values = list(dict.fromkeys(str(ds.attrs.get(key, "none")) for ds in sets))
+        if len(values) > 1:
+            joined.attrs[key] = "; ".join(values)
+    for name in joined.variables:
+        for key in ("reported_units", "geometry_factor"):
+            values = list(dict.fromkeys(str(ds[name].attrs.get(key, "none")) for ds in sets))
+            if len(values) > 1:
+                joined[name].attrs[key] = "; ".join(values)
     return FLOW_CURVES.validate(joined)
 
 

@@ -1,42 +1,62 @@
-"""Units of imported columns: parse the spellings instruments use, convert to the schema's units.
+"""Units of imported columns, read with pint: parse what instruments write, convert to the schema's units.
 
 The flow-curve schema stores stresses in Pa (``sigma``) or dimensionless (``sigma_star``),
 viscosities in Pa s (``eta``) or relative to the solvent (``eta_r``), and shear rates in 1/s.
 A column's unit is given by the user or read from its header (``"Viscosity [mPa·s]"``); this
-module turns that text into a :class:`Unit` and the values into schema units. A dimensionless
-unit ``"1"`` marks data that are already reduced (``sigma_star``, ``eta_r``).
+module turns that text into a :class:`Unit` with pint (any pint unit expression: ``"mPa*s"``,
+``"cP"``, ``"kPa"``, ``"dyn/cm^2"``, ``"W/cm^2"``, ``"V"``) and the values into schema units.
+A dimensionless unit ``"1"`` marks data that are already reduced (``sigma_star``, ``eta_r``).
+
+Spellings that could mean two things are refused, never guessed: pint is case sensitive, so
+``"MPa"`` is megapascal and ``"mPa"`` millipascal, and a spelling that only differs from them by
+case (``"mpa"``, ``"MPA"``) is an error; ``"cps"`` (centipoise or counts per second) likewise.
+Angular and rotational speeds (``"rad/s"``, ``"Hz"``, ``"rpm"``) have the dimension of a rate
+but are not shear rates: they are refused for a shear rate unless the user declares them.
+
+pint is imported on first use, so that importing this module (and the command line) stays fast.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
-    "DIMENSIONLESS", "KNOWN_UNITS", "SCHEMA_UNITS", "Unit", "UnknownUnitError",
-    "convert", "known_units_text", "parse_unit", "to_schema_units", "unit_from_header",
+    "DIMENSIONLESS", "KNOWN_UNITS", "SCHEMA_UNITS", "AmbiguousUnitError", "Unit", "UnknownUnitError",
+    "axis_label", "convert", "is_angular_speed", "known_units_text", "parse_factor", "parse_unit",
+    "to_schema_units", "unit_from_header",
 ]
 
 
 @dataclass(frozen=True)
 class Unit:
-    """A unit of one physical dimension.
+    """A unit and what it measures.
 
     Attributes
     ----------
     name : str
-        Canonical spelling ("mPa s").
-    dimension : {"stress", "viscosity", "rate", "dimensionless"}
-        What it measures.
+        The unit as written by the user or the instrument, cleaned ("mPa s", "1/s").
+    dimension : {"stress", "viscosity", "rate", "dimensionless", "other"}
+        What it measures; "other" for the units of a perturbation (V, W/cm^2, ...).
     factor : float
-        Value in the schema unit of that dimension (Pa, Pa s, 1/s) of one of this unit.
+        Value in the schema unit of that dimension (Pa, Pa s, 1/s, 1) of one of this unit;
+        1 for "other" (stored as given).
+    angular : bool
+        True for an angular or rotational speed (rad/s, Hz, rpm), which is not a shear rate.
+    dimensionality : str
+        pint's dimensionality ("[length]"), for messages.
     """
 
     name: str
     dimension: str
     factor: float
+    angular: bool = False
+    dimensionality: str = ""
 
 
 DIMENSIONLESS = Unit("1", "dimensionless", 1.0)
@@ -44,68 +64,99 @@ DIMENSIONLESS = Unit("1", "dimensionless", 1.0)
 # The schema unit of each dimension: converting there multiplies by Unit.factor.
 SCHEMA_UNITS: dict[str, str] = {"stress": "Pa", "viscosity": "Pa s", "rate": "1/s", "dimensionless": "1"}
 
-_CANONICAL = (
-    Unit("Pa", "stress", 1.0),
-    Unit("mPa", "stress", 1e-3),
-    Unit("kPa", "stress", 1e3),
-    Unit("dyn/cm2", "stress", 0.1),
-    Unit("Pa s", "viscosity", 1.0),
-    Unit("mPa s", "viscosity", 1e-3),
-    Unit("cP", "viscosity", 1e-3),
-    Unit("P", "viscosity", 0.1),
-    Unit("1/s", "rate", 1.0),
-    Unit("1/min", "rate", 1.0 / 60.0),
-    DIMENSIONLESS,
-    Unit("%", "dimensionless", 0.01),
-)
+# pint expressions of the schema units.
+_PINT_SCHEMA = {"stress": "Pa", "viscosity": "Pa*s", "rate": "1/s", "dimensionless": "dimensionless"}
 
-# Other spellings, after normalisation by _normalise (lower case, separators unified).
-_ALIASES = {
-    "pa": "Pa", "pascal": "Pa",
-    "mpa": "mPa",  # milli, never mega: no rheometer reports stresses in MPa
-    "kpa": "kPa",
-    "dyn/cm2": "dyn/cm2", "dyn/cm^2": "dyn/cm2", "dyne/cm2": "dyn/cm2", "dyne/cm^2": "dyn/cm2",
-    "pa s": "Pa s", "pas": "Pa s", "pa*s": "Pa s", "pa.s": "Pa s", "pa-s": "Pa s",
-    "mpa s": "mPa s", "mpas": "mPa s", "mpa*s": "mPa s", "mpa.s": "mPa s", "mpa-s": "mPa s",
-    "cp": "cP", "centipoise": "cP", "p": "P", "poise": "P",
-    "1/s": "1/s", "s^-1": "1/s", "s-1": "1/s", "/s": "1/s", "hz": "1/s", "1/sec": "1/s",
-    "1/min": "1/min", "min^-1": "1/min", "min-1": "1/min", "rpm": None,  # rpm is not a shear rate
-    "1": "1", "-": "1", "": None, "none": "1", "dimensionless": "1", "rel": "1", "relative": "1", "%": "%",
-    "vol%": "%", "vol %": "%",
+# Units that instruments write, for messages and for tests (any other pint unit works too).
+_EXAMPLES = ("Pa", "mPa", "kPa", "dyn/cm^2", "Pa s", "mPa s", "cP", "P", "1/s", "1/min", "1", "%")
+
+# Spellings refused because they can mean two things.
+_AMBIGUOUS = {
+    "cps": "'cps' can be centipoise or counts per second; write 'cP' (or 'counts/s')",
 }
 
-KNOWN_UNITS: dict[str, Unit] = {u.name: u for u in _CANONICAL}
+# Rheometer spellings pint does not read as meant: "Pas" is pascal-second on every instrument
+# (pint would read the plural of pascal), "mPas" millipascal-second.
+_INSTRUMENT_SPELLINGS = {"Pas": "Pa*s", "mPas": "mPa*s", "kPas": "kPa*s", "1": "dimensionless", "-": "dimensionless",
+                         "rel": "dimensionless", "relative": "dimensionless", "none": "dimensionless",
+                         "vol%": "percent", "vol %": "percent", "%": "percent"}
+
+# pint unit names of angular or rotational speeds.
+_ANGULAR_NAMES = ("radian", "degree", "revolution", "turn", "cycle", "hertz", "revolutions_per_minute",
+                  "revolutions_per_second", "counts_per_second")
 
 
 class UnknownUnitError(ValueError):
-    """A unit text that this module cannot interpret. The message lists the known units."""
+    """A unit text that cannot be interpreted. The message says why and gives examples."""
+
+
+class AmbiguousUnitError(UnknownUnitError):
+    """A unit text that can mean two different units (``"mpa"``: milli- or megapascal)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _registry():
+    import pint  # a kept unit library; imported here so that the command line answers --help fast
+
+    return pint.UnitRegistry()
 
 
 def known_units_text() -> str:
-    """The known units, grouped by dimension, for error messages."""
-    groups: dict[str, list[str]] = {}
-    for unit in _CANONICAL:
-        groups.setdefault(unit.dimension, []).append(unit.name)
-    return "; ".join(f"{dim}: {', '.join(names)}" for dim, names in groups.items())
+    """Examples of accepted units, for error messages."""
+    return ("any pint unit of the right dimension, e.g. " + ", ".join(_EXAMPLES)
+            + " (case matters: 'mPa' is millipascal, 'MPa' megapascal)")
 
 
 def _normalise(text: str) -> str:
-    # Instruments write "Pa·s", "Pa⋅s", "mPa•s", "s⁻¹", "1/s" and pad with spaces or brackets.
-    t = text.strip().strip("[](){}").strip()
-    t = t.replace("\u00b7", " ").replace("\u22c5", " ").replace("\u2022", " ").replace("\u2219", " ")
-    t = t.replace("\u207b\u00b9", "^-1").replace("\u00b2", "2").replace("\u2212", "-")
-    t = re.sub(r"\s+", " ", t).lower()
-    return t
+    # Instruments write "Pa·s", "Pa⋅s", "mPa•s", "s⁻¹", "s-¹", "1/s", "cm2" and pad with brackets.
+    t = str(text).strip()
+    while len(t) >= 2 and t[0] in "[({" and t[-1] in "])}":
+        t = t[1:-1].strip()
+    for dot in ("\u00b7", "\u22c5", "\u2022", "\u2219"):
+        t = t.replace(dot, "*")
+    t = t.replace("\u2212", "-").replace("\u207b", "-")
+    t = t.translate(str.maketrans("\u00b9\u00b2\u00b3", "123"))
+    t = re.sub(r"\s*\*\s*", "*", t)
+    t = re.sub(r"(?<=[A-Za-z])\.(?=[A-Za-z])", "*", t)  # "Pa.s"
+    t = re.sub(r"(?<=[A-Za-z])-(?=[A-Za-z])", "*", t)  # "Pa-s"
+    t = re.sub(r"(?<=[A-Za-z])\^?(-?\d+)\b", r"^\1", t)  # "s-1", "cm2", "s^-1"
+    t = re.sub(r"\s+", " ", t)
+    return _INSTRUMENT_SPELLINGS.get(t, t)
 
 
+def _ambiguity(text: str, clean: str) -> str | None:
+    low = clean.lower()
+    if low in _AMBIGUOUS:
+        return _AMBIGUOUS[low]
+    # m/M prefixes of pascal: only the exact cases "mPa" and "MPa" are read.
+    m = re.match(r"^([mM])pa(.*)$", low)
+    if m and not clean.startswith(("mPa", "MPa")):
+        return f"{text!r} can be millipascal ('mPa') or megapascal ('MPa'); write it with that case"
+    return None
+
+
+def _dimension(dimensionality) -> str:
+    dims = dict(dimensionality)
+    if not dims:
+        return "dimensionless"
+    if dims == {"[mass]": 1, "[length]": -1, "[time]": -2}:
+        return "stress"
+    if dims == {"[mass]": 1, "[length]": -1, "[time]": -1}:
+        return "viscosity"
+    if dims == {"[time]": -1}:
+        return "rate"
+    return "other"
+
+
+@functools.lru_cache(maxsize=512)
 def parse_unit(text: str) -> Unit:
-    """Interpret a unit text.
+    """Interpret a unit text with pint.
 
     Parameters
     ----------
     text : str
-        "Pa", "mPa s", "mPa·s", "Pa.s", "cP", "1/s", "s⁻¹", "1" (dimensionless), ...
-        Case is ignored except that "mPa" always means millipascal.
+        "Pa", "mPa s", "mPa·s", "Pa.s", "mPas", "cP", "kPa", "1/s", "s⁻¹", "1" (dimensionless),
+        "V", "W/cm^2", ... Brackets around it are dropped. Case matters ("MPa" is megapascal).
 
     Returns
     -------
@@ -113,14 +164,90 @@ def parse_unit(text: str) -> Unit:
 
     Raises
     ------
+    AmbiguousUnitError
+        If the text can mean two units ("mpa", "MPA", "cps").
     UnknownUnitError
-        If the text is not a known unit; the message lists the known ones.
+        If pint does not know it.
     """
-    key = _normalise(str(text))
-    canonical = _ALIASES.get(key)
-    if canonical is None:
-        raise UnknownUnitError(f"unknown unit {text!r}; known units are {known_units_text()}")
-    return KNOWN_UNITS[canonical]
+    clean = _normalise(text)
+    if not clean:
+        raise UnknownUnitError(f"empty unit {text!r}; {known_units_text()}")
+    why = _ambiguity(str(text), clean)
+    if why:
+        raise AmbiguousUnitError(f"ambiguous unit {text!r}: {why}")
+    ureg = _registry()
+    try:
+        unit = ureg.Unit(clean)
+    except Exception:  # pint raises several kinds (undefined unit, syntax, ...)
+        raise UnknownUnitError(f"unknown unit {text!r}; {known_units_text()}") from None
+    dimension = _dimension(unit.dimensionality)
+    angular = any(name in _ANGULAR_NAMES for name in dict(unit._units))
+    if dimension == "other":
+        factor = 1.0
+    else:
+        factor = float(ureg.Quantity(1.0, unit).to(_PINT_SCHEMA[dimension]).magnitude)
+    name = clean.replace("*", " ")
+    if name not in _EXAMPLES and not angular:
+        name = _example_names().get((dimension, factor), name)
+    return Unit(name, dimension, factor, angular, str(unit.dimensionality))
+
+
+@functools.lru_cache(maxsize=1)
+def _example_names() -> dict[tuple[str, float], str]:
+    # Units equal to an example are named like it ("s^-1" is "1/s", "mPas" is "mPa s").
+    ureg = _registry()
+    out = {}
+    for text in _EXAMPLES:
+        unit = ureg.Unit(_normalise(text))
+        dimension = _dimension(unit.dimensionality)
+        out.setdefault((dimension, float(ureg.Quantity(1.0, unit).to(_PINT_SCHEMA[dimension]).magnitude)), text)
+    return out
+
+
+def is_angular_speed(unit: Unit) -> bool:
+    """True for rad/s, Hz, rpm and the like: a rate in dimension, not a shear rate."""
+    return unit.angular
+
+
+# A table of the examples, kept for callers that list units.
+class _KnownUnits(Mapping):
+    def __getitem__(self, key):
+        if key not in _EXAMPLES:
+            raise KeyError(key)
+        return parse_unit(key)
+
+    def __iter__(self):
+        return iter(_EXAMPLES)
+
+    def __len__(self):
+        return len(_EXAMPLES)
+
+
+KNOWN_UNITS: Mapping[str, Unit] = _KnownUnits()
+
+
+def parse_factor(value, what: str = "geometry_factor") -> float:
+    """A positive, finite scale factor from a number or an expression ("(50/19)**3", "(50/19)^3").
+
+    Raises
+    ------
+    ValueError
+        If the value is not a positive finite dimensionless number.
+    """
+    if isinstance(value, (int, float, np.floating)) and not isinstance(value, bool):
+        number = float(value)
+    else:
+        text = str(value).strip().replace("^", "**")
+        if not re.fullmatch(r"[0-9eE+\-*/().\s]+", text):
+            raise ValueError(f"{what}={value!r} is not a number or an arithmetic expression like '(50/19)**3'")
+        try:
+            quantity = _registry().Quantity(text)
+            number = float(quantity.to("dimensionless").magnitude)
+        except Exception:
+            raise ValueError(f"{what}={value!r} is not a number or an arithmetic expression like '(50/19)**3'") from None
+    if not (math.isfinite(number) and number > 0):
+        raise ValueError(f"{what}={value!r}: expected a positive, finite number")
+    return number
 
 
 _HEADER_UNIT = re.compile(r"[\[(]([^\[\]()]*)[\])]\s*$")
@@ -156,13 +283,13 @@ def convert(values, from_unit: str | Unit, to_unit: str | Unit) -> np.ndarray:
     Raises
     ------
     UnknownUnitError
-        For an unknown unit.
+        For an unknown or ambiguous unit.
     ValueError
-        For units of different dimensions.
+        For units of different dimensions, or of a perturbation (not converted).
     """
     a = from_unit if isinstance(from_unit, Unit) else parse_unit(from_unit)
     b = to_unit if isinstance(to_unit, Unit) else parse_unit(to_unit)
-    if a.dimension != b.dimension:
+    if a.dimension != b.dimension or a.dimension == "other":
         raise ValueError(f"cannot convert {a.name} ({a.dimension}) to {b.name} ({b.dimension})")
     return np.asarray(values, dtype=np.float64) * (a.factor / b.factor)
 
@@ -173,5 +300,49 @@ def to_schema_units(values, unit: str | Unit) -> tuple[np.ndarray, Unit]:
     Returns the converted values and the schema unit.
     """
     u = unit if isinstance(unit, Unit) else parse_unit(unit)
-    target = KNOWN_UNITS[SCHEMA_UNITS[u.dimension]]
+    if u.dimension == "other":
+        raise ValueError(f"{u.name} is not a stress, viscosity, rate or dimensionless unit")
+    target = Unit(SCHEMA_UNITS[u.dimension], u.dimension, 1.0)
     return convert(values, u, target), target
+
+
+# Symbols of the schema variables, for axis labels.
+_SYMBOLS = {
+    "sigma": "σ", "sigma_star": "σ/σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
+    "shear_rate": "γ̇", "phi": "φ", "phi_err": "δφ", "sigma_a_star": "σ_a*", "n_fc": "n_fc",
+}
+
+
+def axis_label(ds, name: str) -> str:
+    """The axis label of a variable of a flow-curve set, from the set's own attributes.
+
+    Stresses and viscosities carry the units they are stored in (``"σ [Pa]"``, ``"η [Pa s]"``;
+    dimensionless ``sigma_star`` and ``eta_r`` have none); the perturbation is labelled with its
+    own name and units (``"acoustic_voltage [V]"``), not as an active stress.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A flow-curve set (as the importers return it).
+    name : str
+        A variable of ``ds``: ``sigma``, ``sigma_star``, ``eta``, ``eta_r``, ``perturbation``, ...
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    KeyError
+        If ``ds`` has no variable ``name``.
+    """
+    if name not in ds.variables:
+        raise KeyError(f"the set has no variable {name!r}; it has {', '.join(map(str, ds.variables))}")
+    if name == "perturbation":
+        symbol = str(ds.attrs.get("perturbation_name") or "perturbation")
+    else:
+        symbol = _SYMBOLS.get(name, name)
+    units = ds[name].attrs.get("units")
+    if units in (None, "", "1", "dimensionless"):
+        return symbol
+    return f"{symbol} [{units}]"
