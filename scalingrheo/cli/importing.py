@@ -13,8 +13,8 @@ import warnings
 from pathlib import Path
 
 from data_schema import write_dataset
-from scalingrheo.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, concat_flow_curves, read_lammps_logs,
-                                   read_lfdem, read_table)
+from scalingrheo.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, IgnoredRowsWarning, TruncatedLineWarning,
+                                   concat_flow_curves, read_lammps_logs, read_lfdem, read_table)
 from scalingrheo.importers.points import read_each
 from scalingrheo.steady import ShortRunWarning
 
@@ -27,6 +27,26 @@ def _pairs(values: list[str] | None, option: str) -> dict[str, str]:
             raise ValueError(f"{option} {text!r}: expected QUANTITY=VALUE, e.g. {option} stress='Shear Stress'")
         out[key.strip()] = value.strip()
     return out
+
+
+def _phi_values(text: str):
+    """``--phi 0.52`` or ``--phi 0.50,0.52,0.54`` (one per table of a multi-interval export)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a volume fraction or a comma-separated list, e.g. 0.50,0.52") from None
+    return values[0] if len(values) == 1 else values
+
+
+def _intervals(text: str):
+    """``--interval 2``, ``--interval 1,3`` or ``--interval all``."""
+    if text.strip() == "all":
+        return "all"
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a table number (from 1), a comma-separated list, or 'all'") from None
+    return values[0] if len(values) == 1 else values
 
 
 def _common(p: argparse.ArgumentParser, invalid_default: str) -> None:
@@ -55,11 +75,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(t, "error")
     t.add_argument("--unit", action="append", metavar="QUANTITY=UNIT", help="unit of a quantity, e.g. viscosity='mPa s' (repeatable)")
     t.add_argument("--layout", choices=("auto", "long", "wide"), default="auto")
-    t.add_argument("--phi", type=float, help="volume fraction of a table without a phi column")
+    t.add_argument("--phi", type=_phi_values, metavar="PHI[,PHI...]",
+                   help="volume fraction of a table without a phi column; one per table of a multi-interval export")
+    t.add_argument("--interval", type=_intervals, metavar="K[,K...]|all",
+                   help="which tables (measuring intervals, steps, actions) of an export to read, counted from 1")
+    t.add_argument("--geometry-factor", metavar="FACTOR",
+                   help="stresses and viscosities in rheometer units: real = FACTOR x reported, e.g. '(50/19)^3'")
     t.add_argument("--perturbation-name", help="named perturbation, e.g. osp_rate")
     t.add_argument("--perturbation-units", help="its unit, e.g. 1/s")
     t.add_argument("--delimiter", help="cell separator (default: sniffed); 'tab' for a tab")
     t.add_argument("--decimal", choices=(".", ","), help="decimal separator (default: guessed)")
+    t.add_argument("--thousands", help="thousands separator, e.g. ',' for 1,000.5 (default: none; such numbers are refused)")
     t.add_argument("--skip-rows", type=int, help="lines before the header row (default: detected)")
     t.add_argument("--encoding", help="text encoding (default: from the byte-order mark, else UTF-8)")
     t.set_defaults(func=run_table)
@@ -92,9 +118,11 @@ def _flag_report():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FlaggedPointsWarning)
         warnings.simplefilter("always", ShortRunWarning)
+        warnings.simplefilter("always", TruncatedLineWarning)
+        warnings.simplefilter("always", IgnoredRowsWarning)
         yield
     for w in caught:
-        if issubclass(w.category, (FlaggedPointsWarning, ShortRunWarning)):
+        if issubclass(w.category, (FlaggedPointsWarning, ShortRunWarning, TruncatedLineWarning, IgnoredRowsWarning)):
             print(f"warning: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -106,8 +134,9 @@ def run_table(args: argparse.Namespace) -> int:
     with _flag_report():
         sets = read_each([Path(f) for f in args.files], lambda f: read_table(
             f, columns=columns, units=units, layout=args.layout,
-            phi=args.phi, perturbation_name=args.perturbation_name, perturbation_units=args.perturbation_units,
-            delimiter=delimiter, decimal=args.decimal, skip_rows=args.skip_rows, encoding=args.encoding,
+            phi=args.phi, interval=args.interval, geometry_factor=args.geometry_factor,
+            perturbation_name=args.perturbation_name, perturbation_units=args.perturbation_units,
+            delimiter=delimiter, decimal=args.decimal, thousands=args.thousands, skip_rows=args.skip_rows, encoding=args.encoding,
             origin=args.origin, invalid=args.invalid, huge=args.huge,
         ))
     return _write(concat_flow_curves(sets), args)

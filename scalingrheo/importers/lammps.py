@@ -20,6 +20,7 @@ thermo column.
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +30,7 @@ import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
 from scalingrheo.flags import HUGE_VISCOSITY
-from scalingrheo.importers.points import build_flow_curves
+from scalingrheo.importers.points import TruncatedLineWarning, build_flow_curves
 from scalingrheo.importers.runs import read_runs, steady_point, steady_start
 
 __all__ = ["QUANTITIES", "ThermoBlock", "parse_log", "read_lammps_logs"]
@@ -102,7 +103,11 @@ def parse_log(path, problems: list[Problem] | None = None) -> tuple[list[ThermoB
         The LAMMPS version from the first line ("29 Sep 2021 - Update 2").
     """
     problems = [] if problems is None else problems
-    lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    text = Path(path).read_text(encoding="utf-8", errors="replace")
+    lines = text.splitlines()
+    # A log of a run still going (or copied while written) can end inside a number: "40.125" cut to
+    # "4" has as many cells as a whole row. A last line without a line break is not a thermo row.
+    cut = len(lines) if text and not text.endswith(("\n", "\r")) else None
     blocks: list[ThermoBlock] = []
     variables: list[tuple[int, str, str]] = []
     version = None
@@ -132,7 +137,12 @@ def parse_log(path, problems: list[Problem] | None = None) -> tuple[list[ThermoB
                     i += 1
                     continue
                 values = [_float(c) for c in cells]
-                if len(cells) == len(tokens) and all(v is not None for v in values):
+                if cut == i + 1 and len(cells) == len(tokens) and all(v is not None for v in values):
+                    warnings.warn(TruncatedLineWarning(
+                        f"{path}: line {i + 1}, the last, does not end with a line break, so its numbers may have been "
+                        "cut (a log still being written); that thermo row is not averaged in"
+                    ), stacklevel=2)
+                elif len(cells) == len(tokens) and all(v is not None for v in values):
                     rows.append(values)
                     block.lines.append(i + 1)
                 elif len(cells) == len(tokens) and any(v is not None for v in values):

@@ -102,6 +102,11 @@ _EXAMPLES = {
 # Header names that say the quantity is already dimensionless (sigma_star, eta_r): unit "1".
 _REDUCED_NAMES = ("sigmastar", "dimensionlessstress", "etar", "ηr", "relativeviscosity", "etarerr", "etarerror")
 
+# Columns named exactly like a variable of the flow-curve schema are in the schema's units (a plain
+# long CSV "phi,sigma,eta"); any other name needs its unit in the header or in units=.
+_SCHEMA_NAMED = {"stress": {"sigma": "Pa"}, "viscosity": {"eta": "Pa s"}, "viscosity_err": {"etaerr": "Pa s"},
+                 "shear_rate": {"shearrate": "1/s"}}
+
 # Quantities whose empty or NaN cells are allowed (stored as NaN).
 _OPTIONAL = ("phi_err", "viscosity_err", "n_fc")
 
@@ -159,7 +164,7 @@ def _number(cell: str, fmt: _Format) -> float | None:
 
 def _number_hint(cell: str, fmt: _Format) -> str:
     """Why a cell that looks numeric is not a number under ``fmt``, for the message."""
-    if fmt.decimal == "." and _THOUSANDS_LIKE.match(cell):
+    if fmt.decimal == "." and re.match(r"^[+-]?[1-9]\d{0,2}(,\d{3})+(\.\d*)?$", cell):
         return "; this is a thousands separator or a decimal comma: pass thousands=',' or decimal=','"
     if fmt.decimal == "." and _COMMA_NUMBER.match(cell):
         return "; this looks like a decimal comma: pass decimal=','"
@@ -448,8 +453,6 @@ def _read(path: Path, *, encoding: str | None, delimiter: str | None, decimal: s
     if thousands is not None:
         if thousands not in _THOUSANDS_SEPARATORS or thousands == decimal:
             raise ValueError(f"thousands={thousands!r}; expected one of ',', '.', ' ', \"'\" and not the decimal separator")
-        if thousands == delimiter:
-            raise ValueError(f"thousands={thousands!r} is also the cell separator; a thousands separator there must be quoted, give delimiter=")
         if decimal is None and thousands in (",", "."):
             decimal = "," if thousands == "." else "."
     if decimal is None:
@@ -540,6 +543,8 @@ def _resolve_unit(table: _Table, quantity: str, column: _Column, units: Mapping[
     if text is None:
         if quantity in ("phi", "phi_err", "sigma_a_star", "n_fc") or _key(column.name) in _REDUCED_NAMES:
             return DIMENSIONLESS
+        if _key(column.name) in _SCHEMA_NAMED.get(quantity, ()):  # "sigma", "eta": the schema's own variables
+            return parse_unit(_SCHEMA_NAMED[quantity][_key(column.name)])
         table.problems.append(Problem(
             where, f"gives no unit for {quantity}",
             f"a unit in the header such as '[Pa]', or units={{'{quantity}': ...}}; known units: {known_units_text()}",

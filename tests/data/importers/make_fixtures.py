@@ -211,6 +211,125 @@ def lfdem(name: str, phi_in_header: bool = True, bad_cell: bool = False) -> None
         rows.append(" ".join(cells) + " ")
     (HERE / name).write_text("\n".join(header + rows) + "\n", encoding="utf-8")
 
+# Multi-interval RheoCompass export: the numbers of each interval follow these formulas, so the
+# tests can recompute them. Four intervals of 380/97/88/380 points at four volume fractions.
+RHEOCOMPASS_INTERVALS = ((380, 0.50), (97, 0.52), (88, 0.54), (380, 0.56))
+
+
+def rheocompass_eta_mpas(stress: np.ndarray, phi: float) -> np.ndarray:
+    """Viscosity (mPa·s) written in interval at volume fraction ``phi``: thickening with stress."""
+    return 1000.0 / (0.6 - phi) * (1.0 + np.sqrt(stress / 10.0))
+
+
+def rheocompass_multi_interval() -> None:
+    # The layout of a RheoCompass "multi-interval" table export: UTF-16 LE with BOM, CRLF, tab
+    # separated; a preamble; per interval a "Result:" block, a header whose first cell is the label
+    # "Interval data:", a line of tabs only, a units row starting with two empty cells, then data
+    # rows whose first cell is empty. Viscosity and Complex Viscosity are both in mPa·s (the second
+    # is 0.7 x the first, so choosing by unit instead of name would be caught).
+    names = ["Interval data:", "Point No.", "Time", "Shear Stress", "Shear Rate", "Viscosity", "Gap",
+             "Complex Viscosity", "Torque"]
+    units = ["", "", "[s]", "[Pa]", "[1/s]", "[mPa·s]", "[mm]", "[mPa·s]", "[mN·m]"]
+    lines = [
+        "Project:\tsilica_acoustic",
+        "Test:\tFlow curves at four volume fractions",
+        "Device:\tMCR 302 SN81234567; FW3.90; Slot3",
+        "Application:\tRheoCompass V1.30.1064",
+        "",
+    ]
+    for k, (n, phi) in enumerate(RHEOCOMPASS_INTERVALS, start=1):
+        stress = np.geomspace(0.1, 1000.0, n)
+        eta = rheocompass_eta_mpas(stress, phi)
+        rate = stress / (eta * 1e-3)
+        lines += [f"Result:\tsilica {phi:.2f} - {k}", f"Interval:\t{k}", "\t".join(names),
+                  "\t" * (len(names) - 1), "\t".join(units)]
+        for i in range(n):
+            cells = ["", str(i + 1), f"{10.0 * (i + 1):.1f}", f"{stress[i]:.6g}", f"{rate[i]:.6g}", f"{eta[i]:.6g}",
+                     "1", f"{0.7 * eta[i]:.6g}", f"{0.05 * stress[i]:.6g}"]
+            lines.append("\t".join(cells))
+        lines.append("")
+    (HERE / "rheocompass_four_intervals.txt").write_bytes(("\r\n".join(lines) + "\r\n").encode("utf-16"))
+
+
+def trios_steps() -> None:
+    # TA Instruments TRIOS text export ("Export to LIMS"): name/value preamble and [section] blocks,
+    # then per step "[step]", the step name, a header, a units row without brackets, the data. No
+    # blank line between steps. The first step (a peak hold) is not a flow curve.
+    out = ["Filename\tcornstarch_0p44.tri", "Instrument name\tDHR-3 5343-1234", "Operator\tlab", "rundate\t12/03/2024",
+           "Sample name\tcornstarch 44 %", "Geometry name\t40 mm parallel plate", "Procedure name\tPeak hold",
+           "\tFlow ramp", "\tFlow ramp", "[File Parameters]", "Instrument type\tDHR", "Trios version\t5.1.0.46403",
+           "[Geometry Parameters]", "Geometry Type\tParallel plate", "Gap\t1000.0 µm",
+           "[step]", "Peak hold - 1", "Time\tStep time\tStress\tShear rate\tViscosity", "s\ts\tPa\t1/s\tPa.s"]
+    for i in range(5):
+        out.append(f"{i + 1:.5g}\t{i + 1:.5g}\t{50.0 + i:.6g}\t10\t{(50.0 + i) / 10:.6g}")
+    for step, phi_shift in ((2, 0.0), (3, 0.1)):
+        out += ["[step]", f"Flow ramp - {step}", "Shear rate\tStress\tViscosity\tStep time\tTemperature",
+                "1/s\tPa\tPa.s\ts\t°C"]
+        for i, rate in enumerate(np.geomspace(0.1, 100.0, 6)):
+            eta = 2.0 * (1.0 + phi_shift) * rate**0.2
+            out.append(f"{rate:.6g}\t{eta * rate:.6g}\t{eta:.6g}\t{5.0 * (i + 1):g}\t25.01")
+    (HERE / "trios_steps.txt").write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def kinexus_rspace() -> None:
+    # Malvern Kinexus rSpace table export: one header row "Name(unit)" with the unit glued in
+    # parentheses ("Shear rate(s-¹)"), semicolons and decimal commas (a French/German locale),
+    # exponents written "1,284E-003", empty cells for quantities an action does not measure, and
+    # one column "Action Name" naming the action each row belongs to.
+    header = ["Action Name", "Time (sequence)(s)", "Time (action)(s)", "Shear stress(Pa)", "Shear rate(s-¹)",
+              "Shear viscosity(Pa s)", "Complex shear stress(Pa)", "Torque(N m)", "Temperature(°C)", "Gap(mm)"]
+    out = [";".join(header)]
+
+    def cell(v: float, fmt: str) -> str:
+        return format(v, fmt).replace(".", ",")
+
+    t = 100.0
+    for action, stresses in (("Pre Shear Initial", np.full(4, 50.0)), ("Up table viscometry", np.geomspace(1.0, 100.0, 7)),
+                             ("Down table viscometry", np.geomspace(100.0, 1.0, 7))):
+        for i, stress in enumerate(stresses):
+            t += 1.0
+            eta = 0.8 * (1.0 + stress / 50.0)
+            out.append(";".join([action, cell(t, ".1f"), cell(i + 1.0, ".3f"), cell(stress, ".4g"), cell(stress / eta, ".4g"),
+                                 cell(eta, ".4g"), "", cell(stress * 4.2e-5, ".4E").replace("E-0", "E-00"), "20,93", "9,1500"]))
+    (HERE / "kinexus_rspace.csv").write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def plain_long() -> None:
+    # The plain long CSV: the schema's own names (phi, sigma in Pa, eta in Pa s) and a perturbation.
+    out = ["phi,sigma,eta,perturbation"]
+    for phi in (0.50, 0.54):
+        for volts in (0.0, 20.0):
+            for sigma in (1.0, 10.0, 100.0):
+                out.append(f"{phi},{sigma:g},{10.0 * phi * (1 + sigma / (30.0 + volts)):.6g},{volts:g}")
+    (HERE / "plain_long.csv").write_text("\n".join(out) + "\n", encoding="utf-8")
+
+
+def refusals() -> None:
+    # Numbers and units that could be read two ways, and a file cut while written.
+    (HERE / "us_thousands.csv").write_text(  # semicolons, thousands separators, no other number that tells
+        "phi [%];Shear Stress [Pa];Viscosity [mPa s]\n50;1;1,000\n50;2;1,250\n50;3;2,500\n", encoding="utf-8")
+    (HERE / "us_thousands_quoted.csv").write_text(  # a US spreadsheet: commas, quoted cells with thousands separators
+        'phi,Shear Stress [Pa],Viscosity [mPa s]\n0.5,1,"1,000"\n0.5,2,"12,500.5"\n', encoding="utf-8")
+    (HERE / "stress_in_megapascal.csv").write_text(
+        "phi,Shear Stress [MPa],Viscosity [Pa s]\n0.5,1e-6,2\n0.5,2e-6,3\n", encoding="utf-8")
+    (HERE / "stress_unit_mpa_lowercase.csv").write_text(
+        "phi,Shear Stress [mpa],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n", encoding="utf-8")
+    # The last row "0.5,3,40.125" cut to "0.5,3,4" while the file was being copied: no final line break.
+    (HERE / "table_cut_mid_line.csv").write_text(
+        "phi,Shear Stress [Pa],Viscosity [Pa s]\n0.5,1,40.5\n0.5,2,40.25\n0.5,3,4", encoding="utf-8")
+    (HERE / "negative_stress.csv").write_text(
+        "phi,Shear Stress [Pa],Viscosity [Pa s]\n0.5,1,2\n0.5,-2,3\n", encoding="utf-8")
+    (HERE / "angular_rate.csv").write_text(
+        "phi,Shear Stress [Pa],Shear Rate [rad/s]\n0.5,1,2\n0.5,2,3\n", encoding="utf-8")
+
+
+def lammps_cut_in_number() -> None:
+    # A log copied while LAMMPS was writing it: the last thermo row ends inside "40.125" ("4").
+    rows = [f"{k * 100} {0.1 * k:.1f} 2.5 {40.0 + 0.25 * (k % 2):.3f}" for k in range(30)]
+    text = "LAMMPS (29 Sep 2021 - Update 2)\nvariable phi equal 0.55\nStep Time v_sigma_star v_eta_r\n"
+    text += "\n".join(rows) + "\n3000 3.0 2.5 4"
+    (HERE / "log_cut_in_number.lammps").write_text(text, encoding="utf-8")
+
 
 def main() -> None:
     anton_paar_utf16()
@@ -218,6 +337,12 @@ def main() -> None:
     wide()
     reduced()
     broken_tables()
+    rheocompass_multi_interval()
+    trios_steps()
+    kinexus_rspace()
+    plain_long()
+    refusals()
+    lammps_cut_in_number()
     lammps("log_phi0.56.lammps", 80.0, 1.5, 3.1, 0.56, seed=1)
     lammps("log_jammed.lammps", -4.0e15, 2.0, 4.5, 0.62, seed=2)
     lammps("log_wrong_columns.lammps", 80.0, 1.5, 3.1, 0.56, seed=3, columns_ok=False)
