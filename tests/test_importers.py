@@ -20,8 +20,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from data_schema import DataFileError, read_dataset, write_dataset
-from scalingrheo.importers import (DataFilesError, FlaggedPointsWarning, IgnoredRowsWarning, UnknownUnitError, concat_flow_curves,
-                                   convert, parse_unit, read_lammps_logs, read_lfdem, read_table)
+from scalingrheo.importers import (AmbiguousUnitError, DataFilesError, FlaggedPointsWarning, IgnoredRowsWarning,
+                                   TruncatedLineWarning, UnknownUnitError, axis_label, concat_flow_curves, convert,
+                                   parse_unit, read_lammps_logs, read_lfdem, read_table)
 from scalingrheo.importers.lammps import parse_log
 from scalingrheo.importers.runs import steady_start
 from scalingrheo.importers.units import KNOWN_UNITS, unit_from_header
@@ -615,3 +616,291 @@ def test_missing_phi_is_an_error_for_simulations(tmp_path):
     assert "log_phi0.56.lammps, phi: is not given" in str(err.value)
     with pytest.raises(DataFileError, match="define no variable 'volfrac'"):
         read_lammps_logs(LOG, columns=LAMMPS_COLUMNS, phi_variable="volfrac")
+
+
+# -- exports as they come: several intervals, label cells, other instruments ------------------------
+
+RHEOCOMPASS = DATA / "rheocompass_four_intervals.txt"
+TRIOS = DATA / "trios_steps.txt"
+KINEXUS = DATA / "kinexus_rspace.csv"
+PLAIN = DATA / "plain_long.csv"
+# The importer multiplies by the unit's factor (1e-3, itself rounded) where this file divides by
+# 1000: the two differ by at most two roundings.
+TWO_ROUNDINGS = 2 * np.finfo(float).eps
+
+
+def _rheocompass_intervals():
+    # Independent reading: UTF-16, tab separated; an interval's rows follow the line starting with
+    # "Interval data:" (its header), a tab-only line and a units row; they end at a blank line.
+    lines = RHEOCOMPASS.read_bytes().decode("utf-16").splitlines()
+    header = [i for i, line in enumerate(lines) if line.startswith("Interval data:")]
+    names = lines[header[0]].split("\t")
+    intervals = []
+    for h in header:
+        assert lines[h + 1].strip("\t") == "" and lines[h + 2].startswith("\t\t[s]")
+        rows, i = [], h + 3
+        while i < len(lines) and lines[i].strip():
+            rows.append((i + 1, lines[i].split("\t")))
+            i += 1
+        intervals.append(rows)
+    col = {name: k for k, name in enumerate(names)}
+    return intervals, col
+
+
+def test_rheocompass_multi_interval_export_needs_a_choice():
+    intervals, _ = _rheocompass_intervals()
+    assert [len(rows) for rows in intervals] == [380, 97, 88, 380]
+    with pytest.raises(DataFileError) as err:
+        read_table(RHEOCOMPASS, phi=0.52)
+    text = str(err.value)
+    assert "holds 4 tables" in text and "380 rows" in text and "97 rows" in text and "88 rows" in text
+    assert "interval=K" in text and "phi=[...]" in text
+
+
+def test_rheocompass_one_interval_by_name_not_by_unit():
+    intervals, col = _rheocompass_intervals()
+    ds = read_table(RHEOCOMPASS, interval=2, phi=0.52)
+    rows = intervals[1]
+    assert list(ds["source"].values) == [f"{RHEOCOMPASS.name}:{line}" for line, _ in rows]
+    visc = np.array([float(cells[col["Viscosity"]]) for _, cells in rows]) / 1000.0
+    complex_visc = np.array([float(cells[col["Complex Viscosity"]]) for _, cells in rows]) / 1000.0
+    stress = np.array([float(cells[col["Shear Stress"]]) for _, cells in rows])
+    np.testing.assert_allclose(ds["eta"].values, visc, rtol=TWO_ROUNDINGS)
+    assert not np.allclose(ds["eta"].values, complex_visc)  # the other mPa·s column was not taken
+    np.testing.assert_array_equal(ds["sigma"].values, stress)
+    assert ds["eta"].attrs["reported_units"] == "mPa s" and ds["eta"].attrs["units"] == "Pa s"
+    prov = json.loads(ds.attrs["provenance"])
+    assert prov["tables"] == [{"interval": 2, "name": "", "header_line": 394, "rows": 97, "phi": 0.52}]
+    assert prov["columns"]["viscosity"] == "Viscosity [mPa·s]"
+
+
+def test_rheocompass_all_intervals_one_phi_each(tmp_path):
+    intervals, col = _rheocompass_intervals()
+    phis = [0.50, 0.52, 0.54, 0.56]
+    ds = read_table(RHEOCOMPASS, phi=phis)
+    assert ds.sizes["point"] == 945
+    expected_phi = np.concatenate([np.full(len(rows), p) for rows, p in zip(intervals, phis)])
+    np.testing.assert_array_equal(ds["phi"].values, expected_phi)
+    visc = np.array([float(cells[col["Viscosity"]]) for rows in intervals for _, cells in rows]) / 1000.0
+    np.testing.assert_allclose(ds["eta"].values, visc, rtol=TWO_ROUNDINGS)
+    _round_trip(ds, tmp_path)
+    with pytest.raises(ValueError, match="phi has 3 values for 4 table"):
+        read_table(RHEOCOMPASS, phi=phis[:3])
+    with pytest.raises(ValueError, match="holds 4 table"):
+        read_table(RHEOCOMPASS, interval=5, phi=0.5)
+    two = read_table(RHEOCOMPASS, interval=[1, 3], phi=[0.5, 0.54])
+    assert two.sizes["point"] == 380 + 88
+
+
+def test_geometry_factor_scales_stress_and_viscosity():
+    factor = (50 / 19) ** 3
+    plain = read_table(RHEOCOMPASS, interval=3, phi=0.54)
+    scaled = read_table(RHEOCOMPASS, interval=3, phi=0.54, geometry_factor="(50/19)^3")
+    # real = factor x reported: the same products up to one rounding of the factor itself
+    np.testing.assert_allclose(scaled["sigma"].values, factor * plain["sigma"].values, rtol=4e-16)
+    np.testing.assert_allclose(scaled["eta"].values, factor * plain["eta"].values, rtol=4e-16)
+    np.testing.assert_array_equal(scaled["shear_rate"].values, plain["shear_rate"].values)
+    assert scaled.attrs["geometry_factor"] == pytest.approx(factor, rel=1e-15)
+    assert scaled["sigma"].attrs["geometry_factor"] == scaled.attrs["geometry_factor"]
+    assert "geometry_factor" not in plain.attrs
+    for bad in ("-2", "zero", 0.0, "1/0"):
+        with pytest.raises(ValueError, match="geometry_factor"):
+            read_table(RHEOCOMPASS, interval=3, phi=0.54, geometry_factor=bad)
+    with pytest.raises(DataFileError, match="geometry factor cannot apply"):
+        read_table(REDUCED, geometry_factor=2.0)
+
+
+def test_cli_multi_interval_export(tmp_path, capsys):
+    out = tmp_path / "all.nc"
+    assert main(["import", "table", str(RHEOCOMPASS), "--phi", "0.50,0.52,0.54,0.56", "-o", str(out)]) == 0
+    assert read_dataset(out, kind="flow_curves").sizes["point"] == 945
+    capsys.readouterr()
+    one = tmp_path / "one.nc"
+    assert main(["import", "table", str(RHEOCOMPASS), "--interval", "4", "--phi", "0.56",
+                 "--geometry-factor", "(50/19)^3", "-o", str(one)]) == 0
+    back = read_dataset(one, kind="flow_curves")
+    assert back.sizes["point"] == 380 and back.attrs["geometry_factor"] == pytest.approx((50 / 19) ** 3, rel=1e-15)
+    capsys.readouterr()
+    code = main(["import", "table", str(RHEOCOMPASS), "--phi", "0.5", "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and "holds 4 tables" in err and "Traceback" not in err
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_trios_steps_named_and_chosen():
+    with pytest.raises(DataFileError) as err:
+        read_table(TRIOS, phi=0.44)
+    assert "1: Peak hold - 1, header at line 18, 5 rows; 2: Flow ramp - 2" in str(err.value)
+    ds = read_table(TRIOS, interval=[2, 3], phi=[0.44, 0.45])
+    # Independent reading: the rows of numbers after each "Flow ramp" step's units row.
+    lines = TRIOS.read_text(encoding="utf-8").splitlines()
+    expected = []
+    for i, line in enumerate(lines):
+        if line.startswith("Flow ramp"):
+            assert lines[i + 2] == "1/s\tPa\tPa.s\ts\t°C"
+            k = i + 3
+            while k < len(lines) and not lines[k].startswith("["):
+                expected.append([float(c) for c in lines[k].split("\t")])
+                k += 1
+    expected = np.array(expected)
+    np.testing.assert_array_equal(ds["shear_rate"].values, expected[:, 0])
+    np.testing.assert_array_equal(ds["sigma"].values, expected[:, 1])
+    np.testing.assert_array_equal(ds["eta"].values, expected[:, 2])
+    assert ds.attrs["origin"] == "TA Instruments TRIOS"
+    np.testing.assert_array_equal(ds["phi"].values, [0.44] * 6 + [0.45] * 6)
+
+
+def test_trios_variables_label_and_data_point_cells(tmp_path):
+    # The layout as the TRIOS "Export to LIMS" description gives it: "Number of points", a header
+    # whose first cell is the label "Variables", a units row under the names, "Data point" cells.
+    path = tmp_path / "lims.txt"
+    path.write_text(
+        "Filename\tx.tri\nInstrument name\tDiscovery HR-2\n\n[step]\nStep name\tFlow curve (25.0 °C)\nNumber of points\t3\n"
+        "Variables\tShear rate\tViscosity\tShear stress\n\t1/s\tPa·s\tPa\n"
+        "Data point\t0.01\t1500.2\t15.002\nData point\t0.1\t1200.5\t120.05\nData point\t1\t900\t900\n",
+        encoding="utf-8")
+    ds = read_table(path, phi=0.5)
+    np.testing.assert_array_equal(ds["eta"].values, [1500.2, 1200.5, 900.0])
+    np.testing.assert_array_equal(ds["sigma"].values, [15.002, 120.05, 900.0])
+
+
+def test_kinexus_rspace_actions_decimal_commas_and_glued_units():
+    with pytest.raises(DataFileError) as err:
+        read_table(KINEXUS, phi=0.3)
+    assert "1: Pre Shear Initial, header at line 1, 4 rows; 2: Up table viscometry" in str(err.value)
+    ds = read_table(KINEXUS, interval=2, phi=0.3)
+    # Independent reading: semicolons, decimal commas, the "Up table viscometry" rows.
+    lines = KINEXUS.read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(";")
+    rows = [(i + 1, line.split(";")) for i, line in enumerate(lines) if line.startswith("Up table viscometry;")]
+    value = lambda cells, name: float(cells[header.index(name)].replace(",", "."))
+    assert list(ds["source"].values) == [f"{KINEXUS.name}:{line}" for line, _ in rows]
+    np.testing.assert_array_equal(ds["sigma"].values, [value(c, "Shear stress(Pa)") for _, c in rows])
+    np.testing.assert_array_equal(ds["eta"].values, [value(c, "Shear viscosity(Pa s)") for _, c in rows])
+    np.testing.assert_array_equal(ds["shear_rate"].values, [value(c, "Shear rate(s-¹)") for _, c in rows])
+    assert ds["shear_rate"].attrs["reported_units"] == "1/s"
+    assert json.loads(ds.attrs["provenance"])["decimal"] == ","
+
+
+def test_plain_long_csv_with_perturbation_and_axis_labels():
+    ds = read_table(PLAIN, perturbation_name="acoustic_voltage", perturbation_units="V")
+    expected = np.loadtxt(PLAIN, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(ds["phi"].values, expected[:, 0])
+    np.testing.assert_array_equal(ds["sigma"].values, expected[:, 1])
+    np.testing.assert_array_equal(ds["eta"].values, expected[:, 2])
+    np.testing.assert_array_equal(ds["perturbation"].values, expected[:, 3])
+    assert axis_label(ds, "sigma") == "σ [Pa]" and axis_label(ds, "eta") == "η [Pa s]"
+    assert axis_label(ds, "perturbation") == "acoustic_voltage [V]"
+    reduced = read_table(REDUCED)
+    assert axis_label(reduced, "sigma_star") == "σ/σ*" and axis_label(reduced, "eta_r") == "η_r"
+    assert axis_label(reduced, "sigma_a_star") == "σ_a*"
+    with pytest.raises(KeyError, match="no variable 'sigma'"):
+        axis_label(reduced, "sigma")
+    with pytest.raises(ValueError, match="perturbation_units"):
+        read_table(PLAIN, perturbation_name="acoustic_voltage", perturbation_units="blorps")
+    intensity = read_table(PLAIN, perturbation_name="acoustic_intensity", perturbation_units="W/cm^2")
+    assert axis_label(intensity, "perturbation") == "acoustic_intensity [W/cm^2]"
+
+
+# -- no silent garbage ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, dimension, factor", [
+    ("mPa*s", "viscosity", 1e-3), ("mPa·s", "viscosity", 1e-3), ("cP", "viscosity", 1e-3), ("P", "viscosity", 0.1),
+    ("kPa", "stress", 1e3), ("MPa", "stress", 1e6), ("mPa", "stress", 1e-3), ("dyn/cm^2", "stress", 0.1),
+    ("1/s", "rate", 1.0), ("1/min", "rate", 1 / 60), ("s-¹", "rate", 1.0), ("V", "other", 1.0), ("W/cm^2", "other", 1.0),
+])
+def test_pint_units(text, dimension, factor):
+    unit = parse_unit(text)
+    # pint scales by decimal prefixes and defined ratios: equal to the exact factor up to a rounding or two
+    assert unit.dimension == dimension and unit.factor == pytest.approx(factor, rel=1e-12)
+
+
+@pytest.mark.parametrize("text", ["mpa", "MPA", "Mpa", "mpa*s", "cps"])
+def test_unit_spellings_that_mean_two_things_are_refused(text):
+    with pytest.raises(AmbiguousUnitError, match="ambiguous unit"):
+        parse_unit(text)
+
+
+def test_megapascal_is_megapascal_and_lowercase_is_refused():
+    ds = read_table(DATA / "stress_in_megapascal.csv")
+    np.testing.assert_allclose(ds["sigma"].values, [1.0, 2.0], rtol=1e-15)  # 1e-6 MPa and 2e-6 MPa, one rounding
+    assert ds["sigma"].attrs["reported_units"] == "MPa"
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "stress_unit_mpa_lowercase.csv")
+    text = str(err.value)
+    assert "line 1, column 'Shear Stress [mpa]'" in text and "millipascal ('mPa') or megapascal ('MPa')" in text
+    assert read_table(DATA / "stress_unit_mpa_lowercase.csv", units={"stress": "mPa"})["sigma"].values[0] == pytest.approx(1e-3, rel=1e-15)
+
+
+def test_angular_speed_is_not_a_shear_rate_unless_declared():
+    with pytest.raises(DataFileError, match="'rad/s', an angular or rotational speed, not a shear rate"):
+        read_table(DATA / "angular_rate.csv")
+    ds = read_table(DATA / "angular_rate.csv", units={"shear_rate": "rad/s"})
+    np.testing.assert_allclose(ds["eta"].values, [1 / 2, 2 / 3], rtol=1e-15)
+
+
+def test_thousands_separators_are_refused_or_declared():
+    path = DATA / "us_thousands.csv"
+    with pytest.raises(DataFileError) as err:
+        read_table(path)
+    text = str(err.value)
+    assert "line 2, cell 3: is '1,000': 1 with a decimal comma, or 1000 with a thousands separator" in text
+    np.testing.assert_allclose(read_table(path, thousands=",")["eta"].values, [1.0, 1.25, 2.5], rtol=1e-15)
+    np.testing.assert_allclose(read_table(path, decimal=",")["eta"].values, [1e-3, 1.25e-3, 2.5e-3], rtol=1e-15)
+    quoted = DATA / "us_thousands_quoted.csv"
+    with pytest.raises(DataFileError) as err:
+        read_table(quoted)
+    assert "line 2, column 'Viscosity [mPa s]': is '1,000', not a number; this is a thousands separator" in str(err.value)
+    np.testing.assert_allclose(read_table(quoted, thousands=",")["eta"].values, [1.0, 12.5005], rtol=1e-15)
+    with pytest.raises(ValueError, match="thousands="):
+        read_table(quoted, thousands="x")
+
+
+def test_dot_in_a_decimal_comma_file_is_refused_or_declared(tmp_path):
+    path = tmp_path / "de.csv"
+    path.write_text("phi;Schubspannung [Pa];Viskosität [mPa·s]\n0,5;1,5;1.000,5\n0,5;2,5;2.000\n", encoding="utf-8")
+    with pytest.raises(DataFileError) as err:
+        read_table(path)
+    assert "line 3, column 'Viskosität [mPa·s]': is '2.000', not a number; a '.' in a file with decimal commas" in str(err.value)
+    np.testing.assert_allclose(read_table(path, thousands=".")["eta"].values, [1.0005, 2.0], rtol=1e-15)
+
+
+def test_table_cut_mid_line_drops_the_last_line_with_a_warning(tmp_path, capsys):
+    path = DATA / "table_cut_mid_line.csv"
+    assert not path.read_bytes().endswith(b"\n")
+    with pytest.warns(TruncatedLineWarning, match="line 4 does not end with a line break"):
+        ds = read_table(path)
+    np.testing.assert_array_equal(ds["eta"].values, [40.5, 40.25])
+    assert main(["import", "table", str(path), "-o", str(tmp_path / "cut.nc")]) == 0
+    assert "warning: " in capsys.readouterr().err
+
+
+def test_lammps_log_cut_inside_its_last_number_is_not_averaged_in():
+    log = DATA / "log_cut_in_number.lammps"
+    rows = [line.split() for line in log.read_text().splitlines()[3:]]
+    assert rows[-1] == ["3000", "3.0", "2.5", "4"]  # "40.125" cut to "4", as many cells as a whole row
+    with pytest.warns(TruncatedLineWarning, match="line 34, the last, does not end with a line break"):
+        ds = read_lammps_logs(log, phi_variable="phi", discard=0.0)
+    whole = [float(r[3]) for r in rows[:-1]]
+    assert ds["eta_r"].values[0] == pytest.approx(np.mean(whole), rel=1e-12)  # a mean of 30 values, a few roundings
+
+
+def test_negative_stress_is_an_error_naming_the_cell():
+    with pytest.raises(DataFileError) as err:
+        read_table(DATA / "negative_stress.csv")
+    assert "negative_stress.csv, line 3, column 'Shear Stress [Pa]': sigma <= 0 (-2)" in str(err.value)
+
+
+@pytest.mark.parametrize("option, message", [
+    (["--encoding", "bogus"], "encoding='bogus' is not a text encoding"),
+    (["--delimiter", ";;"], "delimiter=';;': expected one character"),
+    (["--thousands", "x"], "thousands='x'"),
+    (["--geometry-factor", "-3"], "geometry_factor='-3'"),
+    (["--interval", "9"], "holds 1 table(s)"),
+])
+def test_cli_bad_table_options_get_one_line(option, message, tmp_path, capsys):
+    code = main(["import", "table", str(OSP), "--perturbation-name", "osp_rate", *option, "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if line.strip()]) == 1
+    assert not (tmp_path / "x.nc").exists()

@@ -847,8 +847,8 @@ def _choose(path: Path, tables: list[_Table], interval, phi) -> list[tuple[int, 
     if interval is None:
         if n == 1:
             numbers = [1]
-        elif phis is not None and len(phis) == n:
-            numbers = list(range(1, n + 1))
+        elif phis is not None:
+            numbers = list(range(1, n + 1))  # one phi per table; a wrong count is named below
         else:
             raise DataFileError(path, [Problem(
                 "tables", f"the file holds {n} tables ({listing})",
