@@ -904,3 +904,44 @@ def test_cli_bad_table_options_get_one_line(option, message, tmp_path, capsys):
     assert code == 2 and message in err and "Traceback" not in err
     assert len([line for line in err.splitlines() if line.strip()]) == 1
     assert not (tmp_path / "x.nc").exists()
+
+
+def test_lfdem_file_cut_inside_its_last_number(tmp_path):
+    text = LFDEM.read_text()
+    assert text.endswith("\n")
+    cut = tmp_path / LFDEM.name
+    cut.write_text(text.rstrip("\n")[:-3])  # the last row loses its line break and the end of its last number
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ShortRunWarning)  # a short fixture run; not what this test is about
+        with pytest.warns(TruncatedLineWarning, match="does not end with a line break"):
+            short = read_lfdem(cut, discard=0.0)
+        whole = read_lfdem(LFDEM, discard=0.0)
+    rows = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    assert json.loads(short.attrs["provenance"])["runs"][str(cut)]["rows"] == len(rows) - 1
+    assert json.loads(whole.attrs["provenance"])["runs"][str(LFDEM)]["rows"] == len(rows)
+
+
+def test_rheocompass_export_in_a_german_locale(tmp_path):
+    # The same export with decimal commas, as a German installation writes it.
+    text = RHEOCOMPASS.read_bytes().decode("utf-16")
+    german = tmp_path / "de.txt"
+    german.write_bytes(text.replace(".", ",").encode("utf-16"))
+    ds = read_table(german, interval=2, phi=0.52)
+    np.testing.assert_array_equal(ds["eta"].values, read_table(RHEOCOMPASS, interval=2, phi=0.52)["eta"].values)
+    assert json.loads(ds.attrs["provenance"])["decimal"] == ","
+
+
+def test_rows_of_numbers_under_no_header_warn(tmp_path):
+    path = tmp_path / "two.csv"
+    path.write_text("phi,Shear Stress [Pa],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n\n0.5,3,4\n0.5,4,5\n", encoding="utf-8")
+    with pytest.warns(IgnoredRowsWarning, match="line 5 is a row of numbers under no header row"):
+        ds = read_table(path)
+    assert list(ds["source"].values) == ["two.csv:2", "two.csv:3"]
+
+
+def test_joined_sets_list_differing_geometry_factors():
+    a = read_table(RHEOCOMPASS, interval=1, phi=0.50, geometry_factor=2.0)
+    b = read_table(RHEOCOMPASS, interval=2, phi=0.52)
+    joined = concat_flow_curves([a, b])
+    assert joined.attrs["geometry_factor"] == "2.0; none"
+    assert joined["sigma"].attrs["geometry_factor"] == "2.0; none"

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -39,7 +40,7 @@ import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
 from scalingrheo.flags import HUGE_VISCOSITY
-from scalingrheo.importers.points import build_flow_curves
+from scalingrheo.importers.points import TruncatedLineWarning, build_flow_curves
 from scalingrheo.importers.runs import read_runs, steady_point, steady_start
 
 __all__ = ["DEFAULT_COLUMNS", "LFDEMData", "parse_data_file", "read_lfdem"]
@@ -127,6 +128,12 @@ def parse_data_file(path, problems: list[Problem]) -> LFDEMData:
                     units = m.group(1).rstrip(".")
                 elif m := _SETTING.match(stripped):
                     settings[m.group(1)] = m.group(2)
+                continue
+            if not text.endswith(("\n", "\r")):  # the last line, without a line break: maybe cut inside a number
+                warnings.warn(TruncatedLineWarning(
+                    f"{path}: line {number}, the last, does not end with a line break, so its numbers may have been "
+                    "cut (a file still being written); that row is not averaged in"
+                ), stacklevel=2)
                 continue
             cells = stripped.split()
             if width is None:
