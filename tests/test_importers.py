@@ -233,13 +233,18 @@ def test_unknown_unit_in_header():
     assert "'furlong' ([length]) for stress" in text  # pint knows the furlong, a length, not a stress
 
 
+def _refusal(path, **options) -> str:
+    """The message of the DataFileError that reading ``path`` raises."""
+    with pytest.raises(DataFileError) as err:
+        read_table(path, **options)
+    return str(err.value)
+
+
 def test_unit_pint_does_not_know(tmp_path):
     path = tmp_path / "u.csv"
     path.write_text("phi,Shear Stress [blorp],Viscosity [Pa s]\n0.5,1,2\n", encoding="utf-8")
-    with pytest.raises(DataFileError) as err:
-        read_table(path)
-    assert "line 1, column 'Shear Stress [blorp]': has unknown unit 'blorp' for stress" in str(err.value)
-    assert "mPa s" in str(err.value)
+    text = _refusal(path)
+    assert "line 1, column 'Shear Stress [blorp]': has unknown unit 'blorp' for stress" in text and "mPa s" in text
 
 
 def test_missing_column_lists_the_columns_there_are():
@@ -859,9 +864,7 @@ def test_thousands_separators_are_refused_or_declared():
 def test_dot_in_a_decimal_comma_file_is_refused_or_declared(tmp_path):
     path = tmp_path / "de.csv"
     path.write_text("phi;Schubspannung [Pa];Viskosität [mPa·s]\n0,5;1,5;1.000,5\n0,5;2,5;2.000\n", encoding="utf-8")
-    with pytest.raises(DataFileError) as err:
-        read_table(path)
-    assert "line 3, column 'Viskosität [mPa·s]': is '2.000', not a number; a '.' in a file with decimal commas" in str(err.value)
+    assert "line 3, column 'Viskosität [mPa·s]': is '2.000', not a number; a '.' in a file with decimal commas" in _refusal(path)
     np.testing.assert_allclose(read_table(path, thousands=".")["eta"].values, [1.0005, 2.0], rtol=1e-15)
 
 
