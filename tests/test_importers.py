@@ -948,3 +948,13 @@ def test_joined_sets_list_differing_geometry_factors():
     joined = concat_flow_curves([a, b])
     assert joined.attrs["geometry_factor"] == "2.0; none"
     assert joined["sigma"].attrs["geometry_factor"] == "2.0; none"
+
+
+def test_the_command_line_does_not_import_pint_until_a_table_is_read():
+    import subprocess
+    import sys
+
+    code = ("import sys; import scalingrheo.cli.importing, scalingrheo.importers; print('pint' in sys.modules); "
+            "scalingrheo.importers.parse_unit('mPa s'); print('pint' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True"]
