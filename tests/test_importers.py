@@ -805,6 +805,8 @@ def test_plain_long_csv_with_perturbation_and_axis_labels():
         read_table(PLAIN, perturbation_name="acoustic_voltage", perturbation_units="blorps")
     intensity = read_table(PLAIN, perturbation_name="acoustic_intensity", perturbation_units="W/cm^2")
     assert axis_label(intensity, "perturbation") == "acoustic_intensity [W/cm^2]"
+    same = read_table(PLAIN, perturbation_name="acoustic_intensity", units={"perturbation": "W/cm^2"})
+    assert same["perturbation"].attrs["units"] == "W/cm^2"
 
 
 # -- no silent garbage ---------------------------------------------------------------------------------
@@ -896,6 +898,7 @@ def test_negative_stress_is_an_error_naming_the_cell():
 
 @pytest.mark.parametrize("option, message", [
     (["--encoding", "bogus"], "encoding='bogus' is not a text encoding"),
+    (["--encoding", "hex"], "encoding='hex' is not a text encoding"),
     (["--delimiter", ";;"], "delimiter=';;': expected one character"),
     (["--thousands", "x"], "thousands='x'"),
     (["--geometry-factor", "-3"], "geometry_factor='-3'"),

@@ -204,9 +204,11 @@ def check_encoding(encoding: str | None) -> str | None:
     if encoding is None:
         return None
     try:
-        codecs.lookup(encoding)
+        text_encoding = getattr(codecs.lookup(encoding), "_is_text_encoding", True)  # False for 'hex', 'zlib'
     except (LookupError, TypeError):
-        raise ValueError(f"encoding={encoding!r} is not a text encoding Python knows; e.g. 'utf-8', 'utf-16', 'cp1252', 'latin-1'") from None
+        text_encoding = False
+    if not text_encoding:
+        raise ValueError(f"encoding={encoding!r} is not a text encoding Python knows; e.g. 'utf-8', 'utf-16', 'cp1252', 'latin-1'")
     return encoding
 
 
@@ -764,6 +766,12 @@ def read_table(
     check_encoding(encoding)
     check_delimiter(delimiter)
     factor = None if geometry_factor is None else parse_factor(geometry_factor)
+    units = dict(units or {})
+    if "perturbation" in units:  # units={"perturbation": "V"} is perturbation_units="V"
+        given = units.pop("perturbation")
+        if perturbation_units is not None and perturbation_units != given:
+            raise ValueError(f"units['perturbation']={given!r} and perturbation_units={perturbation_units!r}; give one")
+        perturbation_units = given
     if perturbation_units is not None:
         try:
             parse_unit(perturbation_units)
@@ -772,7 +780,6 @@ def read_table(
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
-    units = dict(units or {})
     for quantity in units:
         if quantity not in QUANTITIES:
             raise ValueError(f"units has unknown quantity {quantity!r}; expected some of {', '.join(QUANTITIES)}")
