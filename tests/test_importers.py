@@ -961,3 +961,19 @@ def test_the_command_line_does_not_import_pint_until_a_table_is_read():
             "scalingrheo.importers.parse_unit('mPa s'); print('pint' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "True"]
+
+
+def test_haake_rheowin_segments_units_in_words_and_code_page():
+    path = DATA / "haake_rheowin.txt"
+    assert "not valid utf-8" in _refusal(path) and "encoding='cp1252'" in _refusal(path)
+    assert "1: segment 1, header at line 7, 3 rows; 2: segment 2" in _refusal(path, encoding="cp1252")
+    ds = read_table(path, encoding="cp1252", interval=2, phi=0.46)
+    # Independent reading: cp1252, semicolons, the rows whose "Nr-Seg" cell starts with "2|".
+    lines = path.read_bytes().decode("cp1252").splitlines()
+    header = lines[6].split(";")
+    rows = [(i + 1, line.split(";")) for i, line in enumerate(lines) if line.startswith("2|")]
+    assert list(ds["source"].values) == [f"{path.name}:{line}" for line, _ in rows]
+    np.testing.assert_array_equal(ds["sigma"].values, [float(c[header.index("Tau en Pa")]) for _, c in rows])
+    np.testing.assert_array_equal(ds["eta"].values, [float(c[header.index("Eta en Pas")]) for _, c in rows])
+    np.testing.assert_array_equal(ds["shear_rate"].values, [float(c[header.index("GP en 1/s")]) for _, c in rows])
+    assert ds["eta"].attrs["reported_units"] == "Pa s" and ds.attrs["origin"] == "Thermo HAAKE"

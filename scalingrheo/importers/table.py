@@ -18,7 +18,8 @@ lines before the tables, and decimal commas (guessed for semicolon and tab separ
 * a table is a header row of names (its first cell may be a label such as ``"Interval data:"``
   or ``"Variables"``), optionally lines of empty cells and a row of units, then rows of numbers,
   up to a blank line or a line of text (the next interval's preamble, ``[step]``);
-* a column named ``Action Name`` (Malvern rSpace) splits one table into one per action;
+* a column named ``Action Name`` (Malvern rSpace) or ``Nr-Seg`` (HAAKE RheoWin, ``segment|point``)
+  splits one table into one per action or segment;
 * one table is read by ``interval=K`` (counted from 1 in the file), several by
   ``interval=[...]``, all by ``phi=[...]`` with one volume fraction per table.
 
@@ -87,7 +88,8 @@ _DEFAULT_NAMES: dict[str, tuple[str, ...]] = {
     "viscosity": ("viscosity", "eta", "η", "shearviscosity", "apparentviscosity", "dynamicviscosity", "etar",
                   "relativeviscosity", "ηr", "viskosität", "viskositat", "viskositaet"),
     "viscosity_err": ("viscosityerr", "viscosityerror", "viscositystd", "viscositysd", "etaerr", "etaerror", "etastd", "etarerr", "etarerror", "deta"),
-    "shear_rate": ("shearrate", "rate", "strainrate", "gammadot", "γ", "scherrate", "schergeschwindigkeit"),
+    "shear_rate": ("shearrate", "rate", "strainrate", "gammadot", "γ", "scherrate", "schergeschwindigkeit",
+                   "gp", "γ̇"),  # "GP" (gamma point) in HAAKE RheoWin
     "sigma_a_star": ("sigmaastar", "sigmaa", "activestress"),
     "perturbation": ("perturbation",),
     "n_fc": ("nfc", "frictionalcontacts", "contactsperparticle"),
@@ -403,6 +405,8 @@ def _table_of(path: Path, rows: list[list[str]], lines: list[str], block: _Block
         if not text and (units_row is None or k >= len(units_row) or not units_row[k]):
             continue
         name, unit = unit_from_header(text)
+        if unit is None and (m := _UNIT_IN_WORDS.match(text)) and _looks_like_unit(m.group(2)):
+            name, unit = m.group(1), m.group(2)  # RheoWin: "Tau en Pa", "Eta in Pas"
         if units_row is not None and k < len(units_row) and units_row[k]:
             unit = units_row[k].strip()
             while len(unit) >= 2 and unit[0] in "[(" and unit[-1] in "])":
@@ -421,17 +425,26 @@ def _table_of(path: Path, rows: list[list[str]], lines: list[str], block: _Block
     return table
 
 
-_STEP_COLUMNS = ("actionname", "stepname")
+# Columns that name the step a row belongs to: the action (Malvern rSpace), or "segment|point"
+# (HAAKE RheoWin "Nr-Seg", e.g. "2|5").
+_STEP_COLUMNS = ("actionname", "stepname", "nrseg")
+_UNIT_IN_WORDS = re.compile(r"^(.*?\S)\s+(?:in|en)\s+(\S+)\s*$")
+
+
+def _step_of(column: _Column, cell: str) -> str:
+    if _key(column.name) == "nrseg":
+        return f"segment {cell.split('|')[0].strip()}"
+    return cell
 
 
 def _split_steps(table: _Table) -> list[_Table]:
-    """One table per action (Malvern rSpace writes every action into one table, named in a column)."""
+    """One table per action or segment (rSpace and RheoWin write all of them into one table)."""
     step = next((c for c in table.columns if _key(c.name) in _STEP_COLUMNS), None)
     if step is None:
         return [table]
     parts: list[_Table] = []
     for line, cells in table.rows:
-        value = cells[step.index] if step.index < len(cells) else ""
+        value = _step_of(step, cells[step.index] if step.index < len(cells) else "")
         if not parts or parts[-1].name != value:
             parts.append(_Table(table.path, table.encoding, table.delimiter, table.decimal, table.header_line,
                                 table.columns, [], table.preamble, fmt=table.fmt, name=value, width=table.width))

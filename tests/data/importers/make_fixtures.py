@@ -331,6 +331,24 @@ def lammps_cut_in_number() -> None:
     (HERE / "log_cut_in_number.lammps").write_text(text, encoding="utf-8")
 
 
+def haake_rheowin() -> None:
+    # Thermo HAAKE RheoWin text export: a preamble, a blank line, one header of "NAME en UNIT"
+    # cells (a French installation; "in" in English) separated by semicolons with a trailing one,
+    # a "Nr-Seg" column "segment|point" splitting the rows into measuring segments, empty cells
+    # written as a space, and the Windows code page (cp1252) for "Société" and "°C".
+    out = ["Thermo RheoWin  3/12/2026 / 1:03 PM", "", "Société: lab Opérateur: admin",
+           "Date: 12.03.2026 Temps: 10:17:48 AM Version: HAAKE RheoWin 4.91.0000",
+           "Echantillon: cornstarch 46 % N° Echant.: 7", "",
+           "Nr-Seg;t en s;t_seg en s;Tau en Pa;GP en 1/s;Eta en Pas;Om en 1/min;M en µNm;T en °C;"]
+    t = 0.0
+    for segment, stresses in ((1, np.full(3, 5.0)), (2, np.geomspace(0.5, 50.0, 6)), (3, np.geomspace(50.0, 0.5, 6))):
+        for i, tau in enumerate(stresses, start=1):
+            t += 18.4
+            eta = 3.0 * (1.0 + tau / 20.0)
+            out.append(f"{segment}|{i};{t:.4g};{18.4 * (i - 1):.4g};{tau:.4g};{tau / eta:.4g};{eta:.4g}; ;{2.1 * tau:.3g};25.0;")
+    (HERE / "haake_rheowin.txt").write_bytes(("\r\n".join(out) + "\r\n").encode("cp1252"))
+
+
 def main() -> None:
     anton_paar_utf16()
     semicolon_decimal_comma()
@@ -340,6 +358,7 @@ def main() -> None:
     rheocompass_multi_interval()
     trios_steps()
     kinexus_rspace()
+    haake_rheowin()
     plain_long()
     refusals()
     lammps_cut_in_number()
