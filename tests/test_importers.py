@@ -977,3 +977,12 @@ def test_haake_rheowin_segments_units_in_words_and_code_page():
     np.testing.assert_array_equal(ds["eta"].values, [float(c[header.index("Eta en Pas")]) for _, c in rows])
     np.testing.assert_array_equal(ds["shear_rate"].values, [float(c[header.index("GP en 1/s")]) for _, c in rows])
     assert ds["eta"].attrs["reported_units"] == "Pa s" and ds.attrs["origin"] == "Thermo HAAKE"
+
+
+@pytest.mark.parametrize("kind", ["table", "lammps", "lfdem"])
+def test_cli_directory_given_as_a_file(kind, tmp_path, capsys):
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    code = main(["import", kind, str(folder), "--phi", "0.5", "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and "is a directory or a special file, not a data file" in err and "Traceback" not in err

@@ -24,7 +24,8 @@ from data_schema.errors import DataFileError
 from data_schema.flow_curves import FLOW_CURVES
 
 __all__ = [
-    "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "TruncatedLineWarning", "build_flow_curves", "check_invalid_option",
+    "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "TruncatedLineWarning", "build_flow_curves",
+    "check_invalid_option", "check_readable",
     "concat_flow_curves", "per_file", "read_each", "warn_flagged",
 ]
 
@@ -43,6 +44,21 @@ class DataFilesError(ValueError):
     def __init__(self, errors: list[DataFileError]):
         self.errors = list(errors)
         super().__init__(f"{len(self.errors)} files cannot be imported:\n" + "\n".join(str(e) for e in self.errors))
+
+
+def check_readable(path: Path) -> Path:
+    """Return ``path`` if it is a file this process can read; else raise FileNotFoundError (exit 2 on the command line)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is a directory or a special file, not a data file")
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as err:
+        raise FileNotFoundError(f"{path} cannot be read: {err.strerror or err}") from None
+    return path
 
 
 def read_each(paths: Sequence[Path], read_one: Callable[[Path], Any]) -> list[Any]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from data_schema.errors import DataFileError, Problem
 from scalingrheo.flags import point_flags
-from scalingrheo.importers.points import check_invalid_option, per_file, read_each
+from scalingrheo.importers.points import check_invalid_option, check_readable, per_file, read_each
 from scalingrheo.steady import ShortRunWarning, SteadyState, steady_state
 
 __all__ = ["ImportedRuns", "SteadyPoint", "read_runs", "steady_point", "steady_start"]
@@ -122,8 +122,7 @@ def read_runs(
     phis = per_file(phi, paths, "phi")
     actives = per_file(sigma_a_star, paths, "sigma_a_star")
     for path in paths:
-        if not path.exists():
-            raise FileNotFoundError(f"no such file: {path}")
+        check_readable(path)
     given = {path: (p, a) for path, p, a in zip(paths, phis, actives)}
     results = read_each(paths, lambda path: read_one(path, *given[path]))
     data: dict[str, list] = {}

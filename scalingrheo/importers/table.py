@@ -53,7 +53,7 @@ import xarray as xr
 
 from data_schema.errors import DataFileError, Problem
 from scalingrheo.flags import HUGE_VISCOSITY, stress_flag, viscosity_flag
-from scalingrheo.importers.points import TruncatedLineWarning, build_flow_curves, check_invalid_option
+from scalingrheo.importers.points import TruncatedLineWarning, build_flow_curves, check_invalid_option, check_readable
 from scalingrheo.importers.units import (DIMENSIONLESS, AmbiguousUnitError, Unit, UnknownUnitError, known_units_text, parse_factor,
                                          parse_unit, unit_from_header)
 
@@ -791,8 +791,7 @@ def read_table(
         except UnknownUnitError as err:
             raise ValueError(f"perturbation_units: {err}") from None
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no such file: {path}")
+    check_readable(path)
     for quantity in units:
         if quantity not in QUANTITIES:
             raise ValueError(f"units has unknown quantity {quantity!r}; expected some of {', '.join(QUANTITIES)}")
