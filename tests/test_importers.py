@@ -797,7 +797,7 @@ def test_plain_long_csv_with_perturbation_and_axis_labels():
     assert axis_label(ds, "sigma") == "σ [Pa]" and axis_label(ds, "eta") == "η [Pa s]"
     assert axis_label(ds, "perturbation") == "acoustic_voltage [V]"
     reduced = read_table(REDUCED)
-    assert axis_label(reduced, "sigma_star") == "σ/σ*" and axis_label(reduced, "eta_r") == "η_r"
+    assert axis_label(reduced, "sigma_star") == "σ*" and axis_label(reduced, "eta_r") == "η_r"
     assert axis_label(reduced, "sigma_a_star") == "σ_a*"
     with pytest.raises(KeyError, match="no variable 'sigma'"):
         axis_label(reduced, "sigma")

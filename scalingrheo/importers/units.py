@@ -308,7 +308,7 @@ def to_schema_units(values, unit: str | Unit) -> tuple[np.ndarray, Unit]:
 
 # Symbols of the schema variables, for axis labels.
 _SYMBOLS = {
-    "sigma": "σ", "sigma_star": "σ/σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
+    "sigma": "σ", "sigma_star": "σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
     "shear_rate": "γ̇", "phi": "φ", "phi_err": "δφ", "sigma_a_star": "σ_a*", "n_fc": "n_fc",
 }
 
