@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import xarray as xr
@@ -25,11 +25,28 @@ def schema_of(ds: xr.Dataset) -> DatasetSchema:
     return SCHEMAS[name]
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and a rename, so a crash never leaves half a file."""
+def atomic_write_bytes(path: str | os.PathLike, data: bytes | memoryview) -> Path:
+    """Write ``data`` to ``path`` atomically: readers see the old file or the whole new one, never half.
+
+    The bytes go to a temporary file beside ``path`` (``.NAME.<pid>.<random>.tmp``), which is
+    flushed to disk, closed and renamed over ``path``; any error on the way (a full disk, an
+    interrupt) removes the temporary and leaves ``path`` as it was. The file is created with mode
+    0666 less the user's umask, as ``open()`` would make it (0644 under umask 022).
+
+    Parameters
+    ----------
+    path : path-like
+        Destination; its directory is created if needed.
+    data : bytes or memoryview
+
+    Returns
+    -------
+    pathlib.Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -37,7 +54,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
@@ -45,8 +62,10 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 def write_dataset(ds: xr.Dataset, path: str | os.PathLike, *, validate: bool = True) -> Path:
     """Validate ``ds`` against its schema and write it to netCDF atomically.
 
-    The file is written next to ``path`` under a temporary name, flushed to disk and renamed
-    over ``path``: readers see either the old file or the complete new one.
+    The netCDF (HDF5) file is built in memory and closed before anything touches the disk; its
+    bytes are then written by :func:`atomic_write_bytes`. So a failed write (a full disk) never
+    leaves a half-open HDF5 file behind to be finalised later, and readers see either the old
+    file or the complete new one.
 
     Parameters
     ----------
@@ -63,19 +82,7 @@ def write_dataset(ds: xr.Dataset, path: str | os.PathLike, *, validate: bool = T
     """
     if validate:
         schema_of(ds).validate(ds)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine=ENGINE, invalid_netcdf=False)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, ds.to_netcdf(engine=ENGINE, invalid_netcdf=False))
 
 
 def read_dataset(path: str | os.PathLike, kind: str | None = None, *, validate: bool = True) -> xr.Dataset:

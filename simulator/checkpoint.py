@@ -29,6 +29,14 @@ class CheckpointError(ValueError):
     """A checkpoint file cannot be used for this run."""
 
 
+class CorruptCheckpointError(CheckpointError):
+    """A checkpoint file is not a readable checkpoint (truncated, empty, overwritten).
+
+    Unlike a checkpoint of another configuration, such a file holds nothing to resume from: a
+    sweep sets it aside and restarts the point (:func:`simulator.sweep.run_point`).
+    """
+
+
 def _trajectory_fields(config: SimulationConfig) -> dict:
     d = config.to_dict()
     for name in FREE_FIELDS:
@@ -59,18 +67,26 @@ def load_checkpoint(path: str | Path, config: SimulationConfig) -> tuple[System,
 
     Raises
     ------
+    CorruptCheckpointError
+        If the file is not a readable, complete checkpoint.
     CheckpointError
-        If the file is not a checkpoint or belongs to another configuration (the message lists
-        the differing settings).
+        If it belongs to another configuration (the message lists the differing settings).
     """
     path = Path(path)
     try:
-        data = np.load(path, allow_pickle=False)
+        with np.load(path, allow_pickle=False) as opened:
+            data = {name: opened[name] for name in opened.files}
         meta = json.loads(str(data["meta"]))
-    except (OSError, ValueError, KeyError) as err:
-        raise CheckpointError(f"{path}: not a readable simulator checkpoint ({err}); delete it or choose another path") from None
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, expected {FORMAT!r}")
+    except Exception as err:  # truncated, empty or overwritten: zip, npy and JSON errors of every kind
+        raise CorruptCheckpointError(f"{path}: not a readable simulator checkpoint ({type(err).__name__}: {err}); "
+                                     "delete it or choose another path") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: checkpoint format {meta.get('format') if isinstance(meta, dict) else None!r}, expected {FORMAT!r}")
+    missing = sorted({"nl_pair_i", "nl_pair_j", "nl_xi", "nl_sliding", "nl_capacity", "radius", "mass", "inertia",
+                      "stress", "stats", *System.STATE_ARRAYS, *(f"series_{k}" for k in meta.get("series", []))} - set(data))
+    if missing:
+        raise CorruptCheckpointError(f"{path}: not a complete simulator checkpoint (no {', '.join(missing)}); "
+                                     "delete it or choose another path")
     want = _trajectory_fields(config)
     have = meta["config"]
     differ = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))

@@ -23,7 +23,8 @@ from simulator.sweep import (
     POINTS_DIR, Sweep, SweepError, point_id, point_state, prepare_sweep_dir, read_status,
     run_point, run_sweep, slurm_script, sweep_status,
 )
-from simulator.sweep import PointTask, _point_lock
+from simulator.sweep import PointTask
+from simulator.sweep.store import _point_lock
 from test_sweep_runners import ar1_runner, crash_once_runner, failing_runner
 
 TOML = """\

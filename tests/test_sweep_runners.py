@@ -24,6 +24,7 @@ import pytest
 from scipy.optimize import brentq
 
 from data_schema import RUN, atomic_write_bytes
+from simulator.checkpoint import CorruptCheckpointError
 from simulator.config import SimulationConfig
 
 PHI_0, PHI_MU = 0.70, 0.62  # frictionless / frictional jamming of the toy flow curve
@@ -69,9 +70,12 @@ def _ar1(config: SimulationConfig, checkpoint_path=None, progress=False, *, slee
     noise = np.empty(0)
     resumed_from = 0.0
     if checkpoint_path is not None and os.path.exists(checkpoint_path):
-        with np.load(checkpoint_path) as saved:
-            noise = saved["noise"].copy()
-            rng.bit_generator.state = json.loads(str(saved["rng_state"]))
+        try:
+            with np.load(checkpoint_path) as saved:
+                noise = saved["noise"].copy()
+                rng.bit_generator.state = json.loads(str(saved["rng_state"]))
+        except Exception as err:  # as the simulator's own checkpoints do (simulator.checkpoint)
+            raise CorruptCheckpointError(f"{checkpoint_path}: not a readable checkpoint ({err})") from None
         resumed_from = noise.size * config.sample_every
     while noise.size < n_total:
         m = min(per_chunk, n_total - noise.size)
