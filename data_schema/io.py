@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import secrets
 from pathlib import Path
@@ -57,6 +58,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes | memoryview) -> Pat
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The sha256 of a file's content in hex: how a sweep records, and later checks, the run.nc it wrote."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def write_dataset(ds: xr.Dataset, path: str | os.PathLike, *, validate: bool = True) -> Path:

@@ -11,7 +11,7 @@ import pytest
 
 from data_schema import FLOW_CURVES, read_dataset, write_dataset
 from scalingrheo.cli import main
-from scalingrheo.collect import collect_run, collect_runs, merge_replica_points
+from scalingrheo.importers.collect import IncompleteSweepWarning, collect_run, collect_runs, merge_replica_points
 from simulator.config import SimulationConfig
 from simulator.sweep import Sweep, run_sweep
 from test_sweep_runners import ar1_runner, toy_steady
@@ -128,7 +128,9 @@ def test_merge_of_identical_means_keeps_the_error(tmp_path):
 def test_unfinished_points_are_listed_and_an_empty_input_is_an_error(tmp_path):
     sweep = Sweep(phi=(0.5,), gamma_dot_star=(0.1, 1.0), N=(20,), strain=(3.0,), settings={"sample_every": 0.01})
     run_sweep(sweep, tmp_path, runner=ar1_runner, progress=False, only=[0])
-    ds = collect_runs(tmp_path)
+    missing_id = sweep.state_points()[1].id
+    with pytest.warns(IncompleteSweepWarning, match=f"1 of 2 state point.*left out: points/{missing_id}"):
+        ds = collect_runs(tmp_path)
     assert ds.sizes["point"] == 1
     missing = json.loads(ds.attrs["provenance"])["points_without_run"]
     assert missing == [f"{tmp_path}/points/{sweep.state_points()[1].id}"]

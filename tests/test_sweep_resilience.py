@@ -14,7 +14,7 @@ import pytest
 import xarray as xr
 
 from data_schema import read_dataset
-from scalingrheo.collect import collect_runs
+from scalingrheo.importers.collect import collect_runs
 from simulator.sweep import POINTS_DIR, Sweep, dask_executor, read_status, run_sweep
 from test_sweep_runners import ar1_runner
 

@@ -9,7 +9,7 @@ import pytest
 
 import simulator
 from data_schema import read_dataset
-from scalingrheo.collect import collect_runs
+from scalingrheo.importers.collect import collect_runs
 from simulator.sweep import POINTS_DIR, Sweep, default_runner, read_status, run_sweep
 
 SETTINGS = {"sample_every": 0.02, "checkpoint_every": 0.04}

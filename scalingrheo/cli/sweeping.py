@@ -42,13 +42,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     c = sub.add_parser(
         "collect", help="average every run of a sweep into a flow-curve set",
         description="Steady-state means (MSER-5 transient, blocking error bars) of every run become one "
-                    "FLOW_CURVES point each; jammed runs stay in with valid = False.",
+                    "FLOW_CURVES point each; jammed runs stay in with valid = False. Sweep points without a "
+                    "finished run, or whose run.nc changed since it was written, are left out with a warning.",
     )
     c.add_argument("inputs", nargs="+", help="sweep directories and/or run .nc files")
     c.add_argument("-o", "--out", required=True, help="flow-curve set to write (.nc)")
     c.add_argument("--merge-replicas", action="store_true", help="average replicas of a state point (off: one point per run)")
     c.add_argument("--discard", default="auto", help="'auto' (MSER-5), 'none', or a strain below which samples are dropped")
     c.add_argument("--eta-r-max", type=float, default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
+    c.add_argument("--require-complete", action="store_true",
+                   help="exit 1 without writing if a sweep has points without a finished run or runs changed since "
+                        "they were written (default: leave them out with a warning line)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=run_collect_command)
 
@@ -87,7 +91,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 
 def run_collect_command(args: argparse.Namespace) -> int:
     from data_schema import write_dataset
-    from scalingrheo.collect import ETA_R_MAX, collect_runs
+    from scalingrheo.importers.collect import ETA_R_MAX, IncompleteSweepWarning, collect_runs
 
     if args.discard == "auto":
         discard = "auto"
@@ -104,7 +108,11 @@ def run_collect_command(args: argparse.Namespace) -> int:
                           eta_r_max=args.eta_r_max if args.eta_r_max is not None else ETA_R_MAX,
                           progress=not args.no_progress)
     for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
+        for line in str(w.message).splitlines():
+            print(f"warning: {line}", file=sys.stderr)
+    if args.require_complete and any(issubclass(w.category, IncompleteSweepWarning) for w in caught):
+        print(f"scalingrheo collect: {args.out} not written: the sweep is incomplete (--require-complete)", file=sys.stderr)
+        return 1
     write_dataset(ds, args.out)
     valid = ds["valid"].values
     print(f"wrote {args.out}: {valid.size} point(s), {int(valid.sum())} valid")

@@ -22,13 +22,13 @@ from simulator.sweep.execute import (
 from simulator.sweep.grid import GRID_KEYS, StatePoint, Sweep, SweepError, point_id
 from simulator.sweep.store import (
     CHECKPOINT_FILE, LOCK_FILE, MANIFEST_FILE, MANIFESTS_DIR, POINTS_DIR, RUN_FILE, STATUS_FILE, SWEEP_FILE,
-    point_state, prepare_sweep_dir, read_manifest, read_manifests, read_status, runner_name, sweep_status,
+    point_state, prepare_sweep_dir, read_manifest, read_status, runner_name, sweep_status,
 )
 
 __all__ = [
     "CHECKPOINT_FILE", "GRID_KEYS", "LOCK_FILE", "MANIFEST_FILE", "MANIFESTS_DIR", "POINTS_DIR", "RUN_FILE",
     "STATUS_FILE", "SWEEP_FILE", "PointOutcome", "PointTask", "StatePoint", "Sweep", "SweepError", "SweepReport",
     "dask_executor", "default_runner", "jobqueue_cluster", "load_runner", "point_id", "point_state",
-    "prepare_sweep_dir", "read_manifest", "read_manifests", "read_status", "run_point", "run_sweep",
+    "prepare_sweep_dir", "read_manifest", "read_status", "run_point", "run_sweep",
     "runner_name", "slurm_script", "sweep_status",
 ]

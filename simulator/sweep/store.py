@@ -4,7 +4,8 @@
 
     out_dir/sweep.toml                    the sweep, as last run
     out_dir/manifest.json                 every state point of the last sweep: index, id, replica, config
-    out_dir/manifests/<key>.json          the manifest of every sweep ever run into the directory
+    out_dir/manifests/<key>.json          the manifest of every sweep ever run into the directory (what
+                                          scalingrheo collect reads)
     out_dir/manifests/<key>.toml          ... and its sweep file (<key>: a hash of the manifest)
     out_dir/points/<id>/run.nc            the RUN dataset (written atomically, last)
     out_dir/points/<id>/checkpoint.npz    the runner's checkpoint while a point is running
@@ -29,12 +30,13 @@ from pathlib import Path
 from typing import Any
 
 from data_schema import RUN, atomic_write_bytes, read_dataset
+from data_schema.io import file_sha256
 from simulator.sweep.grid import StatePoint, Sweep
 
 __all__ = [
     "CHECKPOINT_FILE", "LOCK_FILE", "MANIFEST_FILE", "MANIFESTS_DIR", "POINTS_DIR", "RUN_FILE", "STATES",
-    "STATUS_FILE", "SWEEP_FILE", "file_sha256", "holder_is_gone", "point_state", "prepare_sweep_dir", "read_manifest",
-    "read_manifests", "read_status", "remove_temporaries", "run_is_current", "runner_name", "sweep_status",
+    "STATUS_FILE", "SWEEP_FILE", "holder_is_gone", "point_state", "prepare_sweep_dir", "read_manifest",
+    "read_status", "remove_temporaries", "run_is_current", "runner_name", "sweep_status",
 ]
 
 RUN_FILE = "run.nc"
@@ -65,15 +67,6 @@ def read_status(point_dir: str | os.PathLike) -> dict[str, Any]:
     except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
         return {"state": "pending"}
     return status if isinstance(status, dict) and status.get("state") in STATES else {"state": "pending"}
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """The sha256 of a file's content, in hex (what a done point's status records of its run.nc)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _run_is_valid(path: Path) -> bool:
@@ -269,27 +262,6 @@ def read_manifest(out_dir: str | os.PathLike) -> dict[str, Any]:
         return json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not a readable sweep manifest ({err})") from None
-
-
-def read_manifests(out_dir: str | os.PathLike) -> list[dict[str, Any]]:
-    """The manifests of every sweep run into a directory, oldest first (the last one's if none was kept).
-
-    Directories written before manifests were kept have only ``manifest.json``; it is included
-    whenever it is not one of the kept ones.
-    """
-    out = Path(out_dir)
-    kept = sorted((out / MANIFESTS_DIR).glob("*.json"), key=lambda p: (p.stat().st_mtime_ns, p.name))
-    manifests = []
-    for path in kept:
-        try:
-            manifests.append(json.loads(path.read_text()))
-        except (ValueError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not a readable sweep manifest ({err})") from None
-    last = read_manifest(out)
-    ids = [p["id"] for p in last["points"]]
-    if not any([p["id"] for p in m["points"]] == ids and m.get("name") == last.get("name") for m in manifests):
-        manifests.append(last)
-    return manifests
 
 
 def sweep_status(out_dir: str | os.PathLike) -> dict[str, list[int]]:
