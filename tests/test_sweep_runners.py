@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import signal
 import time
 
 import numpy as np
@@ -155,6 +156,15 @@ def failing_runner(config, *, checkpoint_path=None, progress=True):
     if config.phi > 0.52:
         raise FloatingPointError(f"overlap blew up at phi = {config.phi}")
     return _ar1(config, checkpoint_path, progress)
+
+
+def lost_worker_runner(config, *, checkpoint_path=None, progress=True):
+    """``slow_ar1_runner``, except that its process kills itself (SIGKILL) on the point with phi > 0.52
+    and the largest gamma_dot* of the test grids (10): a worker lost to the out-of-memory killer."""
+    if config.phi > 0.52 and config.gamma_dot_star > 5:
+        time.sleep(0.2)  # let the other worker get into its own point first
+        os.kill(os.getpid(), signal.SIGKILL)
+    return slow_ar1_runner(config, checkpoint_path=checkpoint_path, progress=progress)
 
 
 # -- the runners themselves --------------------------------------------------------------------

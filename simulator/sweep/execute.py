@@ -92,8 +92,8 @@ def run_point(task: PointTask) -> PointOutcome:
     failures to write (a full disk), as far as the status can still be written. Temporary files
     a killed writer left behind are removed first. A checkpoint the runner cannot read
     (:class:`simulator.checkpoint.CorruptCheckpointError`) is set aside as
-    ``checkpoint.npz.corrupt``: the point fails, and restarts from the beginning on the next
-    run with ``retry_failed``. The finished point's status records the sha256 of its run.nc.
+    ``checkpoint.npz.corrupt`` and the point restarts from the beginning (its status says so
+    under ``restarted``). The finished point's status records the sha256 of its run.nc.
     """
     point, point_dir = task.point, Path(task.point_dir)
     point_dir.mkdir(parents=True, exist_ok=True)
@@ -107,11 +107,10 @@ def run_point(task: PointTask) -> PointOutcome:
             if previous.get("state") != "done":  # finished by a worker that died before saying so
                 _record(point_dir, {**previous, "state": "done", "run_sha256": file_sha256(run_path)})
             return PointOutcome(point.index, point.id, "skipped")
-        resumed = checkpoint.exists()
         status = {
             "state": "running", "id": point.id, "index": point.index, "replica": point.replica,
             "attempts": int(previous.get("attempts", 0)) + 1, "started": _now(),
-            "host": socket.gethostname(), "pid": os.getpid(), "resumed": resumed,
+            "host": socket.gethostname(), "pid": os.getpid(), "resumed": checkpoint.exists(),
             "runner": runner_name(task.runner), "run_token": task.run_token,
         }
         start = time.perf_counter()
@@ -119,10 +118,7 @@ def run_point(task: PointTask) -> PointOutcome:
         _CURRENT = (point_dir, status)
         try:
             _write_json(point_dir / STATUS_FILE, status)
-            # runners without a threads parameter keep working at the default of one thread
-            options = {"threads": task.threads} if task.threads != 1 else {}
-            ds = task.runner(point.config, checkpoint_path=checkpoint, progress=task.progress, **options)
-            ds = ds.assign_attrs(point_id=point.id, replica=point.replica)
+            ds = _run_runner(task, checkpoint, status)
             write_dataset(ds, run_path)
             checkpoint.unlink(missing_ok=True)
             status.update(state="done", finished=_now(), elapsed_s=time.perf_counter() - start,
@@ -131,15 +127,28 @@ def run_point(task: PointTask) -> PointOutcome:
         except Exception as err:  # recorded, not raised: the other points go on
             elapsed = time.perf_counter() - start
             text = f"{type(err).__name__}: {err}"
-            if _is_corrupt_checkpoint(err) and checkpoint.exists():
-                checkpoint.replace(point_dir / (CHECKPOINT_FILE + ".corrupt"))
-                text += "; the checkpoint was set aside as checkpoint.npz.corrupt: retry_failed (--retry-failed) restarts the point"
             status.update(state="failed", finished=_now(), elapsed_s=elapsed, error=text, traceback=traceback.format_exc())
             text += _record(point_dir, status)
-            return PointOutcome(point.index, point.id, "failed", resumed, text, elapsed)
+            return PointOutcome(point.index, point.id, "failed", status["resumed"], text, elapsed)
         finally:
             _CURRENT = None
-        return PointOutcome(point.index, point.id, "done", resumed, "", status["elapsed_s"])
+        return PointOutcome(point.index, point.id, "done", status["resumed"], "", status["elapsed_s"])
+
+
+def _run_runner(task: PointTask, checkpoint: Path, status: dict[str, Any]):
+    """The runner's dataset for the task's point; a corrupt checkpoint is set aside and the point restarted."""
+    # runners without a threads parameter keep working at the default of one thread
+    options = {"threads": task.threads} if task.threads != 1 else {}
+    try:
+        ds = task.runner(task.point.config, checkpoint_path=checkpoint, progress=task.progress, **options)
+    except Exception as err:
+        if not (_is_corrupt_checkpoint(err) and checkpoint.exists()):
+            raise
+        checkpoint.replace(checkpoint.with_name(CHECKPOINT_FILE + ".corrupt"))
+        status.update(resumed=False, restarted=f"{type(err).__name__}: {err}; set aside as {CHECKPOINT_FILE}.corrupt")
+        _write_json(checkpoint.parent / STATUS_FILE, status)
+        ds = task.runner(task.point.config, checkpoint_path=checkpoint, progress=task.progress, **options)
+    return ds.assign_attrs(point_id=task.point.id, replica=task.point.replica)
 
 
 def _record(point_dir: Path, status: dict[str, Any]) -> str:
