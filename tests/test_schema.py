@@ -157,9 +157,10 @@ def test_failed_write_keeps_the_old_file(flow_curves, tmp_path, monkeypatch):
     before = path.read_bytes()
 
     def crash(self, *args, **kwargs):
-        with open(args[0], "wb") as fh:  # half a file, then the crash
-            fh.write(b"\x89HDF partial")
-        raise OSError("disk full")
+        if args and args[0] is not None:  # given a path: half a file, then the crash
+            with open(args[0], "wb") as fh:
+                fh.write(b"\x89HDF partial")
+        raise OSError("disk full")  # (write_dataset builds the file in memory: no path)
 
     monkeypatch.setattr(xr.Dataset, "to_netcdf", crash)
     changed = flow_curves.copy(deep=True)
