@@ -20,23 +20,10 @@ from simulator.checkpoint import CorruptCheckpointError, load_checkpoint
 from simulator.config import SimulationConfig
 from simulator.sweep import POINTS_DIR, PointTask, Sweep, point_state, read_status, run_point, run_sweep, sweep_status
 from simulator.sweep.store import _point_lock
+from test_sweep_resilience import CLI, SWEEP, states
 from test_sweep_runners import ar1_runner, crash_once_runner, lost_worker_runner
 
 TESTS = Path(__file__).parent
-CLI = [sys.executable, "-c", "import sys; from scalingrheo.cli import main; sys.exit(main())"]
-SWEEP = """\
-name = "orphans"
-[grid]
-phi = [0.53]
-gamma_dot_star = [0.05, 0.5, 5.0]
-N = 20
-strain = 2.0
-[replicas]
-count = 2
-[config]
-sample_every = 0.01
-checkpoint_every = 0.25
-"""
 GONE_WITHIN_S = 5.0  # PR_SET_PDEATHSIG acts at once; the fallback thread polls every 0.5 s
 
 
@@ -61,10 +48,6 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
-
-
-def states(out_dir: Path) -> dict[str, str]:
-    return {d.name: read_status(d)["state"] for d in (out_dir / POINTS_DIR).iterdir()} if (out_dir / POINTS_DIR).exists() else {}
 
 
 def small_sweep(**changes) -> Sweep:
