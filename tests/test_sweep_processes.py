@@ -154,9 +154,14 @@ def test_temporaries_of_a_killed_writer_are_removed_on_resume(tmp_path):
     left = [point_dir / ".run.nc.12345.abcd.tmp", point_dir / ".checkpoint.npz.12345.ef01.tmp"]
     for tmp in left:
         tmp.write_bytes(b"half a file")
+    stale, fresh = tmp_path / ".manifest.json.12345.abcd.tmp", tmp_path / ".manifest.json.67890.abcd.tmp"
+    for tmp in (stale, fresh):
+        tmp.write_bytes(b"{")
+    hour_ago = stale.stat().st_mtime - 3600
+    os.utime(stale, (hour_ago, hour_ago))  # a killed sweep's; the fresh one may be another sweep's, writing now
     report = run_sweep(sweep, tmp_path, runner=ar1_runner, progress=False, retry_failed=True)
     assert report.ok and len(report.resumed) == 1
-    assert not any(tmp.exists() for tmp in left)
+    assert not any(tmp.exists() for tmp in left) and not stale.exists() and fresh.exists()
 
 
 def test_a_point_left_running_by_a_dead_process_is_not_busy(tmp_path):

@@ -134,14 +134,25 @@ def point_state(out_dir: str | os.PathLike, point: StatePoint) -> str:
     return "pending"
 
 
-def remove_temporaries(point_dir: str | os.PathLike) -> list[Path]:
-    """Delete the temporary files (``.*.tmp``) a killed writer left in a point directory; returns them.
+STALE_TEMPORARY_S = 600.0
+"""A temporary file of the sweep directory itself older than this is a killed writer's (its writes take well under a second)."""
 
-    Call it only while holding the point's lock: a live writer's temporary is never removed.
+
+def remove_temporaries(directory: str | os.PathLike, older_than_s: float = 0.0) -> list[Path]:
+    """Delete the temporary files (``.*.tmp``) killed writers left in a directory; returns them.
+
+    In a point directory call it while holding the point's lock (no live writer is there); in a
+    shared directory give ``older_than_s``, so that another process's write in progress is kept.
     """
     removed = []
-    for tmp in Path(point_dir).glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
+    now = time.time()
+    for tmp in Path(directory).glob(".*.tmp"):
+        try:
+            if older_than_s and now - tmp.stat().st_mtime < older_than_s:
+                continue
+            tmp.unlink()
+        except FileNotFoundError:  # its writer finished or another cleaner was first
+            continue
         removed.append(tmp)
     return removed
 
@@ -223,6 +234,9 @@ def runner_name(runner: Callable[..., Any]) -> str:
 def prepare_sweep_dir(sweep: Sweep, out_dir: str | os.PathLike, runner: Callable[..., Any] | None = None) -> list[StatePoint]:
     """Create out_dir with sweep.toml, the manifests and a status file per new point.
 
+    Temporary files of the directory itself left by a killed sweep (older than
+    :data:`STALE_TEMPORARY_S`) are removed; those of a point are removed when it next runs.
+
     ``manifest.json`` describes this sweep; ``manifests/<key>.json`` (with its sweep file beside
     it) keeps it for good, so that a second sweep run into the same directory adds its manifest
     instead of replacing the first one's. Existing point directories are kept: ids are content
@@ -230,6 +244,8 @@ def prepare_sweep_dir(sweep: Sweep, out_dir: str | os.PathLike, runner: Callable
     """
     out = Path(out_dir)
     (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
+    for directory in (out, out / MANIFESTS_DIR):
+        remove_temporaries(directory, older_than_s=STALE_TEMPORARY_S)
     points = sweep.state_points()
     text = sweep.to_toml()
     manifest = {
