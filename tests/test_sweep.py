@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import subprocess
 import sys
 import tomllib
@@ -307,6 +308,7 @@ def test_a_point_held_by_another_process_is_not_run_twice(tmp_path):
         assert mine
         outcome = run_point(PointTask(p, str(point_dir), ar1_runner))
     assert outcome.state == "busy" and not (point_dir / "run.nc").exists()
+    assert outcome.error == f"held by pid {os.getpid()} on {socket.gethostname()}"
     assert run_point(PointTask(p, str(point_dir), ar1_runner)).state == "done"
 
 

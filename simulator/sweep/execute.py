@@ -36,7 +36,7 @@ from simulator.config import SimulationConfig
 from simulator.sweep.grid import StatePoint, Sweep, select_points
 from simulator.sweep.store import (
     CHECKPOINT_FILE, POINTS_DIR, RUN_FILE, STATUS_FILE, _is_finished, _now, _point_lock, _write_json, file_sha256,
-    holder_is_gone, point_state, prepare_sweep_dir, read_status, remove_temporaries, runner_name,
+    holder_is_gone, lock_holder, point_state, prepare_sweep_dir, read_status, remove_temporaries, runner_name,
 )
 from simulator.threads import check_threads
 
@@ -71,7 +71,7 @@ class PointOutcome:
     resumed : bool
         The runner was given an existing checkpoint.
     error : str
-        The error text of a failed point (empty otherwise).
+        The error text of a failed point, who holds a busy one (empty otherwise).
     elapsed : float
         Wall time of the run in seconds (0 if it did not run).
     """
@@ -100,7 +100,7 @@ def run_point(task: PointTask) -> PointOutcome:
     run_path, checkpoint = point_dir / RUN_FILE, point_dir / CHECKPOINT_FILE
     with _point_lock(point_dir) as locked:
         if not locked:
-            return PointOutcome(point.index, point.id, "busy")
+            return PointOutcome(point.index, point.id, "busy", error=lock_holder(point_dir))
         remove_temporaries(point_dir)
         previous = read_status(point_dir)
         if _is_finished(point_dir, previous):
@@ -334,6 +334,8 @@ class SweepReport:
                 f"{len(self.failed)} failed, {len(self.busy)} busy elsewhere, {len(self.resumed)} resumed from a checkpoint")
         for o in self.failed:
             text += f"\n  failed: point {o.index} ({o.id}): {o.error.splitlines()[0] if o.error else '?'}"
+        for o in self.busy:
+            text += f"\n  busy: point {o.index} ({o.id}): {o.error}"
         return text
 
 

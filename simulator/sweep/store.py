@@ -35,7 +35,7 @@ from simulator.sweep.grid import StatePoint, Sweep
 
 __all__ = [
     "CHECKPOINT_FILE", "LOCK_FILE", "MANIFEST_FILE", "MANIFESTS_DIR", "POINTS_DIR", "RUN_FILE", "STATES",
-    "STATUS_FILE", "SWEEP_FILE", "holder_is_gone", "point_state", "prepare_sweep_dir", "read_manifest",
+    "STATUS_FILE", "SWEEP_FILE", "holder_is_gone", "lock_holder", "point_state", "prepare_sweep_dir", "read_manifest",
     "read_status", "remove_temporaries", "run_is_current", "runner_name", "sweep_status",
 ]
 
@@ -220,6 +220,18 @@ def _pid_file_lock(path: Path, me: Mapping[str, Any]) -> Iterator[bool]:
             path.unlink(missing_ok=True)
         return
     yield False
+
+
+def lock_holder(point_dir: str | os.PathLike) -> str:
+    """Who holds a point's lock, as a phrase ("held by pid 123 on node7"), from what the lock file records."""
+    for name in (LOCK_FILE, LOCK_FILE + ".pid"):
+        try:
+            holder = json.loads((Path(point_dir) / name).read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(holder, dict) and "pid" in holder:
+            return f"held by pid {holder['pid']} on {holder.get('host', '?')}"
+    return "held by another process"
 
 
 def runner_name(runner: Callable[..., Any]) -> str:
