@@ -96,6 +96,41 @@ def test_workers_die_with_the_parent_and_a_rerun_resumes(tmp_path, sig):
     assert not list(out.rglob(".*.tmp"))
 
 
+WATCHED_CHILD = """
+import multiprocessing, os, sys, time
+from simulator.sweep import execute
+
+def child(parent):
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # not holding the test's pipe open
+    sys.platform = "darwin"  # as where there is no prctl: only the watching thread
+    execute._init_worker(parent)
+    time.sleep(60)
+
+if __name__ == "__main__":
+    worker = multiprocessing.get_context("fork").Process(target=child, args=(os.getpid(),))
+    worker.start()
+    print(worker.pid, flush=True)
+    time.sleep(0.5)
+    os._exit(0)  # the parent dies without a word to its child
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process table from /proc; forks")
+def test_without_prctl_the_watching_thread_ends_an_orphaned_worker(tmp_path):
+    script = tmp_path / "orphan.py"
+    script.write_text(WATCHED_CHILD)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    child = int(done.stdout.split()[0])
+    try:
+        deadline = time.monotonic() + GONE_WITHIN_S
+        while alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not alive(child), f"the orphaned worker is still running {GONE_WITHIN_S} s after its parent died"
+    finally:
+        if alive(child):
+            os.kill(child, signal.SIGKILL)
+
+
 @pytest.mark.filterwarnings("ignore::scalingrheo.steady.ShortRunWarning")
 def test_a_lost_worker_fails_only_its_own_point(tmp_path):
     sweep = small_sweep()

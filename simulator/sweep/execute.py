@@ -361,6 +361,8 @@ def run_sweep(
     executor : concurrent.futures.Executor, optional
         Where the points run (a dask ``Client.get_executor()`` works too). Default: a local
         process pool of ``max_workers`` workers, or this process when ``max_workers == 1``.
+        The local pool's workers die with this process however it dies, and a lost worker
+        fails only the point it was running (the others run on a fresh pool).
     runner : callable, optional
         ``runner(config, *, checkpoint_path, progress) -> RUN dataset``; top-level and picklable.
         Default :func:`simulator.simulate`.
