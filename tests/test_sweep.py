@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import subprocess
 import sys
 import tomllib
@@ -23,7 +24,8 @@ from simulator.sweep import (
     POINTS_DIR, Sweep, SweepError, point_id, point_state, prepare_sweep_dir, read_status,
     run_point, run_sweep, slurm_script, sweep_status,
 )
-from simulator.sweep import PointTask, _point_lock
+from simulator.sweep import PointTask
+from simulator.sweep.store import _point_lock
 from test_sweep_runners import ar1_runner, crash_once_runner, failing_runner
 
 TOML = """\
@@ -306,6 +308,7 @@ def test_a_point_held_by_another_process_is_not_run_twice(tmp_path):
         assert mine
         outcome = run_point(PointTask(p, str(point_dir), ar1_runner))
     assert outcome.state == "busy" and not (point_dir / "run.nc").exists()
+    assert outcome.error == f"held by pid {os.getpid()} on {socket.gethostname()}"
     assert run_point(PointTask(p, str(point_dir), ar1_runner)).state == "done"
 
 

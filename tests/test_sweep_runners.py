@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import signal
 import time
 
 import numpy as np
@@ -24,6 +25,7 @@ import pytest
 from scipy.optimize import brentq
 
 from data_schema import RUN, atomic_write_bytes
+from simulator.checkpoint import CorruptCheckpointError
 from simulator.config import SimulationConfig
 
 PHI_0, PHI_MU = 0.70, 0.62  # frictionless / frictional jamming of the toy flow curve
@@ -69,9 +71,12 @@ def _ar1(config: SimulationConfig, checkpoint_path=None, progress=False, *, slee
     noise = np.empty(0)
     resumed_from = 0.0
     if checkpoint_path is not None and os.path.exists(checkpoint_path):
-        with np.load(checkpoint_path) as saved:
-            noise = saved["noise"].copy()
-            rng.bit_generator.state = json.loads(str(saved["rng_state"]))
+        try:
+            with np.load(checkpoint_path) as saved:
+                noise = saved["noise"].copy()
+                rng.bit_generator.state = json.loads(str(saved["rng_state"]))
+        except Exception as err:  # as the simulator's own checkpoints do (simulator.checkpoint)
+            raise CorruptCheckpointError(f"{checkpoint_path}: not a readable checkpoint ({err})") from None
         resumed_from = noise.size * config.sample_every
     while noise.size < n_total:
         m = min(per_chunk, n_total - noise.size)
@@ -151,6 +156,15 @@ def failing_runner(config, *, checkpoint_path=None, progress=True):
     if config.phi > 0.52:
         raise FloatingPointError(f"overlap blew up at phi = {config.phi}")
     return _ar1(config, checkpoint_path, progress)
+
+
+def lost_worker_runner(config, *, checkpoint_path=None, progress=True):
+    """``slow_ar1_runner``, except that its process kills itself (SIGKILL) on the point with phi > 0.52
+    and the largest gamma_dot* of the test grids (10): a worker lost to the out-of-memory killer."""
+    if config.phi > 0.52 and config.gamma_dot_star > 5:
+        time.sleep(0.2)  # let the other worker get into its own point first
+        os.kill(os.getpid(), signal.SIGKILL)
+    return slow_ar1_runner(config, checkpoint_path=checkpoint_path, progress=progress)
 
 
 # -- the runners themselves --------------------------------------------------------------------
