@@ -136,7 +136,7 @@ def activity_figure(df, out):
 
 
 def main(argv=None):
-    from scalingrheo.report import default_data_path
+    from scalingrheo.data import default_data_path
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("flow", nargs="?", default=None)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -78,8 +79,15 @@ def write_dataset(ds: xr.Dataset, path: str | os.PathLike, *, validate: bool = T
     return path
 
 
+class NotNetCDFError(ValueError):
+    """A file to read is not netCDF/HDF5, or is truncated: the message names the file on one line."""
+
+
 def read_dataset(path: str | os.PathLike, kind: str | None = None, *, validate: bool = True) -> xr.Dataset:
     """Read a dataset written by :func:`write_dataset` into memory and validate it.
+
+    A missing path raises FileNotFoundError, a directory IsADirectoryError, a file that is not
+    netCDF (empty, truncated, text, another format) :class:`NotNetCDFError` with one line.
 
     Parameters
     ----------
@@ -93,8 +101,16 @@ def read_dataset(path: str | os.PathLike, kind: str | None = None, *, validate: 
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
-    with xr.open_dataset(path, engine=ENGINE) as opened:
-        ds = opened.load()
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a netCDF file", str(path))
+    try:
+        with xr.open_dataset(path, engine=ENGINE) as opened:
+            ds = opened.load()
+    except OSError as err:
+        if err.errno in (errno.EACCES, errno.EPERM):
+            raise PermissionError(errno.EACCES, "permission denied", str(path)) from None
+        # h5py's message for a truncated file or one of another format runs to tens of lines
+        raise NotNetCDFError(f"{path} is not a readable netCDF file (truncated or another format)") from None
     if kind is not None and ds.attrs.get("schema") != kind:
         raise ValueError(f"{path} holds a {ds.attrs.get('schema')!r} dataset, expected {kind!r}")
     if validate:

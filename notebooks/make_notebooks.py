@@ -66,7 +66,7 @@ from simulator import SimulationConfig, simulate
 from scalingrheo import plotting
 from scalingrheo.collapse import fit_collapse
 from scalingrheo.collect import collect_runs
-from scalingrheo.report import load_flow_curves
+from scalingrheo.data import load_flow_curves
 from scalingrheo.steady import ShortRunWarning
 
 QUICK = os.environ.get("SCALINGRHEO_NOTEBOOK_QUICK", "") not in ("", "0")
@@ -140,7 +140,7 @@ plt.show()"""),
     ("md", """\
 ## The collapse of the shipped flow-curve set
 
-`scalingrheo.report.load_flow_curves()` reads the default set shipped with the package (through
+`scalingrheo.data.load_flow_curves()` reads the default set shipped with the package (through
 `importlib.resources`, so it also works from an installed wheel). Its `provenance` attribute says how
 it was made; read `scalingrheo/data/README.md` before drawing physical conclusions from it. The fit
 uses one free $C_i$ per volume fraction and the Ramaswamy crossover form; the bootstrap resamples
@@ -360,7 +360,7 @@ import pandas as pd
 from scalingrheo import plotting
 from scalingrheo.collapse import fit_collapse
 from scalingrheo.phase import phase_diagram, paper_model, phi_J, dst_boundary
-from scalingrheo.report import load_flow_curves
+from scalingrheo.data import load_flow_curves
 
 QUICK = os.environ.get("SCALINGRHEO_NOTEBOOK_QUICK", "") not in ("", "0")
 GRID = 120 if QUICK else 400"""),

@@ -13,7 +13,7 @@ from data_schema import FLOW_CURVES, read_dataset
 from scalingrheo.data.make_default_data import (
     COMMANDS, build_default_flow_curves, f_r_for_sigma_star, plan_activity,
 )
-from scalingrheo.report import DEFAULT_DATA
+from scalingrheo.data import DEFAULT_DATA
 from simulator.sweep import Sweep, run_sweep
 from test_sweep_runners import ar1_runner, toy_steady
 

@@ -14,7 +14,8 @@ from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
 from scalingrheo import plotting
 from scalingrheo.cli import main
 from scalingrheo.data.make_synthetic_data import COMMAND, make_synthetic_flow_curves
-from scalingrheo.report import SYNTHETIC_DATA, Report, load_flow_curves, make_report
+from scalingrheo.data import SYNTHETIC_DATA, load_flow_curves
+from scalingrheo.report import Report, make_report
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
 SYNTHETIC_FIGURES = ("flow_curves", "activity_scans", "force_chains", "collapse", "cardy", "anisotropy", "onset_f",

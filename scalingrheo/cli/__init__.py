@@ -1,14 +1,32 @@
 """The ``scalingrheo`` command: one subcommand per module in :data:`COMMANDS`.
 
 Each command module defines ``register(subparsers)``, which adds its parser and sets
-``func(args) -> int`` as the parser default.
+``func(args) -> int`` as the parser default. ``register`` imports only the standard library and
+:mod:`scalingrheo.cli.options`: the numerical libraries are imported by the command functions, so
+that ``scalingrheo --help`` answers at once.
+
+Errors end in one line on stderr (see :func:`main`):
+
+* exit 2 for what the user can fix: a bad option (argparse, checked by the ``type=`` functions of
+  :mod:`scalingrheo.cli.options`), a bad file or dataset (:class:`ValueError`, including the
+  schema and import errors of :mod:`data_schema.errors`), a missing, unreadable or unwritable
+  path, a full or read-only disk;
+* exit 130 on Ctrl-C;
+* exit 141 when the reader of the output goes away (``scalingrheo info x.nc | head``), silently,
+  as other Unix tools do;
+* exit 1 for an internal error (a bug): one line saying so, the traceback in a log file.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import sys
+import tempfile
+import traceback
+import warnings
 
 # Modules of scalingrheo.cli, each contributing one or more subcommands.
 COMMANDS: tuple[str, ...] = (
@@ -20,9 +38,30 @@ COMMANDS: tuple[str, ...] = (
     "scalingrheo.cli.demo",
 )
 
+#: OS errors the user causes and can fix: a path that is missing, not a directory or not allowed,
+#: a full or read-only disk, too long a name.
+USER_OS_ERRORS = frozenset({
+    errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIST, errno.EACCES, errno.EPERM, errno.ENOSPC,
+    errno.EDQUOT, errno.EROFS, errno.ENAMETOOLONG, errno.ELOOP, errno.EFBIG,
+})
+
+#: Exit codes of :func:`main`.
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 130, 141
+
+#: At most this many of an error's listed problems are shown on its one line.
+SHOWN_PROBLEMS = 5
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (the usage is one ``--help`` away)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    """The parser of every subcommand (imports no numerical library)."""
+    parser = _Parser(
         prog="scalingrheo",
         description="Scaling collapse, phase diagrams and simulations of shear-thickening suspensions.",
     )
@@ -32,18 +71,91 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def one_line(err: BaseException) -> str:
+    """An exception's message on one line: a list of problems is joined with "; " (at most
+    :data:`SHOWN_PROBLEMS` of them), an OS error names its path."""
+    if isinstance(err, OSError) and err.filename is not None and err.strerror:
+        where = f"{err.filename}" + (f" -> {err.filename2}" if err.filename2 is not None else "")
+        return f"{where}: {err.strerror}"
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    if not lines:
+        return type(err).__name__
+    head, items = lines[0], [line.removeprefix("- ") for line in lines[1:]]
+    shown = items[:SHOWN_PROBLEMS]
+    if len(items) > len(shown):
+        shown.append(f"and {len(items) - len(shown)} more")
+    return head + (" " + "; ".join(shown) if shown else "")
+
+
+def is_user_error(err: BaseException) -> bool:
+    """Whether the user caused ``err`` and can fix it (bad input, bad path, full or read-only disk)."""
+    if isinstance(err, (ValueError, FileNotFoundError, FileExistsError, PermissionError, IsADirectoryError,
+                        NotADirectoryError)):
+        return True
+    return isinstance(err, OSError) and err.errno in USER_OS_ERRORS
+
+
+def _plain_warning(message, category, filename, lineno, file=None, line=None):
+    # A warning is a sentence for the user, not a source location.
+    print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
+def _silence_stdout() -> None:
+    # The reader is gone: point stdout at /dev/null, so that the interpreter's last flush is quiet.
     try:
-        return int(args.func(args) or 0)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout without a file descriptor (captured in tests)
+        pass
+
+
+def _log_internal_error(err: BaseException, argv: list[str]) -> str:
+    path = os.path.join(tempfile.gettempdir(), f"scalingrheo-{os.getpid()}.log")
+    try:
+        with open(path, "a", encoding="utf-8") as log:
+            log.write("scalingrheo " + " ".join(argv) + "\n")
+            log.write("".join(traceback.format_exception(err)))
+    except OSError:
+        return "(not written: the temporary directory is not writable)"
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``scalingrheo ARGV`` and return the exit code (see the module docstring).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``scalingrheo`` (default ``sys.argv[1:]``).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, or an option error already printed on one line
+        return stop.code if isinstance(stop.code, int) else EXIT_USAGE
+    name = f"scalingrheo {args.command}"
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = _plain_warning
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+        return code
     except KeyboardInterrupt:
-        print("interrupted; finished work is kept", file=sys.stderr)
-        return 130
-    except (ValueError, FileNotFoundError) as err:
-        # Our errors carry the file, line or variable; a traceback would hide that.
-        print(f"scalingrheo {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        print(f"{name}: interrupted; finished work is kept", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_PIPE
+    except Exception as err:  # noqa: BLE001 -- every error ends in one line
+        if is_user_error(err):
+            # Our errors carry the file, line or variable; a traceback would hide that.
+            print(f"{name}: error: {one_line(err)}", file=sys.stderr)
+            return EXIT_USAGE
+        log = _log_internal_error(err, argv)
+        print(f"{name}: internal error {type(err).__name__}: {one_line(err)} (a bug): the traceback is in {log}",
+              file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

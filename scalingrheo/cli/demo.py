@@ -12,11 +12,15 @@ from __future__ import annotations
 import argparse
 import time
 
+from scalingrheo.cli import options
+
+# scalingrheo.report.DEFAULT_BOOTSTRAP and DEFAULT_GRID, written out so that building the parser
+# imports no numerical library (tests/test_bad_inputs.py checks that they agree)
+DEFAULT_BOOTSTRAP = 100
+DEFAULT_GRID = 300
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID
-
     p = sub.add_parser("demo", help="fit, analyse and draw a flow-curve set (default: the shipped data); write a report",
                        description="The whole story on one data set: collapse fit with errors, collapse quality, Cardy "
                                    "analysis, phase diagrams at two activities, the paper's figures and report.md.")
@@ -27,15 +31,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="use the shipped SYNTHETIC set (the paper's fitted functions with noise) instead: the report "
                         "then compares the fit with the generating values")
     p.add_argument("-o", "--output", default="scalingrheo_demo", metavar="DIR", help="output directory (default scalingrheo_demo)")
-    p.add_argument("--bootstrap", type=int, default=None, metavar="N",
+    p.add_argument("--bootstrap", type=options.integer(0), default=None, metavar="N",
                    help=f"bootstrap replicates over phi curves (default {DEFAULT_BOOTSTRAP}; 0 with --quick)")
-    p.add_argument("--sigma-a", type=float, nargs="+", default=[0.0, 150.0], metavar="SIGMA_A",
+    p.add_argument("--sigma-a", type=options.non_negative, nargs="+", default=[0.0, 150.0], metavar="SIGMA_A",
                    help="sigma_a* of the phase diagrams (default 0 150; only 0 without a perturbation)")
     p.add_argument("--run", default=None, metavar="RUN.nc",
                    help="run dataset with a configuration snapshot, for the force-chain picture (default with the shipped "
                         "data: the shipped snapshot run; with your DATA: none)")
-    p.add_argument("--grid", type=int, default=None, help=f"phase-diagram grid points per axis (default {DEFAULT_GRID}; 60 with --quick)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    p.add_argument("--grid", type=options.integer(2), default=None, help=f"phase-diagram grid points per axis (default {DEFAULT_GRID}; 60 with --quick)")
+    p.add_argument("--seed", type=options.integer(0), default=0, help="seed of the bootstrap (default 0)")
     p.add_argument("--quick", action="store_true", help="no bootstrap and a coarse phase-diagram grid (for tests and a first look)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=run_demo)
@@ -44,11 +48,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID, load_flow_curves, load_run, make_report, num
+    from scalingrheo.data import load_flow_curves, load_run
+    from scalingrheo.report import make_report, num
 
     start = time.perf_counter()
     if args.data is not None and args.synthetic:
-        raise SystemExit("scalingrheo demo: give DATA or --synthetic, not both")
+        raise ValueError("give DATA or --synthetic, not both")
     flow, label = load_flow_curves(args.data, synthetic=args.synthetic)
     run, run_label = load_run(args.run) if (args.run or args.data is None) else (None, None)
     bootstrap = args.bootstrap if args.bootstrap is not None else (0 if args.quick else DEFAULT_BOOTSTRAP)

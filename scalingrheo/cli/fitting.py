@@ -17,11 +17,7 @@ import argparse
 import math
 from pathlib import Path
 
-import numpy as np
-
-from data_schema import read_dataset
-from scalingrheo.report import (cardy_figure, close_figure, fit_figures, write_cardy_files, write_fit_files,
-                                write_phase_files)
+from scalingrheo.cli import options
 
 PAPER_PHI0 = 0.64
 PAPER_PHI_MU = 0.58
@@ -43,11 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--initial", action="extend", nargs="+", default=[], metavar="NAME=VALUE", help="starting values, e.g. --initial phi0=0.64")
     f.add_argument("--bound", action="extend", nargs="+", default=[], metavar="NAME=LO:HI",
                    help="bounds, e.g. --bound delta=1:3 phi0=0.6:inf")
-    f.add_argument("--bootstrap", type=int, default=0, metavar="N", help="bootstrap replicates over phi curves (default 0)")
-    f.add_argument("--mcmc", type=int, default=0, metavar="N", help="emcee steps (default 0: none)")
+    f.add_argument("--bootstrap", type=options.integer(0), default=0, metavar="N", help="bootstrap replicates over phi curves (default 0)")
+    f.add_argument("--mcmc", type=options.integer(0), default=0, metavar="N", help="emcee steps (default 0: none)")
     f.add_argument("--loss", default="linear", choices=("linear", "soft_l1", "huber", "cauchy"), help="least-squares loss")
-    f.add_argument("--seed", type=int, default=0, help="seed of bootstrap and MCMC")
-    f.add_argument("--x-c", type=float, default=None, dest="x_c",
+    f.add_argument("--seed", type=options.integer(0), default=0, help="seed of bootstrap and MCMC")
+    f.add_argument("--x-c", type=options.positive, default=None, dest="x_c",
                    help="report in the gauge where the critical scaling variable is X_C (default 1)")
     f.add_argument("--figures", default=None, metavar="DIR", help="directory for figures (default FIT_figures beside FIT.nc)")
     f.add_argument("--no-figures", action="store_true", help="do not draw figures")
@@ -57,14 +53,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="H = x^2 F against |1/x - 1/x_c|: power laws far from and near x_c, local slopes, delta(x_c).")
     c.add_argument("fit", help="collapse_result (.nc)")
     c.add_argument("-o", "--output", default=".", metavar="DIR", help="output directory (default .)")
-    c.add_argument("--xc-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+    c.add_argument("--xc-range", type=options.positive, nargs=2, metavar=("LO", "HI"), default=None,
                    help="range of assumed x_c for delta(x_c), in the reported gauge (default x_c (1 +- 0.05))")
-    c.add_argument("--n-xc", type=int, default=41, help="number of x_c values (default 41)")
-    c.add_argument("--near", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+    c.add_argument("--n-xc", type=options.integer(2), default=41, help="number of x_c values (default 41)")
+    c.add_argument("--near", type=options.positive, nargs=2, metavar=("LO", "HI"), default=None,
                    help="xi range of the near-x_c power law (default the smallest decade of the data)")
-    c.add_argument("--far", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+    c.add_argument("--far", type=options.positive, nargs=2, metavar=("LO", "HI"), default=None,
                    help="xi range of the far power law (default the largest decade within 8 decades of x_c)")
-    c.add_argument("--x-c", type=float, default=None, dest="x_c", help="gauge to report in (default the fit's x_c)")
+    c.add_argument("--x-c", type=options.positive, default=None, dest="x_c", help="gauge to report in (default the fit's x_c)")
     c.add_argument("--all-points", action="store_true", help="also use points the fit left out")
     c.set_defaults(func=run_cardy)
 
@@ -75,19 +71,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--paper", action="store_true",
                    help="use the paper's fitted functions (sigma0 = 0.25, beta = 1, sigma_a0 = 125, alpha = 3.2, "
                         "C = 7.51 phi - 2.85, delta = 1.48) with the assumed phi0 and x_c below")
-    p.add_argument("--phi0", type=float, default=PAPER_PHI0, help=f"with --paper: assumed phi0 (default {PAPER_PHI0})")
-    p.add_argument("--phi-mu", type=float, default=PAPER_PHI_MU,
+    p.add_argument("--phi0", type=options.fraction, default=PAPER_PHI0, help=f"with --paper: assumed phi0 (default {PAPER_PHI0})")
+    p.add_argument("--phi-mu", type=options.fraction, default=PAPER_PHI_MU,
                    help=f"with --paper: x_c is chosen so that phi_J(inf, 0) = PHI_MU (default {PAPER_PHI_MU})")
-    p.add_argument("--x-c", type=float, default=None, dest="x_c",
+    p.add_argument("--x-c", type=options.positive, default=None, dest="x_c",
                    help="with --paper: x_c in the paper's normalization (overrides --phi-mu)")
-    p.add_argument("--delta", type=float, default=PAPER_DELTA, help=f"with --paper: exponent delta (default {PAPER_DELTA})")
-    p.add_argument("--sigma-a", type=float, nargs="+", default=[0.0], metavar="SIGMA_A",
+    p.add_argument("--delta", type=options.positive, default=PAPER_DELTA, help=f"with --paper: exponent delta (default {PAPER_DELTA})")
+    p.add_argument("--sigma-a", type=options.non_negative, nargs="+", default=[0.0], metavar="SIGMA_A",
                    help="active stress(es) sigma_a*, one diagram each (default 0)")
     p.add_argument("-o", "--output", default=".", metavar="DIR", help="output directory (default .)")
-    p.add_argument("--grid", type=int, default=400, help="grid points per axis (default 400)")
-    p.add_argument("--phi-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+    p.add_argument("--grid", type=options.integer(2), default=400, help="grid points per axis (default 400)")
+    p.add_argument("--phi-range", type=options.fraction, nargs=2, metavar=("LO", "HI"), default=None,
                    help="volume-fraction axis (default phi_mu - 0.08 ... phi0 + 0.02)")
-    p.add_argument("--sigma-range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+    p.add_argument("--sigma-range", type=options.positive, nargs=2, metavar=("LO", "HI"), default=None,
                    help="sigma* axis (default sigma0 x [1e-2, 1e3])")
     p.add_argument("--name", default="phase_diagram", help="stem of the output files (default phase_diagram)")
     p.add_argument("--figure-only", action="store_true", help="write only the combined PNG (no per-level PNGs, netCDF, CSV, JSON)")
@@ -138,7 +134,11 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 # fit
 # --------------------------------------------------------------------------------------------
 def run_fit(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from data_schema import read_dataset
     from scalingrheo.collapse import fit_collapse
+    from scalingrheo.results import fit_figures, write_fit_files
 
     flow = read_dataset(args.data, "flow_curves")
     fixed = _floats(args.fix, "--fix")
@@ -178,8 +178,10 @@ def run_fit(args: argparse.Namespace) -> int:
 # cardy
 # --------------------------------------------------------------------------------------------
 def run_cardy(args: argparse.Namespace) -> int:
+    from data_schema import read_dataset
     from scalingrheo import plotting
     from scalingrheo.cardy import cardy_analysis
+    from scalingrheo.results import cardy_figure, close_figure, write_cardy_files
 
     result = read_dataset(args.fit, "collapse_result")
     cardy = cardy_analysis(result, x_c=args.x_c, selected_only=not args.all_points,
@@ -212,8 +214,10 @@ def run_cardy(args: argparse.Namespace) -> int:
 # phase diagram
 # --------------------------------------------------------------------------------------------
 def run_phase_diagram(args: argparse.Namespace) -> int:
+    from data_schema import read_dataset
     from scalingrheo import plotting
     from scalingrheo.phase import paper_model, phase_diagram
+    from scalingrheo.results import close_figure, write_phase_files
 
     if args.paper == bool(args.fit):
         raise ValueError("give either a collapse_result file or --paper (not both, not neither)")

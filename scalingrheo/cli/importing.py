@@ -12,11 +12,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from data_schema import write_dataset
-from scalingrheo.importers import (HUGE_VISCOSITY, FlaggedPointsWarning, concat_flow_curves, read_lammps_logs,
-                                   read_lfdem, read_table)
-from scalingrheo.importers.points import read_each
-from scalingrheo.steady import ShortRunWarning
+from scalingrheo.cli import options
+from scalingrheo.flags import HUGE_VISCOSITY
 
 
 def _pairs(values: list[str] | None, option: str) -> dict[str, str]:
@@ -36,15 +33,16 @@ def _common(p: argparse.ArgumentParser, invalid_default: str) -> None:
     p.add_argument("--origin", help="instrument or simulator name (default: detected)")
     p.add_argument("--invalid", choices=("error", "flag"), default=invalid_default,
                    help=f"meaningless viscosities: raise, or keep with valid=False (default {invalid_default})")
-    p.add_argument("--huge", type=float, default=HUGE_VISCOSITY,
+    p.add_argument("--huge", type=options.positive, default=HUGE_VISCOSITY,
                    help=f"viscosity above which a point is meaningless (default {HUGE_VISCOSITY:g})")
 
 
 def _steady(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--phi", type=float, help="volume fraction of every file")
-    p.add_argument("--sigma-a-star", type=float, help="dimensionless active stress of every file")
-    p.add_argument("--discard", type=float, default=0.2, help="fraction of rows dropped as transient (default 0.2)")
-    p.add_argument("--discard-strain", type=float, help="strain dropped as transient instead (needs a strain column)")
+    p.add_argument("--phi", type=options.fraction, help="volume fraction of every file")
+    p.add_argument("--sigma-a-star", type=options.non_negative, help="dimensionless active stress of every file")
+    p.add_argument("--discard", type=options.number(low=0.0, high=1.0, high_open=True), default=0.2,
+                   help="fraction of rows dropped as transient, in [0, 1) (default 0.2)")
+    p.add_argument("--discard-strain", type=options.non_negative, help="strain dropped as transient instead (needs a strain column)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,13 +53,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(t, "error")
     t.add_argument("--unit", action="append", metavar="QUANTITY=UNIT", help="unit of a quantity, e.g. viscosity='mPa s' (repeatable)")
     t.add_argument("--layout", choices=("auto", "long", "wide"), default="auto")
-    t.add_argument("--phi", type=float, help="volume fraction of a table without a phi column")
+    t.add_argument("--phi", type=options.fraction, help="volume fraction of a table without a phi column")
     t.add_argument("--perturbation-name", help="named perturbation, e.g. osp_rate")
     t.add_argument("--perturbation-units", help="its unit, e.g. 1/s")
-    t.add_argument("--delimiter", help="cell separator (default: sniffed); 'tab' for a tab")
+    t.add_argument("--delimiter", type=options.delimiter, help="cell separator (default: sniffed); 'tab' for a tab")
     t.add_argument("--decimal", choices=(".", ","), help="decimal separator (default: guessed)")
-    t.add_argument("--skip-rows", type=int, help="lines before the header row (default: detected)")
-    t.add_argument("--encoding", help="text encoding (default: from the byte-order mark, else UTF-8)")
+    t.add_argument("--skip-rows", type=options.integer(0), help="lines before the header row (default: detected)")
+    t.add_argument("--encoding", type=options.encoding, help="text encoding (default: from the byte-order mark, else UTF-8)")
     t.set_defaults(func=run_table)
 
     lm = kinds.add_parser("lammps", help="LAMMPS log files, one steady-state point each")
@@ -74,11 +72,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     lf = kinds.add_parser("lfdem", help="LF-DEM data_*.dat files, one steady-state point each")
     _common(lf, "flag")
     _steady(lf)
-    lf.add_argument("--stress-scale", type=float, help="factor from LF-DEM stress to sigma_star (default 1/(6 pi) in r units)")
+    lf.add_argument("--stress-scale", type=options.positive, help="factor from LF-DEM stress to sigma_star (default 1/(6 pi) in r units)")
     lf.set_defaults(func=run_lfdem)
 
 
 def _write(ds, args: argparse.Namespace) -> int:
+    from data_schema import write_dataset
+
     path = write_dataset(ds, args.output)
     valid = ds["valid"].values
     print(f"wrote {path}: {valid.size} points ({int(valid.sum())} valid) from {len(args.files)} file(s)")
@@ -87,6 +87,9 @@ def _write(ds, args: argparse.Namespace) -> int:
 
 @contextlib.contextmanager
 def _flag_report():
+    from scalingrheo.importers import FlaggedPointsWarning
+    from scalingrheo.steady import ShortRunWarning
+
     # Print flagged-point and short-run warnings as one line on stderr, without a Python source location, and
     # leave the process's warning filters as they were.
     with warnings.catch_warnings(record=True) as caught:
@@ -101,7 +104,10 @@ def _flag_report():
 
 
 def run_table(args: argparse.Namespace) -> int:
-    delimiter = "\t" if args.delimiter in ("tab", "\\t") else args.delimiter
+    from scalingrheo.importers import concat_flow_curves, read_table
+    from scalingrheo.importers.points import read_each
+
+    delimiter = args.delimiter  # "tab" is already a tab (options.delimiter)
     columns, units = _pairs(args.column, "--column"), _pairs(args.unit, "--unit")
     with _flag_report():
         sets = read_each([Path(f) for f in args.files], lambda f: read_table(
@@ -114,6 +120,8 @@ def run_table(args: argparse.Namespace) -> int:
 
 
 def run_lammps(args: argparse.Namespace) -> int:
+    from scalingrheo.importers import read_lammps_logs
+
     with _flag_report():
         ds = read_lammps_logs(
             args.files, columns=_pairs(args.column, "--column"), phi=args.phi, phi_variable=args.phi_variable,
@@ -124,6 +132,8 @@ def run_lammps(args: argparse.Namespace) -> int:
 
 
 def run_lfdem(args: argparse.Namespace) -> int:
+    from scalingrheo.importers import read_lfdem
+
     with _flag_report():
         ds = read_lfdem(
             args.files, columns=_pairs(args.column, "--column"), phi=args.phi, sigma_a_star=args.sigma_a_star,

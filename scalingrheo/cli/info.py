@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from data_schema import SCHEMAS, read_dataset
+#: The schema names of :data:`data_schema.SCHEMAS`, written out so that building the parser imports
+#: no xarray (tests/test_bad_inputs.py checks that they agree).
+SCHEMA_NAMES = ("collapse_result", "flow_curves", "run")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -12,11 +14,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("path", help="a run, flow-curve set or collapse result (.nc)")
     p.set_defaults(func=run_info)
     s = sub.add_parser("schema", help="print the dataset schemas as Markdown")
-    s.add_argument("kind", nargs="?", choices=sorted(SCHEMAS), help="one schema (default: all)")
+    s.add_argument("kind", nargs="?", choices=SCHEMA_NAMES, help="one schema (default: all)")
     s.set_defaults(func=run_schema)
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from data_schema import read_dataset
+
     ds = read_dataset(args.path)
     print(f"{args.path}: a valid {ds.attrs['schema']} dataset")
     print(ds)
@@ -34,6 +38,8 @@ SCHEMA_DOC_HEADER = (
 
 def schema_reference(kind: str | None = None) -> str:
     """Markdown reference of one schema, or of all of them with a title."""
+    from data_schema import SCHEMAS
+
     if kind:
         return SCHEMAS[kind].describe()
     return SCHEMA_DOC_HEADER + "".join("\n" + SCHEMAS[name].describe() for name in sorted(SCHEMAS))

@@ -6,7 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
-from data_schema import write_dataset
+from scalingrheo.cli import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,22 +14,22 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run the simulator (simulator.simulate) at one state point. Settings come from "
                                    "CONFIG.toml (SimulationConfig fields) and are overridden by the options.")
     p.add_argument("config", nargs="?", help="TOML file of SimulationConfig fields (phi, N, f_r, ...)")
-    p.add_argument("--phi", type=float, help="volume fraction")
-    p.add_argument("--N", type=int, help="number of particles")
-    p.add_argument("--f-r", type=float, help="repulsion amplitude f^r in code force (0: sigma* = inf)")
-    p.add_argument("--gamma-dot-star", type=float, help="6 pi eta_f a^2 shear_rate / f_r instead of --f-r ('inf' allowed)")
-    p.add_argument("--sigma-a-star", type=float, help="active stress f^a/(6 pi eta_f shear_rate a^2)")
-    p.add_argument("--mu-p", type=float, help="friction coefficient")
-    p.add_argument("--strain", type=float, help="total strain")
-    p.add_argument("--seed", type=int, help="seed of packing and activity")
-    p.add_argument("--dt", type=float, help="time step (default: from the stiffness and lubrication limits)")
-    p.add_argument("--stokes-number", type=float, help="St = rho shear_rate a^2/eta_f")
-    p.add_argument("--sample-every", type=float, help="strain between samples")
-    p.add_argument("--checkpoint-every", type=float, help="strain between checkpoints")
+    p.add_argument("--phi", type=options.fraction, help="volume fraction")
+    p.add_argument("--N", type=options.integer(2), help="number of particles")
+    p.add_argument("--f-r", type=options.non_negative, help="repulsion amplitude f^r in code force (0: sigma* = inf)")
+    p.add_argument("--gamma-dot-star", type=options.number(low=0.0, low_open=True, allow_inf=True), help="6 pi eta_f a^2 shear_rate / f_r instead of --f-r ('inf' allowed)")
+    p.add_argument("--sigma-a-star", type=options.non_negative, help="active stress f^a/(6 pi eta_f shear_rate a^2)")
+    p.add_argument("--mu-p", type=options.non_negative, help="friction coefficient")
+    p.add_argument("--strain", type=options.positive, help="total strain")
+    p.add_argument("--seed", type=options.integer(0), help="seed of packing and activity")
+    p.add_argument("--dt", type=options.positive, help="time step (default: from the stiffness and lubrication limits)")
+    p.add_argument("--stokes-number", type=options.non_negative, help="St = rho shear_rate a^2/eta_f")
+    p.add_argument("--sample-every", type=options.positive, help="strain between samples")
+    p.add_argument("--checkpoint-every", type=options.positive, help="strain between checkpoints")
     p.add_argument("-o", "--output", required=True, help="run dataset to write (.nc)")
     p.add_argument("--checkpoint", help="checkpoint file (.npz), written every checkpoint_every strain")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint if it exists")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=options.integer(1), default=1,
                    help="numba threads of the force loops (default 1); the run is the same bit for bit with any number")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_simulate)
@@ -72,6 +72,7 @@ def _toml(path):
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from data_schema import write_dataset
     from simulator import simulate
 
     config = config_from_args(args)

@@ -7,6 +7,8 @@ import sys
 import warnings
 from pathlib import Path
 
+from scalingrheo.cli import options
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -17,11 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("sweep_file", help="the sweep description (TOML; see docs/sweeps.md)")
     p.add_argument("-o", "--out", required=True, help="sweep directory (created or resumed)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="local worker processes (default: all cores; 1 runs in this process)")
+    where.add_argument("--workers", type=options.integer(1), help="local worker processes (default: all cores; 1 runs in this process)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on a dask.distributed scheduler (tcp://host:8786)")
     where.add_argument("--local-cluster", action="store_true", help="run on a dask LocalCluster (--cluster-workers of them)")
-    p.add_argument("--cluster-workers", type=int, help="workers of the --local-cluster (default: all cores)")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--cluster-workers", type=options.integer(1), help="workers of the --local-cluster (default: all cores)")
+    p.add_argument("--threads", type=options.integer(1), default=1,
                    help="numba threads per point (default 1; keep workers x threads <= cores); runs are the same bit for bit with any number")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--only", metavar="INDEX[,INDEX...]", help="run only these state points (indices or ids from manifest.json)")
@@ -32,10 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     slurm.add_argument("--slurm-script", metavar="FILE", help="write a job-array script with one task per unfinished point")
     slurm.add_argument("--partition", help="#SBATCH --partition")
     slurm.add_argument("--time", default="24:00:00", help="#SBATCH --time per point (default 24:00:00)")
-    slurm.add_argument("--cpus-per-task", type=int, default=1, help="cores per point, which its task uses as --threads (default 1)")
+    slurm.add_argument("--cpus-per-task", type=options.integer(1), default=1, help="cores per point, which its task uses as --threads (default 1)")
     slurm.add_argument("--mem", help="#SBATCH --mem, e.g. 4G")
     slurm.add_argument("--account", help="#SBATCH --account")
-    slurm.add_argument("--max-concurrent", type=int, help="at most this many array tasks at once")
+    slurm.add_argument("--max-concurrent", type=options.integer(1), help="at most this many array tasks at once")
     slurm.add_argument("--setup", action="append", default=[], metavar="LINE", help="shell line run before the command (repeatable)")
     p.set_defaults(func=run_sweep_command)
 
@@ -48,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("-o", "--out", required=True, help="flow-curve set to write (.nc)")
     c.add_argument("--merge-replicas", action="store_true", help="average replicas of a state point (off: one point per run)")
     c.add_argument("--discard", default="auto", help="'auto' (MSER-5), 'none', or a strain below which samples are dropped")
-    c.add_argument("--eta-r-max", type=float, default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
+    c.add_argument("--eta-r-max", type=options.positive, default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=run_collect_command)
 

@@ -1,6 +1,78 @@
-"""Data shipped with scalingrheo: the default flow-curve set of ``scalingrheo demo``.
+"""Data shipped with scalingrheo, and their loaders.
 
-The files are read with :mod:`importlib.resources` (see :func:`scalingrheo.report.default_data_path`),
-so they work from an installed package as well as from a source checkout. What they are and the
-command that made them are in ``scalingrheo/data/README.md``.
+The default flow-curve set of ``scalingrheo demo`` (simulator output), a synthetic set made from
+the paper's fitted functions and one run with a configuration snapshot. The files are read with
+:mod:`importlib.resources` (:func:`default_data_path`), so they work from an installed package as
+well as from a source checkout. What they are and the commands that made them are in
+``scalingrheo/data/README.md``.
+
+>>> from scalingrheo.data import load_flow_curves
+>>> flow, label = load_flow_curves()          # doctest: +SKIP
 """
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from typing import TYPE_CHECKING
+
+from data_schema import read_dataset
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+__all__ = ["DEFAULT_DATA", "DEFAULT_RUN", "SYNTHETIC_DATA", "default_data_path", "load_flow_curves", "load_run"]
+
+#: Name of the flow-curve set shipped in ``scalingrheo/data``: simulator output (see its README).
+DEFAULT_DATA = "flow_curves_default.nc"
+#: The shipped SYNTHETIC set, made from the paper's fitted functions (known generating values).
+SYNTHETIC_DATA = "flow_curves_synthetic.nc"
+#: Name of the shipped run with a configuration snapshot (for the force-chain picture).
+DEFAULT_RUN = "run_snapshot_default.nc"
+
+
+def default_data_path(synthetic: bool = False):
+    """The shipped default (or synthetic) flow-curve set, as an :mod:`importlib.resources` Traversable.
+
+    Use it with ``importlib.resources.as_file`` (or :func:`load_flow_curves`) to get a path; it
+    works from an installed package as well as from a source checkout.
+    """
+    return resources.files("scalingrheo.data").joinpath(SYNTHETIC_DATA if synthetic else DEFAULT_DATA)
+
+
+def load_run(path: str | os.PathLike | None = None) -> tuple[xr.Dataset, str]:
+    """Read and validate a run dataset: ``path``, or the shipped snapshot run when None.
+
+    Returns
+    -------
+    (xarray.Dataset, str)
+        The dataset and a label for the report.
+    """
+    if path is not None:
+        return read_dataset(path, "run"), str(path)
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_RUN)) as real:
+        run = read_dataset(real, "run")
+    return run, f"scalingrheo/data/{DEFAULT_RUN} (shipped with the package)"
+
+
+def load_flow_curves(path: str | os.PathLike | None = None, *, synthetic: bool = False) -> tuple[xr.Dataset, str]:
+    """Read and validate a flow-curve set: ``path``, or a shipped one when None.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A flow_curves dataset (.nc).
+    synthetic : bool
+        Without ``path``: the shipped synthetic set (``flow_curves_synthetic.nc``) instead of
+        the simulator-made default (``flow_curves_default.nc``).
+
+    Returns
+    -------
+    (xarray.Dataset, str)
+        The dataset and a label for the report (the path, or the package resource).
+    """
+    if path is not None:
+        return read_dataset(path, "flow_curves"), str(path)
+    with resources.as_file(default_data_path(synthetic)) as real:
+        flow = read_dataset(real, "flow_curves")
+    return flow, f"scalingrheo/data/{SYNTHETIC_DATA if synthetic else DEFAULT_DATA} (shipped with the package)"
