@@ -23,6 +23,7 @@ import argparse
 import errno
 import importlib
 import os
+import re
 import sys
 import tempfile
 import traceback
@@ -75,7 +76,10 @@ def one_line(err: BaseException) -> str:
     """An exception's message on one line: a list of problems is joined with "; " (at most
     :data:`SHOWN_PROBLEMS` of them), an OS error names its path."""
     if isinstance(err, OSError) and err.filename is not None and err.strerror:
-        where = f"{err.filename}" + (f" -> {err.filename2}" if err.filename2 is not None else "")
+        where = _target(str(err.filename)) + (f" -> {err.filename2}" if err.filename2 is not None else "")
+        if isinstance(err, FileExistsError) and os.path.isfile(err.filename):
+            # what mkdir says for an output path under a file
+            return f"{where}: is a file, not a directory"
         return f"{where}: {err.strerror}"
     lines = [line.strip() for line in str(err).splitlines() if line.strip()]
     if not lines:
@@ -85,6 +89,13 @@ def one_line(err: BaseException) -> str:
     if len(items) > len(shown):
         shown.append(f"and {len(items) - len(shown)} more")
     return head + (" " + "; ".join(shown) if shown else "")
+
+
+def _target(path: str) -> str:
+    # data_schema writes NAME through the temporary .NAME.XXXXXXXX.tmp beside it: name NAME, not the temporary
+    head, tail = os.path.split(path)
+    match = re.fullmatch(r"\.(.+)\.[^.]+\.tmp", tail)
+    return f"writing {os.path.join(head, match.group(1))}" if match else path
 
 
 def is_user_error(err: BaseException) -> bool:
@@ -134,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as stop:  # --help, or an option error already printed on one line
         return stop.code if isinstance(stop.code, int) else EXIT_USAGE
-    name = f"scalingrheo {args.command}"
+    name = " ".join(["scalingrheo", args.command] + ([args.kind] if getattr(args, "kind", None) and args.command == "import" else []))
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _plain_warning

@@ -68,7 +68,10 @@ def _toml(path):
     import tomllib
 
     with open(path, "rb") as fh:
-        return tomllib.load(fh)
+        try:
+            return tomllib.load(fh)
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"{path}: is not valid TOML: {err}") from None
 
 
 def run_simulate(args: argparse.Namespace) -> int:
