@@ -155,15 +155,13 @@ def test_shipped_synthetic_set_is_valid_small_and_remade_by_its_command():
     assert np.isinf(s).sum() == np.unique(phi).size                     # sigma* = inf on every curve
     assert s[np.isfinite(s)].min() < 0.02 and s[np.isfinite(s)].max() > 50
     assert sa.max() == pytest.approx(200) and np.all(s[sa > 0] == pytest.approx(7.29))
-    # the command remakes the file (apart from the creation time): the state points exactly (they are
-    # typed-in grids), the viscosities to rtol 1e-10 -- they go through exp and powers, whose last
-    # bit differs between numpy builds (...084 against ...083 on numpy 2.4.6), while a changed model,
-    # seed or noise level moves them by the 1-3 % noise or more
+    # the command remakes the file (apart from the creation time), to rtol 1e-10: the stress grid
+    # (geomspace) and the viscosities (exp and powers) are computed, and their last bit differs
+    # between numpy builds (sigma* = 0.09635831700629084 against ...083 on numpy 2.4.6), while a
+    # changed grid, model, seed or noise level moves values by the 1-3 % noise or more
     again = make_synthetic_flow_curves()
-    for name in ("phi", "sigma_star", "sigma_a_star"):
-        np.testing.assert_array_equal(again[name].values, flow[name].values)
-    for name in ("eta_r", "eta_r_err"):
-        np.testing.assert_allclose(again[name].values, flow[name].values, rtol=1e-10, atol=0)
+    for name in ("phi", "sigma_star", "sigma_a_star", "eta_r", "eta_r_err"):
+        np.testing.assert_allclose(again[name].values, flow[name].values, rtol=1e-10, atol=0, err_msg=name)
     readme = (Path(str(resources.files("scalingrheo.data"))) / "README.md").read_text()
     assert COMMAND in readme and "SYNTHETIC" in readme
 
