@@ -193,7 +193,9 @@ CATALOGUE: tuple[Case, ...] = (
     Case("collect: truncated run", "collect truncated.nc -o out.nc --no-progress", 2, r"truncated\.nc is not a readable netCDF"),
     Case("collect: --eta-r-max -1", "collect good.nc -o out.nc --eta-r-max -1", 2, r"argument --eta-r-max: -1 is out of range"),
     Case("collect: --discard bogus", "collect run.nc -o out.nc --discard bogus --no-progress", 2,
-         r"--discard 'bogus': expected 'auto', 'none' or a strain"),
+         r"argument --discard: 'bogus': expected 'auto', 'none' or a strain >= 0"),
+    Case("collect: --discard -1", "collect run.nc -o out.nc --discard -1 --no-progress", 2,
+         r"argument --discard: '-1': expected 'auto', 'none' or a strain >= 0"),
     # ---- demo
     Case("demo: --bootstrap -3", "demo --bootstrap -3", 2, r"argument --bootstrap: -3 is out of range"),
     Case("demo: --grid 1", "demo --grid 1", 2, r"argument --grid: 1 is out of range"),

@@ -147,4 +147,4 @@ def test_collect_cli_writes_a_flow_curve_set(sweep_dir, tmp_path, capsys):
     assert ds.sizes["point"] == len(sweep.state_points())
     assert json.loads(ds.attrs["provenance"])["discard"] == 1.0
     assert main(["collect", str(out), "-o", str(target), "--discard", "soon"]) == 2
-    assert "--discard 'soon'" in capsys.readouterr().err
+    assert "--discard: 'soon'" in capsys.readouterr().err

@@ -12,7 +12,7 @@ import codecs
 import math
 from collections.abc import Callable
 
-__all__ = ["delimiter", "encoding", "fraction", "integer", "non_negative", "number", "positive"]
+__all__ = ["delimiter", "discard_rule", "encoding", "fraction", "integer", "non_negative", "number", "positive"]
 
 
 def _parse_float(text: str) -> float:
@@ -97,6 +97,19 @@ def encoding(text: str) -> str:
         codecs.lookup(text)
     except LookupError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a known text encoding (e.g. utf-8, latin-1, utf-16)") from None
+    return text
+
+
+def discard_rule(text: str) -> str:
+    """How ``collect`` cuts the transient: ``auto``, ``none`` or a strain >= 0 (returned as given)."""
+    if text == "auto" or text.lower() == "none":
+        return text
+    try:
+        strain = float(text)
+    except ValueError:
+        strain = math.nan
+    if not (math.isfinite(strain) and strain >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected 'auto', 'none' or a strain >= 0")
     return text
 
 

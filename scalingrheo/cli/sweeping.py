@@ -49,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("inputs", nargs="+", help="sweep directories and/or run .nc files")
     c.add_argument("-o", "--out", required=True, help="flow-curve set to write (.nc)")
     c.add_argument("--merge-replicas", action="store_true", help="average replicas of a state point (off: one point per run)")
-    c.add_argument("--discard", default="auto", help="'auto' (MSER-5), 'none', or a strain below which samples are dropped")
+    c.add_argument("--discard", default="auto", type=options.discard_rule, help="'auto' (MSER-5), 'none', or a strain below which samples are dropped")
     c.add_argument("--eta-r-max", type=options.positive, default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=run_collect_command)
