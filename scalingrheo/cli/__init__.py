@@ -49,9 +49,6 @@ USER_OS_ERRORS = frozenset({
 #: Exit codes of :func:`main`.
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 130, 141
 
-#: At most this many of an error's listed problems are shown on its one line.
-SHOWN_PROBLEMS = 5
-
 
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line (the usage is one ``--help`` away)."""
@@ -73,8 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def one_line(err: BaseException) -> str:
-    """An exception's message on one line: a list of problems is joined with "; " (at most
-    :data:`SHOWN_PROBLEMS` of them), an OS error names its path."""
+    """An exception's message on one line: a list of problems is joined with "; ", an OS error
+    names its path (the target of a failed atomic write, not its temporary)."""
     if isinstance(err, OSError) and err.filename is not None and err.strerror:
         where = _target(str(err.filename)) + (f" -> {err.filename2}" if err.filename2 is not None else "")
         if isinstance(err, FileExistsError) and os.path.isfile(err.filename):
@@ -85,10 +82,7 @@ def one_line(err: BaseException) -> str:
     if not lines:
         return type(err).__name__
     head, items = lines[0], [line.removeprefix("- ") for line in lines[1:]]
-    shown = items[:SHOWN_PROBLEMS]
-    if len(items) > len(shown):
-        shown.append(f"and {len(items) - len(shown)} more")
-    return head + (" " + "; ".join(shown) if shown else "")
+    return head + (" " + "; ".join(items) if items else "")
 
 
 def _target(path: str) -> str:
