@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import errno
 import hashlib
+import io
 import os
 import re
 import shlex
@@ -70,6 +71,9 @@ class Case:
     xfail: str = ""
 
 
+BROKEN_CHECKPOINT = ("the checkpoint reader (simulator/checkpoint.py) lets numpy's EOFError (empty file) and "
+                     "zipfile.BadZipFile (truncated file) through; corrupt checkpoints are being reworked with the "
+                     "sweeps (issue 14, item 4)")
 DEGENERATE_FIT = "degenerate fits are refused or flagged by the fitting code (issue 14, no silent garbage)"
 
 CATALOGUE: tuple[Case, ...] = (
@@ -154,6 +158,10 @@ CATALOGUE: tuple[Case, ...] = (
     Case("import table: wrong --encoding for the file", "import table good.csv -o out.nc --encoding utf-16", 2, r"good\.csv"),
     Case("import table: a directory", "import table folder.nc -o out.nc", 2, r"folder\.nc"),
     Case("import table: output under a file", "import table good.csv -o file.txt/out.nc", 2, r"file\.txt: is a file, not a directory"),
+    Case("import table: output is a directory", "import table good.csv -o folder.nc", 2, r"error: writing folder\.nc: Is a directory$"),
+    Case("import table: binary file", "import table random.csv -o out.nc", 2, r"random\.csv, line 1: is not valid utf-8"),
+    Case("import table: --column names no column", "import table good.csv -o out.nc --column viscosity=nope", 2,
+         r"good\.csv, line 1: has no column 'nope' \(given for viscosity\)"),
     Case("import table: disk full", "import table good.csv -o out.nc", 2, r"error: writing \S*out\.nc: No space left on device$",
          fault="enospc"),
     Case("import table: read-only disk", "import table good.csv -o out.nc", 2, r"error: writing \./out\.nc: Read-only file system$",
@@ -182,6 +190,12 @@ CATALOGUE: tuple[Case, ...] = (
     Case("simulate: missing configuration", "simulate missing.toml -o out.nc", 2, r"missing\.toml: no such configuration file"),
     Case("simulate: configuration not TOML", "simulate bad.toml -o out.nc", 2, r"bad\.toml: is not valid TOML: Invalid value \(at line 1"),
     Case("simulate: unknown setting", "simulate unknown_key.toml -o out.nc", 2, r"unknown simulation setting\(s\) \['volume_fraction'\]"),
+    Case("simulate: truncated checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint truncated.npz --resume "
+         "--no-progress -o out.nc", 2, r"truncated\.npz: not a readable simulator checkpoint", xfail=BROKEN_CHECKPOINT),
+    Case("simulate: text file as checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint text.npz --resume "
+         "--no-progress -o out.nc", 2, r"text\.npz: not a readable simulator checkpoint"),
+    Case("simulate: empty checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint empty.npz --resume "
+         "--no-progress -o out.nc", 2, r"empty\.npz: not a readable simulator checkpoint", xfail=BROKEN_CHECKPOINT),
     Case("simulate: checkpoint exists", "simulate --phi 0.5 --checkpoint good.csv -o out.nc", 2,
          r"good\.csv exists: pass --resume"),
     # ---- sweep / collect
@@ -190,6 +204,7 @@ CATALOGUE: tuple[Case, ...] = (
     Case("sweep: --workers 0", "sweep bad.toml -o sweep_out --workers 0", 2, r"argument --workers: 0 is out of range"),
     Case("sweep: --threads -1", "sweep bad.toml -o sweep_out --threads -1", 2, r"argument --threads: -1 is out of range"),
     Case("collect: missing input", "collect missing_dir -o out.nc --no-progress", 2, r"missing_dir"),
+    Case("collect: empty directory", "collect folder.nc -o out.nc --no-progress", 2, r"no runs found in folder\.nc"),
     Case("collect: truncated run", "collect truncated.nc -o out.nc --no-progress", 2, r"truncated\.nc is not a readable netCDF"),
     Case("collect: --eta-r-max -1", "collect good.nc -o out.nc --eta-r-max -1", 2, r"argument --eta-r-max: -1 is out of range"),
     Case("collect: --discard bogus", "collect run.nc -o out.nc --discard bogus --no-progress", 2,
@@ -202,6 +217,7 @@ CATALOGUE: tuple[Case, ...] = (
     Case("demo: --sigma-a -1", "demo --sigma-a -1", 2, r"argument --sigma-a: -1 is out of range"),
     Case("demo: missing data", "demo missing.nc -o out", 2, r"no such file: missing\.nc"),
     Case("demo: truncated data", "demo truncated.nc -o out", 2, r"truncated\.nc is not a readable netCDF"),
+    Case("demo: output under a file", "demo --quick --quiet -o file.txt/out", 2, r"file\.txt/out/figures: Not a directory"),
     Case("demo: DATA and --synthetic", "demo good.nc --synthetic -o out", 2, r"give DATA or --synthetic, not both"),
     # ---- interruptions and bugs
     Case("info: Ctrl-C", "info good.nc", 130, r"^scalingrheo info: interrupted", fault="interrupt"),
@@ -268,11 +284,17 @@ def prepare(directory: Path) -> None:
     write_dataset(constant, directory / "constant_sigma_a.nc")
     (directory / "good.csv").write_text(GOOD_CSV)
     (directory / "empty.csv").write_text("")
+    (directory / "random.csv").write_bytes(np.random.default_rng(0).bytes(4096))
     (directory / "units_furlong.csv").write_text("phi,Shear Stress [furlong],Viscosity [Pa s]\n0.5,1,2\n0.5,2,3\n")
     (directory / "text_cell.csv").write_text("phi,Shear Stress [Pa],Viscosity [Pa s]\n0.50,1.0,2.0\n0.50,abc,2.1\n")
     (directory / "no_viscosity.csv").write_text("phi,Shear Stress [Pa],Torque [mNm]\n0.5,1,2\n0.5,2,3\n")
     (directory / "negative.csv").write_text("phi,Shear Stress [Pa],Viscosity [Pa s]\n0.50,1.0,2.0\n0.50,2.0,-2.1\n")
     (directory / "empty.log").write_text("")
+    buffer = io.BytesIO()
+    np.savez(buffer, positions=np.zeros((20, 3)), strain=np.float64(0.01))
+    (directory / "truncated.npz").write_bytes(buffer.getvalue()[:200])
+    (directory / "text.npz").write_text("not a checkpoint\n")
+    (directory / "empty.npz").write_bytes(b"")
     (directory / "bad.toml").write_text("phi = = 0.5\n[grid\n")
     (directory / "unknown_key.toml").write_text("phi = 0.5\nvolume_fraction = 0.5\n")
 

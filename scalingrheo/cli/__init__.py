@@ -73,7 +73,11 @@ def one_line(err: BaseException) -> str:
     """An exception's message on one line: a list of problems is joined with "; ", an OS error
     names its path (the target of a failed atomic write, not its temporary)."""
     if isinstance(err, OSError) and err.filename is not None and err.strerror:
-        where = _target(str(err.filename)) + (f" -> {err.filename2}" if err.filename2 is not None else "")
+        target = _written_through(str(err.filename))
+        if target is not None:  # a failed atomic write: name what was being written
+            where = f"writing {err.filename2 if err.filename2 is not None else target}"
+        else:
+            where = f"{err.filename}" + (f" -> {err.filename2}" if err.filename2 is not None else "")
         if isinstance(err, FileExistsError) and os.path.isfile(err.filename):
             # what mkdir says for an output path under a file
             return f"{where}: is a file, not a directory"
@@ -85,11 +89,11 @@ def one_line(err: BaseException) -> str:
     return head + (" " + "; ".join(items) if items else "")
 
 
-def _target(path: str) -> str:
-    # data_schema writes NAME through the temporary .NAME.XXXXXXXX.tmp beside it: name NAME, not the temporary
+def _written_through(path: str) -> str | None:
+    # data_schema writes NAME through the temporary .NAME.XXXXXXXX.tmp beside it: NAME, or None for another path
     head, tail = os.path.split(path)
     match = re.fullmatch(r"\.(.+)\.[^.]+\.tmp", tail)
-    return f"writing {os.path.join(head, match.group(1))}" if match else path
+    return os.path.join(head, match.group(1)) if match else None
 
 
 def is_user_error(err: BaseException) -> bool:
