@@ -96,6 +96,10 @@ CATALOGUE: tuple[Case, ...] = (
     Case("info: NaN viscosity", "info nan_eta_r.nc", 2, r"eta_r: has 1 NaN value\(s\), the first at index 3"),
     Case("info: negative viscosity", "info negative_eta_r.nc", 2, r"eta_r: has 1 value\(s\) out of range, the smallest -2"),
     Case("info: phi above 1", "info phi_above_1.nc", 2, r"phi: .*out of range"),
+    Case("info: output redirected to a full disk", "info good.nc", 2,
+         r"^scalingrheo info: error: standard output: No space left on device$", fault="stdout-full"),
+    Case("schema: output redirected to a full disk", "schema", 2,
+         r"^scalingrheo schema: error: standard output: No space left on device$", fault="stdout-full"),
     # ---- fit
     Case("fit: missing file", "fit missing.nc -o out/FIT.nc", 2, r"^scalingrheo fit: error: no such file: missing\.nc$"),
     Case("fit: truncated netCDF", "fit truncated.nc -o out/FIT.nc", 2, r"truncated\.nc is not a readable netCDF"),
@@ -164,6 +168,8 @@ CATALOGUE: tuple[Case, ...] = (
          r"good\.csv, line 1: has no column 'nope' \(given for viscosity\)"),
     Case("import table: disk full", "import table good.csv -o out.nc", 2, r"error: writing \S*out\.nc: No space left on device$",
          fault="enospc"),
+    Case("import table: disk full, as HDF5 says it", "import table good.csv -o out.nc", 2,
+         r"error: writing \S*out\.nc: No space left on device$", fault="enospc-hdf5"),
     Case("import table: read-only disk", "import table good.csv -o out.nc", 2, r"error: writing \./out\.nc: Read-only file system$",
          fault="erofs"),
     Case("import table: permission denied", "import table good.csv -o out.nc", 2, r"error: writing \./out\.nc: Permission denied$",
@@ -329,6 +335,32 @@ def _disk_full(monkeypatch):
     monkeypatch.setattr(xr.Dataset, "to_netcdf", to_netcdf)
 
 
+def _hdf5_disk_full(monkeypatch):
+    import xarray as xr
+
+    def to_netcdf(self, path, *args, **kwargs):  # the message h5py gives on a full tmpfs, one long line
+        with open(path, "wb") as fh:
+            fh.write(b"\x89HDF\r\n\x1a\n")
+        raise OSError(errno.ENOSPC, f"Unable to synchronously create file (file write failed: time = Thu Dec 17 "
+                      f"03:31:03 2026 , filename = '{path}', file descriptor = 3, errno = 28, error message = 'No "
+                      "space left on device', buf = 0x563d2a25b208, total write size = 96, bytes this sub-write = 96, "
+                      "offset = 0)")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", to_netcdf)
+
+
+def _full_standard_output(monkeypatch):
+    # ``scalingrheo info good.nc > FILE`` with FILE on a full disk
+    class Full:
+        def write(self, text):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(sys, "stdout", Full())
+
+
 def _refuse_temporary(code):
     def inject(monkeypatch):
         import data_schema.io
@@ -355,6 +387,8 @@ def _reader_raises(error):
 
 FAULTS = {
     "enospc": _disk_full,
+    "enospc-hdf5": _hdf5_disk_full,
+    "stdout-full": _full_standard_output,
     "erofs": _refuse_temporary(errno.EROFS),
     "eacces": _refuse_temporary(errno.EACCES),
     "interrupt": _reader_raises(KeyboardInterrupt()),

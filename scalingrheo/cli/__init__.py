@@ -20,6 +20,7 @@ Errors end in one line on stderr (see :func:`main`):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
 import os
@@ -82,6 +83,12 @@ def one_line(err: BaseException) -> str:
             # what mkdir says for an output path under a file
             return f"{where}: is a file, not a directory"
         return f"{where}: {err.strerror}"
+    if isinstance(err, OSError) and err.errno in USER_OS_ERRORS:
+        # h5py's message is one long line of the HDF5 error stack; the file is in it as filename = '...'
+        named = re.search(r"filename = '([^']+)'", str(err))
+        if named:
+            target = _written_through(named.group(1))
+            return f"writing {target}: {os.strerror(err.errno)}" if target else f"{named.group(1)}: {os.strerror(err.errno)}"
     lines = [line.strip() for line in str(err).splitlines() if line.strip()]
     if not lines:
         return type(err).__name__
@@ -107,6 +114,40 @@ def is_user_error(err: BaseException) -> bool:
 def _plain_warning(message, category, filename, lineno, file=None, line=None):
     # A warning is a sentence for the user, not a source location.
     print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
+class _StandardOutput:
+    """sys.stdout whose write errors (a full disk under ``> FILE``) name "standard output"."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _named(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            raise OSError(err.errno, err.strerror, "standard output") from None
+
+    def write(self, text: str) -> int:
+        return self._named(self._stream.write, text)
+
+    def flush(self) -> None:
+        self._named(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+    @classmethod
+    @contextlib.contextmanager
+    def installed(cls):
+        saved = sys.stdout
+        sys.stdout = cls(saved)
+        try:
+            yield
+        finally:
+            sys.stdout = saved
 
 
 def _silence_stdout() -> None:
@@ -145,10 +186,10 @@ def main(argv: list[str] | None = None) -> int:
         return stop.code if isinstance(stop.code, int) else EXIT_USAGE
     name = " ".join(["scalingrheo", args.command] + ([args.kind] if getattr(args, "kind", None) and args.command == "import" else []))
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _StandardOutput.installed():
             warnings.showwarning = _plain_warning
             code = int(args.func(args) or 0)
-            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+            sys.stdout.flush()  # a closed pipe or a full disk shows here, not in the interpreter's last flush
         return code
     except KeyboardInterrupt:
         print(f"{name}: interrupted; finished work is kept", file=sys.stderr)
