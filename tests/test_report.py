@@ -166,6 +166,14 @@ def test_shipped_synthetic_set_is_valid_small_and_remade_by_its_command():
     assert COMMAND in readme and "SYNTHETIC" in readme
 
 
+def test_readme_main_job_installs_the_package_alone():
+    # a new user's first command: the package without the test extras, then the demo
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    main_job = [line for line in readme.splitlines() if "scalingrheo demo -o demo" in line]
+    assert len(main_job) == 1 and "pip install -e . &&" in main_job[0] and "[" not in main_job[0]
+    assert "from scalingrheo.data import load_flow_curves" in readme
+
+
 # --------------------------------------------------------------------------------------------
 # a user's file without a perturbation axis, with contact numbers
 # --------------------------------------------------------------------------------------------

@@ -6,8 +6,10 @@ the paper's fitted functions and one run with a configuration snapshot. The file
 well as from a source checkout. What they are and the commands that made them are in
 ``scalingrheo/data/README.md``.
 
->>> from scalingrheo.data import load_flow_curves
->>> flow, label = load_flow_curves()          # doctest: +SKIP
+Examples
+--------
+``flow, label = scalingrheo.data.load_flow_curves()`` reads the default set;
+``load_flow_curves(synthetic=True)`` the synthetic one; ``load_flow_curves("mine.nc")`` a file.
 """
 
 from __future__ import annotations
