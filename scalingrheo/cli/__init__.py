@@ -183,8 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
     except SystemExit as stop:  # --help, or an option error already printed on one line
+        if stop.code is None:
+            return EXIT_OK
         return stop.code if isinstance(stop.code, int) else EXIT_USAGE
-    name = " ".join(["scalingrheo", args.command] + ([args.kind] if getattr(args, "kind", None) and args.command == "import" else []))
+    name = f"scalingrheo {args.command}" + (f" {args.kind}" if args.command == "import" else "")
     try:
         with warnings.catch_warnings(), _StandardOutput.installed():
             warnings.showwarning = _plain_warning
