@@ -14,7 +14,8 @@ from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
 from scalingrheo import plotting
 from scalingrheo.cli import main
 from scalingrheo.data.make_synthetic_data import COMMAND, make_synthetic_flow_curves
-from scalingrheo.report import SYNTHETIC_DATA, Report, load_flow_curves, make_report
+from scalingrheo.data import SYNTHETIC_DATA, load_flow_curves
+from scalingrheo.report import Report, make_report
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
 SYNTHETIC_FIGURES = ("flow_curves", "activity_scans", "force_chains", "collapse", "cardy", "anisotropy", "onset_f",
@@ -154,12 +155,23 @@ def test_shipped_synthetic_set_is_valid_small_and_remade_by_its_command():
     assert np.isinf(s).sum() == np.unique(phi).size                     # sigma* = inf on every curve
     assert s[np.isfinite(s)].min() < 0.02 and s[np.isfinite(s)].max() > 50
     assert sa.max() == pytest.approx(200) and np.all(s[sa > 0] == pytest.approx(7.29))
-    # the command remakes the file exactly (apart from the creation time)
+    # the command remakes the file (apart from the creation time), to rtol 1e-10: the stress grid
+    # (geomspace) and the viscosities (exp and powers) are computed, and their last bit differs
+    # between numpy builds (sigma* = 0.09635831700629084 against ...083 on numpy 2.4.6), while a
+    # changed grid, model, seed or noise level moves values by the 1-3 % noise or more
     again = make_synthetic_flow_curves()
     for name in ("phi", "sigma_star", "sigma_a_star", "eta_r", "eta_r_err"):
-        np.testing.assert_array_equal(again[name].values, flow[name].values)
+        np.testing.assert_allclose(again[name].values, flow[name].values, rtol=1e-10, atol=0, err_msg=name)
     readme = (Path(str(resources.files("scalingrheo.data"))) / "README.md").read_text()
     assert COMMAND in readme and "SYNTHETIC" in readme
+
+
+def test_readme_main_job_installs_the_package_alone():
+    # a new user's first command: the package without the test extras, then the demo
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    main_job = [line for line in readme.splitlines() if "scalingrheo demo -o demo" in line]
+    assert len(main_job) == 1 and "pip install -e . &&" in main_job[0] and "[" not in main_job[0]
+    assert "from scalingrheo.data import load_flow_curves" in readme
 
 
 # --------------------------------------------------------------------------------------------
