@@ -71,9 +71,6 @@ class Case:
     xfail: str = ""
 
 
-BROKEN_CHECKPOINT = ("the checkpoint reader (simulator/checkpoint.py) lets numpy's EOFError (empty file) and "
-                     "zipfile.BadZipFile (truncated file) through; corrupt checkpoints are being reworked with the "
-                     "sweeps (issue 14, item 4)")
 DEGENERATE_FIT = "degenerate fits are refused or flagged by the fitting code (issue 14, no silent garbage)"
 
 CATALOGUE: tuple[Case, ...] = (
@@ -170,9 +167,9 @@ CATALOGUE: tuple[Case, ...] = (
          fault="enospc"),
     Case("import table: disk full, as HDF5 says it", "import table good.csv -o out.nc", 2,
          r"error: writing \S*out\.nc: No space left on device$", fault="enospc-hdf5"),
-    Case("import table: read-only disk", "import table good.csv -o out.nc", 2, r"error: writing \./out\.nc: Read-only file system$",
+    Case("import table: read-only disk", "import table good.csv -o out.nc", 2, r"error: writing \S*out\.nc: Read-only file system$",
          fault="erofs"),
-    Case("import table: permission denied", "import table good.csv -o out.nc", 2, r"error: writing \./out\.nc: Permission denied$",
+    Case("import table: permission denied", "import table good.csv -o out.nc", 2, r"error: writing \S*out\.nc: Permission denied$",
          fault="eacces"),
     # ---- import lammps / lfdem
     Case("import lammps: missing file", "import lammps missing.log -o out.nc", 2, r"missing\.log"),
@@ -197,11 +194,11 @@ CATALOGUE: tuple[Case, ...] = (
     Case("simulate: configuration not TOML", "simulate bad.toml -o out.nc", 2, r"bad\.toml: is not valid TOML: Invalid value \(at line 1"),
     Case("simulate: unknown setting", "simulate unknown_key.toml -o out.nc", 2, r"unknown simulation setting\(s\) \['volume_fraction'\]"),
     Case("simulate: truncated checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint truncated.npz --resume "
-         "--no-progress -o out.nc", 2, r"truncated\.npz: not a readable simulator checkpoint", xfail=BROKEN_CHECKPOINT),
+         "--no-progress -o out.nc", 2, r"truncated\.npz: not a readable simulator checkpoint"),
     Case("simulate: text file as checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint text.npz --resume "
          "--no-progress -o out.nc", 2, r"text\.npz: not a readable simulator checkpoint"),
     Case("simulate: empty checkpoint", "simulate --phi 0.5 --N 20 --strain 0.02 --checkpoint empty.npz --resume "
-         "--no-progress -o out.nc", 2, r"empty\.npz: not a readable simulator checkpoint", xfail=BROKEN_CHECKPOINT),
+         "--no-progress -o out.nc", 2, r"empty\.npz: not a readable simulator checkpoint"),
     Case("simulate: checkpoint exists", "simulate --phi 0.5 --checkpoint good.csv -o out.nc", 2,
          r"good\.csv exists: pass --resume"),
     # ---- sweep / collect
@@ -324,29 +321,48 @@ def workdir(tmp_path_factory):
 # ------------------------------------------------------------------------------------------------
 # faults injected while a command runs
 # ------------------------------------------------------------------------------------------------
+def _failing_write(monkeypatch, message):
+    # data_schema.io writes through a temporary file opened with os.fdopen: half the bytes reach it, then the disk
+    # is full; ``message(path)`` is the text of the OSError for the temporary's path
+    import data_schema.io
+
+    class FullDisk:
+        def __getattr__(self, name):
+            return getattr(os, name)
+
+        def fdopen(self, fd, *args, **kwargs):
+            fh = os.fdopen(fd, *args, **kwargs)
+            path = os.readlink(f"/proc/self/fd/{fd}")
+
+            def write(data):
+                fh.__class__.write(fh, bytes(data[: len(data) // 2]))
+                raise OSError(errno.ENOSPC, message(path), path)
+
+            class Half:
+                def __enter__(self):
+                    return self
+
+                def __exit__(self, *exc):
+                    fh.close()
+
+                def __getattr__(self, name):
+                    return write if name == "write" else getattr(fh, name)
+
+            return Half()
+
+    monkeypatch.setattr(data_schema.io, "os", FullDisk())
+
+
 def _disk_full(monkeypatch):
-    import xarray as xr
-
-    def to_netcdf(self, path, *args, **kwargs):
-        with open(path, "wb") as fh:  # half a file, then the disk is full
-            fh.write(b"\x89HDF\r\n\x1a\n")
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", to_netcdf)
+    _failing_write(monkeypatch, lambda path: os.strerror(errno.ENOSPC))
 
 
 def _hdf5_disk_full(monkeypatch):
-    import xarray as xr
-
-    def to_netcdf(self, path, *args, **kwargs):  # the message h5py gives on a full tmpfs, one long line
-        with open(path, "wb") as fh:
-            fh.write(b"\x89HDF\r\n\x1a\n")
-        raise OSError(errno.ENOSPC, f"Unable to synchronously create file (file write failed: time = Thu Dec 17 "
-                      f"03:31:03 2026 , filename = '{path}', file descriptor = 3, errno = 28, error message = 'No "
-                      "space left on device', buf = 0x563d2a25b208, total write size = 96, bytes this sub-write = 96, "
-                      "offset = 0)")
-
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", to_netcdf)
+    # the message h5py gives on a full tmpfs, one long line
+    _failing_write(monkeypatch, lambda path: (
+        f"Unable to synchronously create file (file write failed: time = Thu Dec 17 03:31:03 2026 , filename = "
+        f"'{path}', file descriptor = 3, errno = 28, error message = 'No space left on device', buf = "
+        "0x563d2a25b208, total write size = 96, bytes this sub-write = 96, offset = 0)"))
 
 
 def _full_standard_output(monkeypatch):
@@ -365,10 +381,14 @@ def _refuse_temporary(code):
     def inject(monkeypatch):
         import data_schema.io
 
-        def mkstemp(suffix="", prefix="", dir=None, **kwargs):  # what the real one raises on that disk
-            raise OSError(code, os.strerror(code), os.path.join(str(dir), f"{prefix}k2x9q1vz{suffix}"))
+        class Refusing:  # what os.open raises for the temporary on such a disk
+            def __getattr__(self, name):
+                return getattr(os, name)
 
-        monkeypatch.setattr(data_schema.io.tempfile, "mkstemp", mkstemp)
+            def open(self, path, *args, **kwargs):
+                raise OSError(code, os.strerror(code), str(path))
+
+        monkeypatch.setattr(data_schema.io, "os", Refusing())
 
     return inject
 

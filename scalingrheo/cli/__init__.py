@@ -82,7 +82,9 @@ def one_line(err: BaseException) -> str:
         if isinstance(err, FileExistsError) and os.path.isfile(err.filename):
             # what mkdir says for an output path under a file
             return f"{where}: is a file, not a directory"
-        return f"{where}: {err.strerror}"
+        # h5py puts the whole HDF5 error stack into strerror; the errno says it in a few words
+        reason = os.strerror(err.errno) if err.errno and "filename = '" in err.strerror else err.strerror
+        return f"{where}: {reason}"
     if isinstance(err, OSError) and err.errno in USER_OS_ERRORS:
         # h5py's message is one long line of the HDF5 error stack; the file is in it as filename = '...'
         named = re.search(r"filename = '([^']+)'", str(err))
@@ -97,9 +99,10 @@ def one_line(err: BaseException) -> str:
 
 
 def _written_through(path: str) -> str | None:
-    # data_schema writes NAME through the temporary .NAME.XXXXXXXX.tmp beside it: NAME, or None for another path
+    # data_schema.io.atomic_write_bytes writes NAME through the temporary .NAME.<pid>.<8 hex>.tmp beside it:
+    # NAME, or None for another path
     head, tail = os.path.split(path)
-    match = re.fullmatch(r"\.(.+)\.[^.]+\.tmp", tail)
+    match = re.fullmatch(r"\.(.+)\.\d+\.[0-9a-f]{8}\.tmp", tail)
     return os.path.join(head, match.group(1)) if match else None
 
 
