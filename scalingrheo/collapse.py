@@ -46,11 +46,10 @@ import pandas as pd
 import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
+from scalingrheo.model_pieces import X_JAM_EPS, GuessContext
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
-#: x_max = 1 - X_JAM_EPS: beyond it ln F is continued linearly (see the module notes).
-X_JAM_EPS = 1e-7
 #: phi0 - phi below which ln(phi0 - phi) is continued linearly.
 GAP_MIN = 1e-6
 #: ln x is clipped below at this value (x ~ 1e-26: F = F0 to machine precision).
@@ -205,163 +204,111 @@ class _Design:
 
 
 class _Evaluator:
-    """ln eta of a model for a parameter vector ``theta`` (shape (nparam,) or (k, nparam))."""
+    """ln eta of a model for a parameter vector ``theta`` (shape (nparam,) or (k, nparam)).
+
+    A generic loop over the model's pieces (:mod:`scalingrheo.model_pieces`): the onset stress
+    sigma0 + sigma_a(P) and ln f, ln g, ln C, the gap phi0 - phi, and ln F of ln x. Each piece
+    gives its value and its gradient with respect to its own parameters; the chain rule is here.
+    A piece may add residual rows (the smoothness penalty of ``per_phi``): :meth:`residual` and
+    :meth:`residual_jacobian` append them after the data rows.
+    """
 
     def __init__(self, model: ScalingModel, names: list[str]):
         self.model = model
         self.names = list(names)
         self.pos = {n: i for i, n in enumerate(self.names)}
+        self.onset, self.perturbation = model.pieces["onset"], model.pieces["perturbation"]
+        self.anisotropy, self.crossover = model.pieces["anisotropy"], model.pieces["crossover"]
         c_names = model.anisotropy_names
-        self.c_pos = np.array([self.pos[n] for n in c_names]) if model.anisotropy == "per_phi" else None
+        self.c_pos = np.array([self.pos[n] for n in c_names]) if self.anisotropy.tabulated else None
 
-    def _p(self, theta: np.ndarray, name: str) -> np.ndarray:
-        return theta[..., self.pos[name], None]
+    def _params(self, theta: np.ndarray) -> dict:
+        """``{name: value}``: floats for one vector, (k, 1) columns for k vectors."""
+        if theta.ndim == 1:
+            return {n: theta[i] for n, i in self.pos.items()}
+        return {n: theta[..., i, None] for n, i in self.pos.items()}
+
+    @staticmethod
+    def _log_gap(gap):
+        """ln(phi0 - phi), continued linearly in phi0 - phi below GAP_MIN."""
+        return np.where(gap > GAP_MIN, np.log(np.maximum(gap, GAP_MIN)), np.log(GAP_MIN) + (gap - GAP_MIN) / GAP_MIN)
+
+    def _C(self, p, d: _Design):
+        return self.anisotropy.C(p, d.phi, d.index)
 
     def log_eta(self, theta: np.ndarray, d: _Design) -> np.ndarray:
-        m, p = self.model, lambda n: self._p(theta, n)  # noqa: E731
+        p = self._params(theta)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
-            log_sigma0 = np.log(p("sigma0"))
-            if m.perturbation == "onset_shift" and d.sigma_a is not None:
-                log_sigma0 = np.log(p("sigma0") + p("k_onset") * d.sigma_a)
-            log_f = -np.exp(p("beta") * (log_sigma0 - d.log_sigma))
+            sigma0 = p["sigma0"]
             log_g = 0.0
-            if m.perturbation == "stretched_exp" and d.sigma_a is not None:
-                log_g = -np.power(d.sigma_a / p("sigma_a0"), p("alpha"))
-            if m.anisotropy == "per_phi":
-                C = theta[..., self.c_pos][..., d.index]
-            elif m.anisotropy == "linear":
-                C = p("c1") * d.phi + p("c0")
-            else:
-                C = (p("c2") * d.phi + p("c1")) * d.phi + p("c0")
-            log_C = np.log(np.maximum(C, 1e-300))
-            gap = p("phi0") - d.phi
-            log_gap = np.where(gap > GAP_MIN, np.log(np.maximum(gap, GAP_MIN)), np.log(GAP_MIN) + (gap - GAP_MIN) / GAP_MIN)
+            if d.sigma_a is not None:
+                sigma0 = sigma0 + self.perturbation.shift(p, d.sigma_a)
+                log_g = self.perturbation.log_g(p, d.sigma_a)
+            log_f = self.onset.log_f(p, d.log_sigma, sigma0)
+            log_C = np.log(np.maximum(self._C(p, d), 1e-300))
+            log_gap = self._log_gap(p["phi0"] - d.phi)
             lx = log_f + log_g + log_C - log_gap
             lx = np.where(np.isnan(lx), LOG_X_MIN, np.maximum(lx, LOG_X_MIN))
-            log_F = self._log_F(theta, lx)
+            log_F = self.crossover.log_F(p, lx)
         return log_F - 2.0 * log_gap
-
-    def _log_F(self, theta: np.ndarray, lx: np.ndarray) -> np.ndarray:
-        """ln F(x) from ln x, continued linearly in ln x beyond x_max = 1 - X_JAM_EPS."""
-        m, p = self.model, lambda n: self._p(theta, n)  # noqa: E731
-        lx_max = np.log1p(-X_JAM_EPS)
-        lxc = np.minimum(lx, lx_max)
-        x = np.exp(lxc)
-        l1mx = np.log1p(-x)
-        if m.crossover == "wyart_cates":
-            delta = 2.0
-            log_F = np.log(p("F0")) - 2.0 * l1mx
-        elif m.crossover == "asymptote":
-            delta = p("delta")
-            log_F = np.log(p("A")) - delta * l1mx
-        else:
-            delta = p("delta")
-            lA, lF0, w = np.log(p("A")), np.log(p("F0")), p("w")
-            d2 = delta - 2.0
-            d2 = np.where(np.abs(d2) < 1e-9, 1e-9, d2)
-            log_xi = l1mx - lxc
-            u = log_xi - (lA - lF0) / d2
-            log_H = 0.5 * (lA + lF0) - 0.5 * (d2 + 4.0) * log_xi + d2 / (2.0 * w) * np.logaddexp(w * u, -w * u)
-            log_F = log_H - 2.0 * lxc
-        x_max = 1.0 - X_JAM_EPS
-        slope = delta * x_max / X_JAM_EPS
-        return log_F + np.where(lx > lx_max, slope * (lx - lx_max), 0.0)
 
     def log_eta_grad(self, theta: np.ndarray, d: _Design) -> np.ndarray:
         """d ln eta/d theta, shape (npoints, nparam), for one parameter vector (analytic)."""
-        m, names = self.model, self.names
-        t = {n: theta[self.pos[n]] for n in names}
-        J = np.zeros((d.phi.size, len(names)))
+        p = self._params(np.asarray(theta, dtype=float))
+        J = np.zeros((d.phi.size, len(self.names)))
         with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
-            sigma0 = t["sigma0"]
-            if m.perturbation == "onset_shift" and d.sigma_a is not None:
-                sigma0 = t["sigma0"] + t["k_onset"] * d.sigma_a
-            ls0 = np.log(sigma0)
-            q = np.exp(t["beta"] * (ls0 - d.log_sigma))        # (sigma0/sigma)^beta; 0 at sigma = inf
-            log_f = -q
-            dlx = {}                                               # d lx / d parameter
-            dlx["sigma0"] = np.where(q > 0, -t["beta"] * q / sigma0, 0.0)
-            dlx["beta"] = np.where(q > 0, -q * (ls0 - d.log_sigma), 0.0)
-            if m.perturbation == "onset_shift" and d.sigma_a is not None:
-                dlx["k_onset"] = dlx["sigma0"] * d.sigma_a
-            log_g = 0.0
-            if m.perturbation == "stretched_exp" and d.sigma_a is not None:
-                ratio = d.sigma_a / t["sigma_a0"]
-                rg = np.power(ratio, t["alpha"])
-                log_g = -rg
-                dlx["sigma_a0"] = t["alpha"] * rg / t["sigma_a0"]
-                dlx["alpha"] = np.where(rg > 0, -rg * np.log(np.where(ratio > 0, ratio, 1.0)), 0.0)
-            if m.anisotropy == "per_phi":
-                C = theta[self.c_pos][d.index]
-            elif m.anisotropy == "linear":
-                C = t["c1"] * d.phi + t["c0"]
-            else:
-                C = (t["c2"] * d.phi + t["c1"]) * d.phi + t["c0"]
+            sigma0 = p["sigma0"]
+            log_g, dlx_g, shift_grad = 0.0, {}, {}
+            if d.sigma_a is not None:
+                sigma0 = sigma0 + self.perturbation.shift(p, d.sigma_a)
+                log_g = self.perturbation.log_g(p, d.sigma_a)
+                dlx_g = self.perturbation.log_g_grad(p, d.sigma_a)
+                shift_grad = self.perturbation.shift_grad(p, d.sigma_a)
+            log_f = self.onset.log_f(p, d.log_sigma, sigma0)
+            d_sigma0, dlx = self.onset.log_f_grad(p, d.log_sigma, sigma0)      # d lx / d parameter
+            dlx = {"sigma0": d_sigma0, **dlx}
+            for n, v in shift_grad.items():
+                dlx[n] = d_sigma0 * v
+            dlx.update(dlx_g)
+            C = self._C(p, d)
             inv_C = np.where(C > 1e-300, 1.0 / C, 0.0)
             log_C = np.log(np.maximum(C, 1e-300))
-            gap = t["phi0"] - d.phi
+            gap = p["phi0"] - d.phi
             open_gap = gap > GAP_MIN
-            log_gap = np.where(open_gap, np.log(np.maximum(gap, GAP_MIN)), np.log(GAP_MIN) + (gap - GAP_MIN) / GAP_MIN)
+            log_gap = self._log_gap(gap)
             dlog_gap = np.where(open_gap, 1.0 / np.maximum(gap, GAP_MIN), 1.0 / GAP_MIN)
             lx_raw = log_f + log_g + log_C - log_gap
             live = lx_raw > LOG_X_MIN                              # below the clip ln x is flat
             lx = np.where(live, lx_raw, LOG_X_MIN)
-            D, dF = self._log_F_grad(t, lx)                        # d lnF/d lx and d lnF/d crossover parameter
+            D, dF = self.crossover.log_F_grad(p, lx)               # d lnF/d lx and d lnF/d crossover parameter
             D = np.where(live, D, 0.0)
             for n, v in dlx.items():
                 J[:, self.pos[n]] = D * v
-            if m.anisotropy == "per_phi":
-                J[np.arange(d.phi.size), self.c_pos[d.index]] = D * inv_C
-            else:
-                J[:, self.pos["c0"]] = D * inv_C
-                J[:, self.pos["c1"]] = D * inv_C * d.phi
-                if m.anisotropy == "quadratic":
-                    J[:, self.pos["c2"]] = D * inv_C * d.phi**2
+            D_inv_C = D * inv_C
+            for n, v in self.anisotropy.C_grad(p, d.phi, d.index).items():
+                J[:, self.pos[n]] = D_inv_C * v
             J[:, self.pos["phi0"]] = -(D + 2.0) * dlog_gap
             for n, v in dF.items():
                 J[:, self.pos[n]] += v
         return np.nan_to_num(J, nan=0.0, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
 
-    def _log_F_grad(self, t: Mapping[str, float], lx: np.ndarray):
-        m = self.model
-        lx_max = np.log1p(-X_JAM_EPS)
-        beyond = lx > lx_max
-        lxc = np.minimum(lx, lx_max)
-        x = np.exp(lxc)
-        l1mx = np.log1p(-x)
-        x_max = 1.0 - X_JAM_EPS
-        dF = {}
-        if m.crossover == "wyart_cates":
-            delta = 2.0
-            D = 2.0 * x / (1.0 - x)
-            dF["F0"] = np.full(lx.shape, 1.0 / t["F0"])
-        elif m.crossover == "asymptote":
-            delta = t["delta"]
-            D = delta * x / (1.0 - x)
-            dF["A"] = np.full(lx.shape, 1.0 / t["A"])
-            dF["delta"] = -l1mx + np.where(beyond, x_max / X_JAM_EPS * (lx - lx_max), 0.0)
-        else:
-            delta, w = t["delta"], t["w"]
-            lA, lF0 = np.log(t["A"]), np.log(t["F0"])
-            d2 = delta - 2.0
-            if abs(d2) < 1e-9:
-                d2 = 1e-9
-            log_xi = l1mx - lxc
-            u = log_xi - (lA - lF0) / d2
-            th = np.tanh(w * u)
-            bracket = np.logaddexp(w * u, -w * u)
-            D = (-0.5 * (d2 + 4.0) + 0.5 * d2 * th) * (-1.0 / (1.0 - x)) - 2.0
-            dF["A"] = (0.5 - 0.5 * th) / t["A"]
-            dF["F0"] = (0.5 + 0.5 * th) / t["F0"]
-            dF["delta"] = -0.5 * log_xi + bracket / (2.0 * w) + 0.5 * th * (lA - lF0) / d2
-            dF["delta"] = dF["delta"] + np.where(beyond, x_max / X_JAM_EPS * (lx - lx_max), 0.0)
-            dF["w"] = d2 * (-bracket / (2.0 * w * w) + u * th / (2.0 * w))
-        D = np.where(beyond, delta * x_max / X_JAM_EPS, D)
-        return D, dF
-
     def residual(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        """Weighted residuals (y - ln eta)/s, then the pieces' penalty rows (one parameter vector)."""
         r = (d.y - self.log_eta(theta, d)) / d.s
-        return np.nan_to_num(r, nan=RESIDUAL_GUARD, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
+        r = np.nan_to_num(r, nan=RESIDUAL_GUARD, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
+        extra = self.anisotropy.penalty(self._params(np.asarray(theta, dtype=float)))
+        return r if extra is None else np.concatenate([r, np.nan_to_num(extra, nan=RESIDUAL_GUARD)])
+
+    def residual_jacobian(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        """d residual/d theta, shape (rows of :meth:`residual`, nparam)."""
+        J = -self.log_eta_grad(theta, d) / d.s[:, None]
+        grads = self.anisotropy.penalty_grad(self._params(np.asarray(theta, dtype=float)))
+        if not grads:
+            return J
+        P = np.zeros((next(iter(grads.values())).size, len(self.names)))
+        for n, v in grads.items():
+            P[:, self.pos[n]] = v
+        return np.vstack([J, P])
 
 
 # --------------------------------------------------------------------------------------------
@@ -458,30 +405,42 @@ def _guess_sigma_a0(d: _Design) -> float:
 
 
 def _default_bounds(model: ScalingModel, phis: np.ndarray) -> dict[str, tuple[float, float]]:
-    b = {"sigma0": (0.0, np.inf), "beta": (0.05, 10.0), "sigma_a0": (0.0, np.inf), "alpha": (0.05, 20.0),
-         "k_onset": (0.0, np.inf), "phi0": (float(phis.max()), 1.0), "c1": (-np.inf, np.inf),
-         "c0": (-np.inf, np.inf), "c2": (-np.inf, np.inf), "F0": (1e-300, np.inf), "A": (1e-300, np.inf),
-         "delta": (0.05, 10.0), "w": (0.01, 50.0)}
-    for n in model.anisotropy_names:
-        b.setdefault(n, (0.0, np.inf))
+    """Each piece's default bounds, and max(phi) <= phi0 <= 1."""
+    b = {"phi0": (float(phis.max()), 1.0), **model.default_bounds()}
     return {n: b[n] for n in model.parameter_names}
 
 
 def _initial_guess(d: _Design, model: ScalingModel, phis: np.ndarray, known: Mapping[str, float]) -> dict[str, float]:
-    """Starting values from the data alone (x_c = 1 gauge); ``known`` (user initial/fixed) wins."""
+    """Starting values from the data alone (x_c = 1 gauge); ``known`` (user initial/fixed) wins.
+
+    phi0 and F0 come from the lowest viscosities; then the onset and perturbation pieces guess
+    (a multiplicative g is applied during the scan of sigma0, an additive onset shift is not);
+    sigma0 is scanned with every C_i chosen by a grid search; last, the anisotropy piece fits its
+    form to those C_i, the additive perturbation scales its shift to sigma0, and the crossover
+    starts from F0.
+    """
     nphi = phis.size
     curves = _curves(d, nphi)
     phi0, F0 = _guess_phi0_F0(d, phis, curves, known)
     phi0 = float(known.get("phi0", phi0))
     F0 = float(known.get("F0", F0))
-    guess = {"phi0": phi0, "F0": F0, "beta": float(known.get("beta", 1.0)), "alpha": float(known.get("alpha", 2.0)),
-             "A": F0, "delta": 1.8, "w": 1.0}
-    guess["sigma_a0"] = float(known.get("sigma_a0", _guess_sigma_a0(d)))
-    sa = d.sigma_a if d.sigma_a is not None else np.zeros(d.phi.size)
-    guess["k_onset"] = float(known.get("k_onset", 0.0))
+    pieces = model.pieces
+    ctx = GuessContext(phis=phis, sigma_a=d.sigma_a, sigma_a_half=1.0, known=dict(known),
+                       values={"phi0": phi0, "F0": F0})
+    if d.sigma_a is not None:
+        ctx.sigma_a_half = float(known.get("sigma_a0", _guess_sigma_a0(d)))
+
+    def guess_piece(kind: str) -> None:
+        piece = pieces[kind]
+        ctx.values.update(piece.guess(ctx))
+        ctx.values.update({n: float(known[n]) for n in piece.parameter_names if n in known})
+
+    guess_piece("onset")
+    if not pieces["perturbation"].additive:
+        guess_piece("perturbation")
     log_g = np.zeros(d.phi.size)
-    if model.perturbation == "stretched_exp":
-        log_g = -np.power(sa / guess["sigma_a0"], guess["alpha"])
+    if d.sigma_a is not None:
+        log_g = log_g + pieces["perturbation"].log_g(ctx.values, d.sigma_a)
 
     finite_sigma = np.exp(d.log_sigma[np.isfinite(d.log_sigma)])
     if "sigma0" in known:
@@ -494,8 +453,7 @@ def _initial_guess(d: _Design, model: ScalingModel, phis: np.ndarray, known: Map
         coarse = np.array([1.0])
 
     def score(sigma0: float):
-        with np.errstate(over="ignore"):
-            log_f = -np.exp(guess["beta"] * (np.log(sigma0) - d.log_sigma))
+        log_f = pieces["onset"].log_f(ctx.values, d.log_sigma, sigma0)
         C, cost = _guess_C(d, curves, phi0, F0, log_f + log_g)
         return cost, C
 
@@ -506,22 +464,13 @@ def _initial_guess(d: _Design, model: ScalingModel, phis: np.ndarray, known: Map
         step = np.log(coarse[1] / coarse[0])
         fine = np.exp(np.log(sigma0) + np.linspace(-step, step, 9))
         (cost, C), sigma0 = min([(score(s0), s0) for s0 in fine] + [((cost, C), sigma0)], key=lambda t: t[0][0])
-    guess["sigma0"] = float(sigma0)
-    guess.update(_anisotropy_from_C(model, phis, C))
-    return guess
-
-
-def _anisotropy_from_C(model: ScalingModel, phis: np.ndarray, C: np.ndarray) -> dict[str, float]:
-    if model.anisotropy == "per_phi":
-        return {f"C_{i}": float(c) for i, c in enumerate(C)}
-    if phis.size >= 2:
-        c1, c0 = np.polyfit(phis, C, 1)
-    else:
-        c1, c0 = 0.0, float(C[0])
-    out = {"c1": float(c1), "c0": float(c0)}
-    if model.anisotropy == "quadratic":
-        out["c2"] = 0.0
-    return out
+    ctx.values["sigma0"] = float(sigma0)
+    ctx.C = C
+    guess_piece("anisotropy")
+    if pieces["perturbation"].additive:
+        guess_piece("perturbation")
+    guess_piece("crossover")
+    return ctx.values
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,7 +505,7 @@ def _least_squares(ev: _Evaluator, d: _Design, params: lmfit.Parameters, loss: s
 
     def jacobian(pars: lmfit.Parameters) -> np.ndarray:
         theta = np.array([pars[n].value for n in names])
-        return -ev.log_eta_grad(theta, d)[:, vary] / d.s[:, None]
+        return ev.residual_jacobian(theta, d)[:, vary]
 
     mini = lmfit.Minimizer(residual, params, scale_covar=scale_covar)
     # a pass that crawls (a start deep in the jammed continuation) is cut short; a typical pass
@@ -901,8 +850,7 @@ def fit_collapse(
         if perturbation == "auto":
             perturbation = None if sa_all is None or not np.any(sa_all[rows] > 0) else "stretched_exp"
         model = ScalingModel(crossover, anisotropy, perturbation, phis=tuple(phis) if anisotropy == "per_phi" else ())
-    elif model.anisotropy == "per_phi":
-        model = dataclasses.replace(model, phis=tuple(phis))
+    model = model.for_data(phis, None if sa_all is None else sa_all[rows])
     if model.perturbation is not None and sa_all is None:
         raise CollapseFitError(f"the model has perturbation {model.perturbation!r} but the dataset has no sigma_a_star or perturbation variable")
 
@@ -972,7 +920,7 @@ def fit_collapse(
                                tol=1e-5 if len(starts) > 1 else 1e-8)
         if res is None or trial.chisqr < res.chisqr:
             res = trial
-    tried = ", ".join(f"{start['delta']:g}" for start in starts)
+    tried = ", ".join(f"{start['delta']:g}" for start in starts) if len(starts) > 1 else ""
     stages.append(f"{model.crossover} (delta started at {tried})" if len(starts) > 1 else model.crossover)
     if len(starts) > 1 or not res.success:
         res = _least_squares(ev, d, res.params, loss, scale_covar)
@@ -1051,10 +999,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 def _per_point(model, p, phi, stress, sa, eta, mask, r_sel, rows):
     n = phi.size
     x = np.full(n, np.nan)
-    known = np.ones(n, dtype=bool)
-    if model.anisotropy == "per_phi":
-        known = np.min(np.abs(phi[:, None] - np.asarray(model.phis)[None, :]), axis=1) <= 1e-9
     sa_use = None if model.perturbation is None else np.where(np.isfinite(sa), np.maximum(sa, 0.0), 0.0)
+    known = model.covers(phi, sa_use)
     with np.errstate(all="ignore"):
         x[known] = model.x(p, phi[known], np.where(stress[known] > 0, stress[known], np.nan),
                            None if sa_use is None else sa_use[known])

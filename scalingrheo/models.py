@@ -1,6 +1,6 @@
 """The pieces of the universal scaling form and the model that assembles them.
 
-The scaling form (PHYSICS.md section 4, Ramaswamy et al. 2023/2025, Barth et al. 2025):
+The scaling form (docs/model.md; Ramaswamy et al. 2023/2025, Barth et al. 2025):
 
     x = f(sigma) C(phi) g(sigma_a) / (phi0 - phi),     eta_r (phi0 - phi)^2 = F(x),
 
@@ -15,25 +15,40 @@ phi >= phi0) rather than NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-CROSSOVERS = ("ramaswamy", "asymptote", "wyart_cates")
-ANISOTROPIES = ("per_phi", "linear", "quadratic")
-PERTURBATIONS = (None, "stretched_exp", "onset_shift")
+from scalingrheo import model_pieces as pieces
+
+#: The registered forms of each piece (see :mod:`scalingrheo.model_pieces`).
+CROSSOVERS = pieces.forms("crossover")
+ANISOTROPIES = pieces.forms("anisotropy")
+PERTURBATIONS = pieces.forms("perturbation")
 
 
 # --------------------------------------------------------------------------------------------
-# f, g, C
+# f, g, C and F as plain functions of their parameters (each is the registered piece's value)
 # --------------------------------------------------------------------------------------------
+_ONSET = pieces.StretchedOnset()
+_G = pieces.StretchedExpPerturbation()
+_LINEAR = pieces.LinearAnisotropy()
+_QUADRATIC = pieces.QuadraticAnisotropy()
+_RAMASWAMY = pieces.RamaswamyCrossover()
+_ASYMPTOTE = pieces.AsymptoteCrossover()
+
+
+def _log(a) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return np.log(np.asarray(a, dtype=float))
+
+
 def log_onset_f(sigma, sigma0: float, beta: float) -> np.ndarray:
     """ln f(sigma) = -(sigma0/sigma)^beta. ``sigma = inf`` gives 0; ``sigma = 0`` gives -inf."""
-    sigma = np.asarray(sigma, dtype=float)
-    with np.errstate(divide="ignore", over="ignore"):
-        return -np.power(sigma0 / sigma, beta)
+    return _ONSET.log_f({"beta": beta}, _log(sigma), sigma0)
 
 
 def onset_f(sigma, sigma0: float, beta: float) -> np.ndarray:
@@ -43,9 +58,7 @@ def onset_f(sigma, sigma0: float, beta: float) -> np.ndarray:
 
 def log_perturbation_g(sigma_a, sigma_a0: float, alpha: float) -> np.ndarray:
     """ln g(sigma_a) = -(sigma_a/sigma_a0)^alpha; 0 at sigma_a = 0."""
-    sigma_a = np.asarray(sigma_a, dtype=float)
-    with np.errstate(over="ignore"):
-        return -np.power(np.maximum(sigma_a, 0.0) / sigma_a0, alpha)
+    return _G.log_g({"sigma_a0": sigma_a0, "alpha": alpha}, np.maximum(np.asarray(sigma_a, dtype=float), 0.0))
 
 
 def perturbation_g(sigma_a, sigma_a0: float, alpha: float) -> np.ndarray:
@@ -55,18 +68,14 @@ def perturbation_g(sigma_a, sigma_a0: float, alpha: float) -> np.ndarray:
 
 def anisotropy_linear(phi, c1: float, c0: float) -> np.ndarray:
     """C(phi) = c1 phi + c0 (paper: c1 = 7.51, c0 = -2.85, in its own x_c normalization)."""
-    return c1 * np.asarray(phi, dtype=float) + c0
+    return _LINEAR.C({"c1": c1, "c0": c0}, phi)
 
 
 def anisotropy_quadratic(phi, c2: float, c1: float, c0: float) -> np.ndarray:
     """C(phi) = c2 phi^2 + c1 phi + c0: the smallest smooth form with an interior maximum (experiments)."""
-    phi = np.asarray(phi, dtype=float)
-    return (c2 * phi + c1) * phi + c0
+    return _QUADRATIC.C({"c2": c2, "c1": c1, "c0": c0}, phi)
 
 
-# --------------------------------------------------------------------------------------------
-# crossover functions F(x), in the x_c = 1 gauge
-# --------------------------------------------------------------------------------------------
 def log_cardy_H(xi, F0: float, A: float, delta: float, w: float) -> np.ndarray:
     """ln H(xi) of the crossover form, xi = 1/x - 1 > 0 (x_c = 1 gauge).
 
@@ -75,16 +84,8 @@ def log_cardy_H(xi, F0: float, A: float, delta: float, w: float) -> np.ndarray:
     Computed in logs (logaddexp), so it neither overflows nor loses the limits. ``delta = 2``
     (both branches with the same exponent) is nudged by 1e-9 to stay on the smooth branch.
     """
-    xi = np.asarray(xi, dtype=float)
-    d2 = delta - 2.0
-    if abs(d2) < 1e-9:
-        d2 = 1e-9
     with np.errstate(divide="ignore", invalid="ignore"):
-        log_xi = np.log(xi)
-        u = log_xi - (np.log(A) - np.log(F0)) / d2
-        bracket = np.logaddexp(w * u, -w * u)
-        out = 0.5 * (np.log(A) + np.log(F0)) - 0.5 * (d2 + 4.0) * log_xi + d2 / (2.0 * w) * bracket
-    return out
+        return pieces.RamaswamyCrossover.log_H(_log(xi), F0, A, delta, w)
 
 
 def crossover_F(x, F0: float, A: float, delta: float, w: float) -> np.ndarray:
@@ -92,21 +93,12 @@ def crossover_F(x, F0: float, A: float, delta: float, w: float) -> np.ndarray:
 
     F(0) = F0; F -> A (1 - x)^(-delta) as x -> 1; F = inf for x >= 1.
     """
-    x = np.asarray(x, dtype=float)
-    out = np.full(x.shape, np.inf)
-    inside = (x > 0) & (x < 1)
-    xi = 1.0 / x[inside] - 1.0
-    out[inside] = np.exp(log_cardy_H(xi, F0, A, delta, w) - 2.0 * np.log(x[inside]))
-    out[x <= 0] = F0
-    out[np.isnan(x)] = np.nan
-    return out
+    return _RAMASWAMY.F({"F0": F0, "A": A, "delta": delta, "w": w}, x)
 
 
 def asymptote_F(x, A: float, delta: float) -> np.ndarray:
     """The pure near-x_c asymptote F(x) = A (1 - x)^(-delta); inf for x >= 1."""
-    x = np.asarray(x, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(x >= 1, np.inf, A * np.power(1.0 - x, -delta))
+    return _ASYMPTOTE.F({"A": A, "delta": delta}, x)
 
 
 def wyart_cates_F(x, F0: float) -> np.ndarray:
@@ -121,20 +113,35 @@ def wyart_cates_F(x, F0: float) -> np.ndarray:
 class ScalingModel:
     """Which form each piece of the scaling collapse takes, and the parameter names it needs.
 
+    Every form is a class of :mod:`scalingrheo.model_pieces`, found by name in its registry; this
+    class only assembles them.
+
     Parameters
     ----------
     crossover : {"ramaswamy", "asymptote", "wyart_cates"}
         F(x): the full crossover form (F0, A, delta, w), the near-x_c power law (A, delta), or
         Wyart-Cates (F0, delta = 2).
-    anisotropy : {"per_phi", "linear", "quadratic"}
+    anisotropy : {"per_phi", "linear", "quadratic", "logistic"}
         C(phi): one value per volume fraction (``C_0``, ``C_1``, ... in the order of ``phis``),
-        ``c1 phi + c0``, or ``c2 phi^2 + c1 phi + c0``.
-    perturbation : {None, "stretched_exp", "onset_shift"}
-        None: no perturbation axis (g = 1, no parameters). "stretched_exp":
-        g = exp[-(sigma_a/sigma_a0)^alpha]. "onset_shift": g = 1 and sigma0 -> sigma0 + k_onset sigma_a
-        (the acoustic-perturbation picture).
+        ``c1 phi + c0``, ``c2 phi^2 + c1 phi + c0``, or ``c_max/(1 + exp(-(phi - phi_c)/w_c))``.
+    perturbation : {None, "stretched_exp", "onset_shift", "additive_power", "additive_voltage", "additive_user", "onset_per_level"}
+        None: no perturbation axis (g = 1, no parameters). "stretched_exp": multiplicative
+        g = exp[-(P/sigma_a0)^alpha]. The others shift the onset stress, sigma*_total =
+        sigma0 + sigma_a(P), with g = 1: "onset_shift" k_onset P; "additive_power" s_a P^p_a;
+        "additive_voltage" s_a V^2 (the stored P is a drive voltage, the shift is the energy
+        density); "additive_user" a user function (``transform``); "onset_per_level" one free
+        sigma_a_i per non-zero level of ``levels``.
     phis : tuple of float
         The distinct volume fractions, for ``per_phi``.
+    levels : tuple of float
+        The distinct non-zero perturbation levels, for ``onset_per_level`` (filled from the data
+        by the fit).
+    smoothness : float
+        lambda of the smoothness penalty of ``per_phi`` (extra residual rows lambda h^2 times the
+        second divided difference of ln C_i; 0: none).
+    transform : model_pieces.PerturbationTransform, optional
+        The user function of ``additive_user``. Such a model is written to JSON by the label of the
+        function only; :meth:`from_json` then needs ``transform=`` again.
 
     Notes
     -----
@@ -146,68 +153,58 @@ class ScalingModel:
     anisotropy: str = "per_phi"
     perturbation: str | None = "stretched_exp"
     phis: tuple[float, ...] = field(default_factory=tuple)
+    levels: tuple[float, ...] = field(default_factory=tuple)
+    smoothness: float = 0.0
+    transform: pieces.PerturbationTransform | None = field(default=None, compare=False)
 
     def __post_init__(self):
-        if self.crossover not in CROSSOVERS:
-            raise ValueError(f"crossover must be one of {CROSSOVERS}, got {self.crossover!r}")
-        if self.anisotropy not in ANISOTROPIES:
-            raise ValueError(f"anisotropy must be one of {ANISOTROPIES}, got {self.anisotropy!r}")
-        if self.perturbation not in PERTURBATIONS:
-            raise ValueError(f"perturbation must be one of {PERTURBATIONS}, got {self.perturbation!r}")
-        if self.anisotropy == "per_phi" and not self.phis:
-            raise ValueError("anisotropy='per_phi' needs the volume fractions: pass phis=(...)")
         object.__setattr__(self, "phis", tuple(float(p) for p in self.phis))
+        object.__setattr__(self, "levels", tuple(sorted(float(v) for v in self.levels if v != 0)))
+        object.__setattr__(self, "smoothness", float(self.smoothness))
+        # builds and checks every piece: ValueError names an unknown form or a missing option
+        object.__setattr__(self, "pieces", pieces.pieces_for(
+            self.crossover, self.anisotropy, self.perturbation,
+            pieces.PieceOptions(self.phis, self.levels, self.smoothness, self.transform)))
+        pieces.parameter_names(self.pieces)
 
     # -- parameters ---------------------------------------------------------------------------
     @property
     def anisotropy_names(self) -> list[str]:
-        if self.anisotropy == "per_phi":
-            return [f"C_{i}" for i in range(len(self.phis))]
-        return ["c1", "c0"] if self.anisotropy == "linear" else ["c2", "c1", "c0"]
+        return self.pieces["anisotropy"].parameter_names
 
     @property
     def parameter_names(self) -> list[str]:
-        names = ["sigma0", "beta"]
-        if self.perturbation == "stretched_exp":
-            names += ["sigma_a0", "alpha"]
-        elif self.perturbation == "onset_shift":
-            names += ["k_onset"]
-        names += ["phi0"] + self.anisotropy_names
-        names += {"ramaswamy": ["F0", "A", "delta", "w"], "asymptote": ["A", "delta"], "wyart_cates": ["F0"]}[self.crossover]
-        return names
+        return pieces.parameter_names(self.pieces)
+
+    def default_bounds(self) -> dict[str, tuple[float, float]]:
+        """Bounds of every parameter but phi0 (which depends on the data), from the pieces."""
+        out = {}
+        for piece in self.pieces.values():
+            out.update(piece.default_bounds())
+        return out
 
     # -- pieces -------------------------------------------------------------------------------
+    def _sigma0_total(self, p: Mapping[str, float], sigma_a):
+        if sigma_a is None:
+            return p["sigma0"]
+        return p["sigma0"] + self.pieces["perturbation"].shift(p, np.asarray(sigma_a, dtype=float))
+
     def log_f(self, p: Mapping[str, float], sigma, sigma_a=None) -> np.ndarray:
-        sigma0 = p["sigma0"]
-        if self.perturbation == "onset_shift" and sigma_a is not None:
-            sigma0 = sigma0 + p["k_onset"] * np.asarray(sigma_a, dtype=float)
-        return log_onset_f(sigma, sigma0, p["beta"])
+        """ln f at stress ``sigma``; an additive perturbation moves the onset to sigma0 + sigma_a(P)."""
+        return self.pieces["onset"].log_f(p, _log(sigma), self._sigma0_total(p, sigma_a))
 
     def log_g(self, p: Mapping[str, float], sigma_a) -> np.ndarray | float:
-        if self.perturbation != "stretched_exp" or sigma_a is None:
+        """ln g of a multiplicative perturbation (0 for the others and for ``sigma_a=None``)."""
+        if sigma_a is None:
             return 0.0
-        return log_perturbation_g(sigma_a, p["sigma_a0"], p["alpha"])
+        return self.pieces["perturbation"].log_g(p, np.maximum(np.asarray(sigma_a, dtype=float), 0.0))
 
     def C(self, p: Mapping[str, float], phi) -> np.ndarray:
-        phi = np.asarray(phi, dtype=float)
-        if self.anisotropy == "linear":
-            return anisotropy_linear(phi, p["c1"], p["c0"])
-        if self.anisotropy == "quadratic":
-            return anisotropy_quadratic(phi, p["c2"], p["c1"], p["c0"])
-        table = np.array([p[n] for n in self.anisotropy_names])
-        index = self.phi_index(phi)
-        return table[index]
+        return self.pieces["anisotropy"].C(p, np.asarray(phi, dtype=float))
 
     def phi_index(self, phi) -> np.ndarray:
         """Index of each phi in ``phis`` (matching to 1e-9); ValueError names the unknown ones."""
-        phi = np.asarray(phi, dtype=float)
-        known = np.asarray(self.phis)
-        diff = np.abs(phi[..., None] - known)
-        index = np.argmin(diff, axis=-1)
-        missing = np.min(diff, axis=-1) > 1e-9
-        if np.any(missing):
-            raise ValueError(f"phi {np.unique(phi[missing])} not among the model's volume fractions {self.phis}")
-        return index
+        return pieces.PerPhiAnisotropy(pieces.PieceOptions(phis=self.phis)).phi_index(phi)
 
     def x(self, p: Mapping[str, float], phi, sigma, sigma_a=None) -> np.ndarray:
         """Scaling variable x = f C g/(phi0 - phi); inf at or above phi0 (isotropically jammed)."""
@@ -219,11 +216,7 @@ class ScalingModel:
 
     def F(self, p: Mapping[str, float], x) -> np.ndarray:
         """The crossover function F(x) in the x_c = 1 gauge."""
-        if self.crossover == "ramaswamy":
-            return crossover_F(x, p["F0"], p["A"], p["delta"], p["w"])
-        if self.crossover == "asymptote":
-            return asymptote_F(x, p["A"], p["delta"])
-        return wyart_cates_F(x, p["F0"])
+        return self.pieces["crossover"].F(p, x)
 
     def eta_r(self, p: Mapping[str, float], phi, sigma, sigma_a=None) -> np.ndarray:
         """Predicted relative viscosity F(x)/(phi0 - phi)^2; inf where jammed."""
@@ -233,15 +226,53 @@ class ScalingModel:
             out = self.F(p, self.x(p, phi, sigma, sigma_a)) / gap**2
         return np.where(gap > 0, out, np.inf)
 
+    def covers(self, phi, sigma_a=None) -> np.ndarray:
+        """True where the model can be evaluated: phi among ``phis`` (per_phi) and the level among
+        ``levels`` (onset_per_level); elsewhere it has no parameter for the point."""
+        phi = np.asarray(phi, dtype=float)
+        ok = np.ones(phi.shape, dtype=bool)
+        if self.pieces["anisotropy"].tabulated:
+            ok &= np.min(np.abs(phi[..., None] - np.asarray(self.phis)), axis=-1) <= 1e-9
+        if isinstance(self.pieces["perturbation"], pieces.PerLevelOnset) and sigma_a is not None:
+            sa = np.asarray(sigma_a, dtype=float)
+            grid = np.concatenate([[0.0], self.levels])
+            ok &= np.min(np.abs(sa[..., None] - grid), axis=-1) <= 1e-9 * np.maximum(1.0, np.abs(sa))
+        return ok
+
+    def for_data(self, phis, sigma_a=None) -> "ScalingModel":
+        """This model with its data-dependent options (``phis``, ``levels``) taken from the fitted points."""
+        changes = {}
+        if self.pieces["anisotropy"].tabulated:
+            changes["phis"] = tuple(phis)
+        if isinstance(self.pieces["perturbation"], pieces.PerLevelOnset) and sigma_a is not None:
+            sa = np.asarray(sigma_a, dtype=float)
+            changes["levels"] = tuple(np.unique(sa[np.isfinite(sa) & (sa != 0)]))
+        return dataclasses.replace(self, **changes) if changes else self
+
     # -- serialization ------------------------------------------------------------------------
     def to_json(self) -> str:
-        return json.dumps({"crossover": self.crossover, "anisotropy": self.anisotropy,
-                           "perturbation": self.perturbation, "phis": list(self.phis), "x_c_gauge": 1.0})
+        d = {"crossover": self.crossover, "anisotropy": self.anisotropy, "perturbation": self.perturbation,
+             "phis": list(self.phis), "x_c_gauge": 1.0}
+        if self.levels:
+            d["levels"] = list(self.levels)
+        if self.smoothness:
+            d["smoothness"] = self.smoothness
+        if self.transform is not None:
+            d["transform"] = {"label": self.transform.label, "parameters": list(self.transform.parameters),
+                              "note": "a Python function: not stored; pass transform= to from_json"}
+        return json.dumps(d)
 
     @classmethod
-    def from_json(cls, text: str) -> "ScalingModel":
+    def from_json(cls, text: str, transform: pieces.PerturbationTransform | None = None) -> "ScalingModel":
+        """The model of :meth:`to_json` (also of files written before ``levels`` and ``smoothness`` existed)."""
         d = json.loads(text)
-        return cls(crossover=d["crossover"], anisotropy=d["anisotropy"], perturbation=d["perturbation"], phis=tuple(d.get("phis", ())))
+        if d.get("perturbation") == "additive_user" and transform is None:
+            label = d.get("transform", {}).get("label", "user")
+            raise ValueError(f"this model's onset shift is a user function ({label!r}) that JSON cannot store; "
+                             "read it with ScalingModel.from_json(text, transform=PerturbationTransform(...))")
+        return cls(crossover=d["crossover"], anisotropy=d["anisotropy"], perturbation=d["perturbation"],
+                   phis=tuple(d.get("phis", ())), levels=tuple(d.get("levels", ())),
+                   smoothness=float(d.get("smoothness", 0.0)), transform=transform)
 
 
 def to_gauge(p: Mapping[str, float], model: ScalingModel, x_c: float) -> dict[str, float]:
@@ -251,7 +282,7 @@ def to_gauge(p: Mapping[str, float], model: ScalingModel, x_c: float) -> dict[st
     A -> A x_c^delta for the asymptote amplitude in (x_c - x)^-delta) and delta keep their meaning.
     """
     out = dict(p)
-    for name in model.anisotropy_names:
+    for name in model.pieces["anisotropy"].scale_names:
         out[name] = p[name] * x_c
     if "A" in p and "delta" in p:
         out["A"] = p["A"] * x_c ** p["delta"]
@@ -265,20 +296,22 @@ def paper_parameters() -> dict[str, float]:
     return {"sigma0": 0.25, "beta": 1.0, "sigma_a0": 125.0, "alpha": 3.2, "c1": 7.51, "c0": -2.85}
 
 
-def model_from_result(result) -> tuple[ScalingModel, dict[str, float]]:
+def model_from_result(result, transform: pieces.PerturbationTransform | None = None) -> tuple[ScalingModel, dict[str, float]]:
     """The model and best-fit parameters stored in a collapse-result dataset.
 
     Parameters
     ----------
     result : xarray.Dataset
         A ``collapse_result`` dataset (its ``model`` attribute is :meth:`ScalingModel.to_json`).
+    transform : model_pieces.PerturbationTransform, optional
+        The user function, for a model fitted with ``perturbation="additive_user"``.
 
     Returns
     -------
     (ScalingModel, dict)
         The model and ``{parameter: value}`` in the x_c = 1 gauge.
     """
-    model = ScalingModel.from_json(result.attrs["model"])
+    model = ScalingModel.from_json(result.attrs["model"], transform=transform)
     names = [str(n) for n in result["parameter"].values]
     values = {n: float(v) for n, v in zip(names, result["value"].values)}
     return model, values
