@@ -1006,7 +1006,7 @@ def _per_point(model, p, phi, stress, sa, eta, mask, r_sel, rows):
                            None if sa_use is None else sa_use[known])
         F = eta * (p["phi0"] - phi) ** 2
     r = np.full(n, np.nan)
-    r[rows] = r_sel
+    r[rows] = r_sel[: rows.size]    # the data rows; a smoothness penalty's rows follow them
     return x, F, r
 
 
