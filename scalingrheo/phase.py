@@ -123,8 +123,7 @@ def anisotropy_function(model: ScalingModel, params: Mapping[str, float]) -> tup
     if model.anisotropy == "per_phi":
         interp = InterpolatedAnisotropy(model.phis, [params[n] for n in model.anisotropy_names])
         return interp, interp.note
-    form = "c1 phi + c0" if model.anisotropy == "linear" else "c2 phi^2 + c1 phi + c0"
-    return (lambda phi: model.C(params, phi)), f"C(phi) = {form}"
+    return (lambda phi: model.C(params, phi)), model.pieces["anisotropy"].formula
 
 
 # --------------------------------------------------------------------------------------------

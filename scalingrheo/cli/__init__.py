@@ -16,6 +16,7 @@ COMMANDS: tuple[str, ...] = (
     "scalingrheo.cli.importing",
     "scalingrheo.cli.sweeping",
     "scalingrheo.cli.fitting",
+    "scalingrheo.cli.comparing",
     "scalingrheo.cli.simulate",
     "scalingrheo.cli.demo",
 )
