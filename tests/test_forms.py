@@ -419,3 +419,53 @@ def test_gauge_scales_only_the_amplitude_of_a_logistic_C():
          "F0": 0.5, "A": 0.25, "delta": 1.48, "w": 1.0}
     q = to_gauge(p, m, 25.0)
     assert q["c_max"] == pytest.approx(1.5) and q["phi_c"] == 0.5 and q["w_c"] == 0.03
+
+
+# --------------------------------------------------------------------------------------------
+# the comparison
+# --------------------------------------------------------------------------------------------
+def test_form_specs_name_models():
+    from scalingrheo.comparison import parse_form
+
+    base = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=PHIS)
+    assert parse_form("logistic", base).anisotropy == "logistic"
+    m = parse_form("anisotropy=linear, perturbation=additive_voltage, crossover=asymptote", base)
+    assert (m.crossover, m.anisotropy, m.perturbation) == ("asymptote", "linear", "additive_voltage")
+    assert parse_form("per_phi,smoothness=2", base).smoothness == 2.0
+    assert parse_form("none", base).perturbation is None
+    with pytest.raises(ValueError, match="'cubic' is not a form name"):
+        parse_form("cubic", base)
+    with pytest.raises(ValueError, match="form key 'colour' unknown"):
+        parse_form("colour=red", base)
+
+
+def test_compare_table_and_cli(tmp_path, capsys):
+    from scalingrheo.cli import main
+    from scalingrheo.comparison import _identifiability
+
+    out = tmp_path / "compare.csv"
+    code = main(["compare", str(DATA / "flow_curves_synthetic.nc"), "--forms", "linear", "quadratic",
+                 "--fix", "w=1", "--csv", str(out)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "ramaswamy/linear/stretched_exp" in printed and "lowest BIC" in printed
+    import pandas as pd
+
+    table = pd.read_csv(out, index_col=0)
+    assert list(table.index) == ["ramaswamy/linear/stretched_exp", "ramaswamy/quadratic/stretched_exp"]
+    assert list(table["n_parameters"]) == [10, 11]          # w fixed in both
+    # the statistics follow from chi-square, n and k by their definitions
+    n, k, chi2 = table["n_data"], table["n_parameters"], table["chisqr"]
+    np.testing.assert_allclose(table["bic"], n * np.log(chi2 / n) + k * np.log(n), rtol=1e-9)
+    np.testing.assert_allclose(table["redchi"], chi2 / (n - k), rtol=1e-9)
+    # quadratic contains linear (c2 = 0): its chi-square cannot be higher at the optimum, up to
+    # the optimizer's tolerance (ftol = 1e-8 relative)
+    assert chi2.iloc[1] <= chi2.iloc[0] * (1 + 1e-6)
+    # the identifiability hook reads a fit's verdicts once fits have them
+    fit_with_verdicts = type("Fit", (), {"verdicts": {"phi0": "determined", "w": "not_determined", "A": "not_determined"}})()
+    assert _identifiability(fit_with_verdicts) == "not_determined: w, A"
+    assert _identifiability(object()) == ""
+    # a bad form is one line and exit code 2
+    assert main(["compare", str(DATA / "flow_curves_synthetic.nc"), "--forms", "cubic"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'cubic' is not a form name" in err[0]
