@@ -46,7 +46,7 @@ import pandas as pd
 import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
-from scalingrheo.model_pieces import X_JAM_EPS, GuessContext
+from scalingrheo.model_pieces import X_JAM_EPS, GuessContext, OneHot
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
@@ -267,6 +267,9 @@ class _Evaluator:
             log_f = self.onset.log_f(p, d.log_sigma, sigma0)
             d_sigma0, dlx = self.onset.log_f_grad(p, d.log_sigma, sigma0)      # d lx / d parameter
             dlx = {"sigma0": d_sigma0, **dlx}
+            one_hot_shift = shift_grad if isinstance(shift_grad, OneHot) else None
+            if one_hot_shift is not None:
+                shift_grad = {}
             for n, v in shift_grad.items():
                 dlx[n] = d_sigma0 * v
             dlx.update(dlx_g)
@@ -284,13 +287,25 @@ class _Evaluator:
             D = np.where(live, D, 0.0)
             for n, v in dlx.items():
                 J[:, self.pos[n]] = D * v
+            if one_hot_shift is not None:
+                self._fill_one_hot(J, one_hot_shift, D * d_sigma0)
             D_inv_C = D * inv_C
-            for n, v in self.anisotropy.C_grad(p, d.phi, d.index).items():
-                J[:, self.pos[n]] = D_inv_C * v
+            C_grad = self.anisotropy.C_grad(p, d.phi, d.index)
+            if isinstance(C_grad, OneHot):
+                self._fill_one_hot(J, C_grad, D_inv_C)
+            else:
+                for n, v in C_grad.items():
+                    J[:, self.pos[n]] = D_inv_C * v
             J[:, self.pos["phi0"]] = -(D + 2.0) * dlog_gap
             for n, v in dF.items():
                 J[:, self.pos[n]] += v
         return np.nan_to_num(J, nan=0.0, posinf=RESIDUAL_GUARD, neginf=-RESIDUAL_GUARD)
+
+    def _fill_one_hot(self, J: np.ndarray, grad: OneHot, values: np.ndarray) -> None:
+        """J[i, column of grad's parameter at point i] = values[i] (points with index -1 keep 0)."""
+        rows = np.flatnonzero(grad.index >= 0)
+        columns = np.array([self.pos[n] for n in grad.names])[grad.index[rows]]
+        J[rows, columns] = np.broadcast_to(values, J.shape[:1])[rows]
 
     def residual(self, theta: np.ndarray, d: _Design) -> np.ndarray:
         """Weighted residuals (y - ln eta)/s, then the pieces' penalty rows (one parameter vector)."""

@@ -115,6 +115,45 @@ class GuessContext:
     C: np.ndarray | None = None
 
 
+class OneHot(Mapping):
+    """A gradient that is 1 for one parameter of a table at each point and 0 for the others.
+
+    Reads as ``{name: array over points}`` like any gradient, and lets the evaluator fill the
+    Jacobian with one indexed assignment instead of one dense column per parameter.
+
+    Parameters
+    ----------
+    names : list of str
+        The parameters of the table.
+    index : numpy.ndarray
+        Per point, the position in ``names`` of the parameter it depends on (-1: none).
+    """
+
+    def __init__(self, names: Sequence[str], index: np.ndarray):
+        self.names, self.index = list(names), np.asarray(index)
+
+    def __getitem__(self, name):
+        return (self.index == self.names.index(name)).astype(float)
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self):
+        return len(self.names)
+
+
+def _table(p: Mapping, names: Sequence[str], lead: tuple = ()):
+    """The values of ``names`` side by side on the last axis (after ``lead`` leading zeros)."""
+    values = [p[n] for n in names]
+    if not isinstance(values[0], np.ndarray) or values[0].ndim == 0:
+        # one parameter set (all values of a set come from one vector, so they share a shape)
+        return np.array([*lead, *values], dtype=float)
+    columns = [np.asarray(v, dtype=float) for v in values]
+    shape = np.broadcast_shapes(*(c.shape for c in columns))
+    columns = [np.full(shape, z) for z in lead] + [np.broadcast_to(c, shape) for c in columns]
+    return np.concatenate(columns, axis=-1)
+
+
 def _safe_log(a):
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.log(np.where(a > 0, a, 1.0))
@@ -247,13 +286,6 @@ class AdditiveOnset(Perturbation):
 
     additive = True
 
-    def guess(self, ctx):
-        # the onset has moved by about sigma0 where the scans have lost half their thickening
-        return self._scale_guess(ctx.values.get("sigma0", 1.0), ctx.sigma_a_half)
-
-    def _scale_guess(self, sigma0: float, half: float) -> dict:
-        return {}
-
 
 @register
 class LinearOnsetShift(AdditiveOnset):
@@ -286,6 +318,7 @@ class PowerLawOnset(AdditiveOnset):
         return {"s_a": (0.0, np.inf), "p_a": (0.05, 10.0)}
 
     def guess(self, ctx):
+        # the onset has moved by about sigma0 where the scans have lost half their thickening
         p_a = float(ctx.known.get("p_a", 1.0))
         return {"s_a": ctx.values.get("sigma0", 1.0) / ctx.sigma_a_half**p_a, "p_a": p_a}
 
@@ -309,8 +342,9 @@ class VoltageEnergyOnset(AdditiveOnset):
     def default_bounds(self):
         return {"s_a": (0.0, np.inf)}
 
-    def _scale_guess(self, sigma0, half):
-        return {"s_a": sigma0 / half**2}
+    def guess(self, ctx):
+        # the onset has moved by about sigma0 where the scans have lost half their thickening
+        return {"s_a": ctx.values.get("sigma0", 1.0) / ctx.sigma_a_half**2}
 
     def shift(self, p, sigma_a):
         return p["s_a"] * np.square(sigma_a)
@@ -425,13 +459,10 @@ class PerLevelOnset(AdditiveOnset):
         names = self.parameter_names
         if not names:
             return 0.0
-        parts = [np.zeros_like(np.asarray(p[names[0]], dtype=float))] + [np.asarray(p[n], dtype=float) for n in names]
-        table = np.concatenate([np.reshape(a, np.shape(a) or (1,)) for a in parts], axis=-1)
-        return table[..., self.level_index(sigma_a)]
+        return _table(p, names, lead=(0.0,))[..., self.level_index(sigma_a)]
 
     def shift_grad(self, p, sigma_a):
-        index = self.level_index(sigma_a)
-        return {n: (index == i + 1).astype(float) for i, n in enumerate(self.parameter_names)}
+        return OneHot(self.parameter_names, self.level_index(sigma_a) - 1)
 
 
 # --------------------------------------------------------------------------------------------
@@ -506,15 +537,14 @@ class PerPhiAnisotropy(Anisotropy):
         return index
 
     def _table(self, p):
-        return np.concatenate([np.reshape(np.asarray(p[n], dtype=float), np.shape(p[n]) or (1,)) for n in self.parameter_names], axis=-1)
+        return _table(p, self.parameter_names)
 
     def C(self, p, phi, index=None):
         index = self.phi_index(phi) if index is None else index
         return self._table(p)[..., index]
 
     def C_grad(self, p, phi, index=None):
-        index = self.phi_index(phi) if index is None else index
-        return {n: (index == i).astype(float) for i, n in enumerate(self.parameter_names)}
+        return OneHot(self.parameter_names, self.phi_index(phi) if index is None else index)
 
     def _second_difference(self) -> np.ndarray:
         """(n - 2, n) matrix of lambda h^2 times the second divided difference over ``phis``."""
