@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evaluator_eefd510 import ReferenceEvaluator
 from scalingrheo import model_pieces as mp
@@ -35,7 +37,8 @@ def _check_fd(analytic, fun, p: dict, name: str):
     down[name] -= h
     f_up, f_down = np.asarray(fun(up), dtype=float), np.asarray(fun(down), dtype=float)
     numeric = (f_up - f_down) / (2 * h)
-    rounding = 8 * np.finfo(float).eps * np.maximum(np.abs(f_up), np.abs(f_down)) / h
+    # ln F is a sum of terms of order max(|ln F|, 1) (ln xi, ln A, ...): each carries its rounding
+    rounding = 64 * np.finfo(float).eps * np.maximum(np.maximum(np.abs(f_up), np.abs(f_down)), 1.0) / h
     scale = max(1.0, float(np.max(np.abs(numeric))))
     bad = np.abs(np.asarray(analytic) - numeric) > FD_RTOL * np.abs(numeric) + rounding + 1e-8 * scale
     assert not np.any(bad), f"d/d {name}: analytic {np.asarray(analytic)[bad]} vs numeric {numeric[bad]}"
@@ -222,7 +225,7 @@ def test_crossover_gradient(piece, p):
     for n in p:
         _check_fd(dF[n], lambda q: piece.log_F(q, LX), p, n)
     inside = LX < np.log(0.9995)
-    _check_fd(D[inside], lambda q: piece.log_F(p, LX[inside] + q["lx"]), {"lx": 0.0}, "lx")
+    _check_fd(D[inside], lambda q: piece.log_F(p, LX[inside] + q["lx"] - 1.0), {"lx": 1.0}, "lx")   # step 1e-6 in ln x
     # beyond x_max: the continuation's slope delta x_max/(1 - x_max)
     delta = p.get("delta", 2.0)
     np.testing.assert_allclose(D[-2:], delta * (1 - mp.X_JAM_EPS) / mp.X_JAM_EPS, rtol=1e-12)
@@ -469,3 +472,18 @@ def test_compare_table_and_cli(tmp_path, capsys):
     assert main(["compare", str(DATA / "flow_curves_synthetic.nc"), "--forms", "cubic"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'cubic' is not a form name" in err[0]
+
+
+@given(F0=st.floats(0.05, 20), A=st.floats(0.01, 20), delta=st.floats(0.5, 6.0), w=st.floats(0.2, 8.0),
+       x=st.floats(1e-6, 0.999))
+@settings(max_examples=80, deadline=None)
+def test_ramaswamy_gradient_anywhere(F0, A, delta, w, x):
+    """The crossover's gradient over its whole parameter box (delta = 2 itself is nudged, so stay 0.02 off)."""
+    if abs(delta - 2.0) < 0.02:
+        delta += 0.05
+    piece, p = mp.RamaswamyCrossover(), {"F0": F0, "A": A, "delta": delta, "w": w}
+    lx = np.array([np.log(x)])
+    D, dF = piece.log_F_grad(p, lx)
+    for n in p:
+        _check_fd(dF[n], lambda q: piece.log_F(q, lx), p, n)
+    _check_fd(D, lambda q: piece.log_F(p, lx + q["lx"] - 1.0), {"lx": 1.0}, "lx")   # a step of 1e-6 in ln x
