@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -184,7 +185,8 @@ def compare_forms(flow: xr.Dataset, forms: Sequence, *, base: ScalingModel | Non
     Notes
     -----
     A form that cannot be fitted (e.g. more parameters than points) gets a row with its reason
-    in ``note`` and NaN statistics; other errors (an invalid dataset) are raised.
+    in ``note`` and NaN statistics; other errors (an invalid dataset) are raised. Warnings of a
+    fit are issued again, once each, with the form's label in front.
     """
     if base is None:
         pert = next((n for n in ("sigma_a_star", "perturbation") if n in flow), None)
@@ -198,12 +200,16 @@ def compare_forms(flow: xr.Dataset, forms: Sequence, *, base: ScalingModel | Non
     for model in models:
         label = form_label(model)
         try:
-            fit = fit_collapse(flow, model, fixed=_restrict(fixed, model), initial=_restrict(initial, model), **fit_options)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                fit = fit_collapse(flow, model, fixed=_restrict(fixed, model), initial=_restrict(initial, model), **fit_options)
         except CollapseFitError as err:
             rows[label] = {"note": str(err), "success": False}
             continue
         fits[label] = fit
         rows[label] = _row(fit)
+        for message, category in dict.fromkeys((str(w.message), w.category) for w in caught):
+            warnings.warn(f"{label}: {message}", category, stacklevel=2)
     table = pd.DataFrame.from_dict(rows, orient="index")
     columns = ["n_parameters", "n_data", "chisqr", "penalty", "redchi", "aic", "bic", "houdayer_hartmann",
                "bhattacharjee_seno", "success", "identifiability", "note"]

@@ -487,3 +487,15 @@ def test_ramaswamy_gradient_anywhere(F0, A, delta, w, x):
     for n in p:
         _check_fd(dF[n], lambda q: piece.log_F(q, lx), p, n)
     _check_fd(D, lambda q: piece.log_F(p, lx + q["lx"] - 1.0), {"lx": 1.0}, "lx")   # a step of 1e-6 in ln x
+
+
+def test_compare_passes_on_warnings_with_the_form(capsys, tmp_path):
+    from scalingrheo.cli import main
+
+    flow = xr.load_dataset(DATA / "flow_curves_synthetic.nc")
+    thin = flow.isel(point=np.flatnonzero((flow["phi"].values != 0.5) | (flow["sigma_star"].values < 0.1)))
+    thin.to_netcdf(tmp_path / "thin.nc")
+    assert main(["compare", str(tmp_path / "thin.nc"), "--forms", "linear", "--fix", "w=1"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: ramaswamy/linear/stretched_exp: volume fraction(s) [0.5] have fewer than 3 selected points" in err
+    assert "Warning" not in err                       # no Python category or source location

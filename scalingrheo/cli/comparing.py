@@ -13,6 +13,8 @@ perturbation, the perturbation forms too. The table is printed and, with ``--csv
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 from pathlib import Path
 
 from data_schema import read_dataset
@@ -57,8 +59,12 @@ def run_compare(args: argparse.Namespace) -> int:
 
     flow = read_dataset(args.data, "flow_curves")
     forms = args.forms or default_forms(flow)
-    comparison = compare_forms(flow, forms, fixed=_floats(args.fix, "--fix") or None,
-                               initial=_floats(args.initial, "--initial") or None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        comparison = compare_forms(flow, forms, fixed=_floats(args.fix, "--fix") or None,
+                                   initial=_floats(args.initial, "--initial") or None)
+    for w in caught:     # plain lines, without a Python source location
+        print(f"warning: {w.message}", file=sys.stderr)
     table = comparison.table
     shown = table.drop(columns=["identifiability"]) if not table["identifiability"].astype(bool).any() else table
     shown = shown.drop(columns=["note"]) if not shown["note"].fillna("").astype(bool).any() else shown
