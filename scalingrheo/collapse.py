@@ -303,9 +303,13 @@ class _Evaluator:
 
     def _fill_one_hot(self, J: np.ndarray, grad: OneHot, values: np.ndarray) -> None:
         """J[i, column of grad's parameter at point i] = values[i] (points with index -1 keep 0)."""
-        rows = np.flatnonzero(grad.index >= 0)
-        columns = np.array([self.pos[n] for n in grad.names])[grad.index[rows]]
-        J[rows, columns] = np.broadcast_to(values, J.shape[:1])[rows]
+        columns = np.array([self.pos[n] for n in grad.names])
+        values = np.broadcast_to(values, J.shape[:1])
+        if grad.index.min(initial=0) >= 0:
+            J[np.arange(J.shape[0]), columns[grad.index]] = values
+        else:
+            rows = np.flatnonzero(grad.index >= 0)
+            J[rows, columns[grad.index[rows]]] = values[rows]
 
     def residual(self, theta: np.ndarray, d: _Design) -> np.ndarray:
         """Weighted residuals (y - ln eta)/s, then the pieces' penalty rows (one parameter vector)."""

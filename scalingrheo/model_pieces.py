@@ -29,6 +29,7 @@ Gradients are for one parameter set (floats) and are returned as ``{name: array 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -172,9 +173,14 @@ class Piece:
     def __init__(self, options: PieceOptions | None = None):
         self.options = options or PieceOptions()
 
+    @functools.cached_property
+    def _names(self) -> tuple:
+        return tuple(self.default_bounds())      # fixed by the options: computed once
+
     @property
     def parameter_names(self) -> list[str]:
-        return list(self.default_bounds())
+        """The piece's parameters, in order."""
+        return list(self._names)
 
     def default_bounds(self) -> dict[str, tuple[float, float]]:
         """``{name: (lower, upper)}`` in the order of the parameters."""
