@@ -46,9 +46,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1250)
     parser.add_argument("--phis", type=int, default=25)
+    parser.add_argument("--fit-only", action="store_true",
+                        help="only the whole fit (run with PYTHONPATH at an export of another commit to compare)")
     args = parser.parse_args()
-    rng = np.random.default_rng(0)
     phis = tuple(np.round(np.linspace(0.44, 0.56, args.phis), 4))
+    print(f"load average at start: {os.getloadavg()[0]:.2f}")
+    if not args.fit_only:
+        time_evaluators(args, phis)
+    warnings.simplefilter("ignore")
+    truth_model, truth = paper_truth("per_phi", phis=phis)
+    grids = ragged_stress_grid(phis, 46, 1e-3, 1e2, seed=3)
+    flow = make_flow_curves(truth, truth_model, phis=phis, sigma_star=grids,
+                            sigma_a_star=[25, 50, 75, 100, 125, 150, 175, 200], noise=0.04, seed=4)
+    fit = fit_collapse(flow)
+    t_fit = best_cpu(lambda: fit_collapse(flow), 1, repeats=3)
+    print(f"\nfit_collapse on {flow.sizes['point']} synthetic points (default form, {fit.n_varys} free): "
+          f"{t_fit:.3f} CPU s (best of 3); chi-square {fit.chisqr:.6g}, {fit.nfev} evaluations")
+
+
+def time_evaluators(args, phis) -> None:
+    """log_eta and log_eta_grad of the evaluator at eefd510 and now, on one random design."""
+    rng = np.random.default_rng(0)
     index = rng.integers(0, len(phis), args.points)
     d = _Design(np.asarray(phis)[index], np.log(np.geomspace(1e-2, 1e3, args.points)), rng.uniform(0, 5, args.points),
                 rng.normal(3, 1, args.points), np.full(args.points, 0.04), index, None, None)
@@ -56,20 +74,13 @@ def main() -> None:
     names = model.parameter_names
     start = {"sigma0": 0.3, "beta": 1.0, "sigma_a0": 3.0, "alpha": 2.0, "phi0": 0.6, "F0": 0.5, "A": 0.3, "delta": 1.5, "w": 1.0}
     theta = np.array([start.get(n, 0.02) for n in names])
-    print(f"load average at start: {os.getloadavg()[0]:.2f}; {args.points} points, {len(names)} parameters\n")
+    print(f"{args.points} points, {len(names)} parameters\n")
     print("| call | eefd510 (ms) | registry (ms) | ratio |\n|---|---|---|---|")
     old, new = ReferenceEvaluator(model, names), _Evaluator(model, names)
     for what in ("log_eta", "log_eta_grad"):
         t_old = best_cpu(lambda: getattr(old, what)(theta, d), 200)
         t_new = best_cpu(lambda: getattr(new, what)(theta, d), 200)
         print(f"| {what} | {t_old * 1e3:.3f} | {t_new * 1e3:.3f} | {t_new / t_old:.2f} |")
-
-    warnings.simplefilter("ignore")
-    truth_model, truth = paper_truth("per_phi", phis=phis)
-    flow = make_flow_curves(truth, truth_model, phis=phis, sigma_star=ragged_stress_grid(phis, args.points // len(phis), seed=3),
-                            sigma_a_star=[25, 50, 75, 100, 125, 150, 175, 200], noise=0.04, seed=4)
-    t_fit = best_cpu(lambda: fit_collapse(flow), 1, repeats=3)
-    print(f"\nfit_collapse on {flow.sizes['point']} synthetic points (default form): {t_fit:.3f} CPU s (best of 3)")
 
 
 if __name__ == "__main__":
