@@ -46,7 +46,7 @@ import pandas as pd
 import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
-from scalingrheo.model_pieces import X_JAM_EPS, GuessContext, OneHot
+from scalingrheo.model_pieces import X_JAM_EPS, GuessContext, OneHot  # noqa: F401  (X_JAM_EPS: see the module notes)
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
