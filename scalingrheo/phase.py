@@ -1,6 +1,6 @@
 """Phase diagrams from a scaling collapse: jamming lines and the DST region in the sigma*-phi plane.
 
-Everything follows PHYSICS.md section 4, in the x_c = 1 gauge (C absorbs the scale):
+Everything follows the scaling form of docs/model.md, in the x_c = 1 gauge (C absorbs the scale):
 
 * the frictional jamming line phi_J(sigma, sigma_a) solves x(phi_J) = x_c, i.e.
   f g C(phi_J) = x_c (phi0 - phi_J). For linear C = c1 phi + c0 this is the closed form
@@ -15,29 +15,44 @@ Everything follows PHYSICS.md section 4, in the x_c = 1 gauge (C absorbs the sca
   can never hold since df/dsigma > 0); that sign is a typo, and it is dropped here.
 
 Regions on a (sigma*, phi) grid, as integer codes (:data:`REGION_CODES`):
-isotropic jamming (phi >= phi0), shear jamming (phi_J(sigma, sigma_a) <= phi < phi0, computed as
-x >= x_c, which is the same wherever x grows with phi), DST (the inequality holds, below phi_J)
-and continuous thickening elsewhere.
+isotropic jamming (phi >= phi0), shear jamming (x >= x_c below phi0), DST (the inequality holds,
+x < x_c), DST possible (with an ensemble of parameter sets: some members, but fewer than
+:data:`DST_DETERMINED`, have DST there) and continuous thickening elsewhere.
 
-For ``per_phi`` anisotropy C is known only at the fitted volume fractions, while phi_J usually lies
-above them: :class:`InterpolatedAnisotropy` interpolates C smoothly (monotone cubic, PCHIP) between
-the fitted phis and continues it linearly outside with the least-squares slope of all fitted values.
-The diagram records this in its ``anisotropy_note``.
+Every root. Where C(phi)/(phi0 - phi) is not monotone in phi (a per-phi C of real data, a quadratic
+C) x = x_c can have several roots at one stress: the fluid jams, flows again at larger phi and jams
+again. :func:`phi_at_x` with ``roots="all"`` returns every root (found by splitting
+[phi_min, phi0] into the pieces on which C/(phi0 - phi) is monotone on a fine grid and bisecting
+in each); phi_J is the lowest. The diagram keeps all roots (``phi_J_roots``) and names every
+jammed island, a shear-jammed region cut off from isotropic jamming by flowing states
+(``jammed_islands``).
+
+Uncertainty. With an ensemble of parameter sets (draws from a fit's covariance, bootstrap or MCMC;
+:func:`ensemble_from_covariance` draws from a collapse_result dataset's covariance) the diagram
+carries the median and the 68 % and 95 % bands of phi_J, phi_mu and the DST boundary, and the share
+of the members that have DST in every cell; DST is coded only where at least 95 % of them do.
+
+C(phi) for a continuous phi comes from :func:`scalingrheo.anisotropy.anisotropy_function` (PCHIP
+between the fitted phis for ``per_phi``); the diagram records how in its ``anisotropy_note``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import xarray as xr
-from scipy import special
-from scipy.interpolate import PchipInterpolator
+from scipy import ndimage, special
 
+from scalingrheo.anisotropy import InterpolatedAnisotropy, anisotropy_function
 from scalingrheo.models import ScalingModel, model_from_result, paper_parameters
 
 __all__ = [
+    "BAND_QUANTILES",
+    "DST_DETERMINED",
     "REGION_CODES",
     "InterpolatedAnisotropy",
     "PhaseDiagram",
@@ -46,6 +61,8 @@ __all__ = [
     "dln_eta_dln_sigma",
     "dln_F_dln_x",
     "dst_boundary",
+    "ensemble_from_covariance",
+    "false_position",
     "paper_model",
     "phase_diagram",
     "phi_at_x",
@@ -53,78 +70,18 @@ __all__ = [
     "phi_mu",
 ]
 
-CONTINUOUS, DST, SHEAR_JAMMING, ISOTROPIC_JAMMING = 0, 1, 2, 3
+CONTINUOUS, DST, SHEAR_JAMMING, ISOTROPIC_JAMMING, DST_POSSIBLE = 0, 1, 2, 3, 4
 REGION_CODES: dict[int, str] = {
     CONTINUOUS: "continuous shear thickening",
     DST: "discontinuous shear thickening",
     SHEAR_JAMMING: "shear jamming",
     ISOTROPIC_JAMMING: "isotropic jamming",
+    DST_POSSIBLE: "DST possible (not determined)",
 }
-
-
-# --------------------------------------------------------------------------------------------
-# C(phi) as a function of a continuous phi
-# --------------------------------------------------------------------------------------------
-class InterpolatedAnisotropy:
-    """C(phi) from values at a few volume fractions, defined for every phi.
-
-    PCHIP (monotone piecewise cubic, continuous first derivative, no overshoot) between the
-    given phis; outside them a straight line from the end value with the least-squares slope of
-    all values, so that the extrapolation to phi_J does not follow the slope of the last interval
-    alone. With a single value C is constant.
-
-    Parameters
-    ----------
-    phis, C : array_like
-        Volume fractions (distinct) and the anisotropy factor at each (x_c = 1 gauge).
-    """
-
-    def __init__(self, phis, C):
-        order = np.argsort(np.asarray(phis, dtype=float))
-        self.phis = np.asarray(phis, dtype=float)[order]
-        self.values = np.asarray(C, dtype=float)[order]
-        if self.phis.size >= 2:
-            self._pchip = PchipInterpolator(self.phis, self.values, extrapolate=False)
-            self.slope = float(np.polyfit(self.phis, self.values, 1)[0])
-        else:
-            self._pchip = None
-            self.slope = 0.0
-
-    def __call__(self, phi) -> np.ndarray:
-        phi = np.asarray(phi, dtype=float)
-        below = self.values[0] + self.slope * (phi - self.phis[0])
-        above = self.values[-1] + self.slope * (phi - self.phis[-1])
-        out = np.where(phi < self.phis[0], below, above)
-        if self._pchip is not None:
-            inside = (phi >= self.phis[0]) & (phi <= self.phis[-1])
-            out = np.where(inside, self._pchip(np.clip(phi, self.phis[0], self.phis[-1])), out)
-        return out
-
-    @property
-    def note(self) -> str:
-        return (f"C(phi) interpolated (PCHIP) between the fitted phis {self.phis.min():.4g}-{self.phis.max():.4g} "
-                f"and extrapolated linearly (least-squares slope {self.slope:.4g}) outside them")
-
-
-def anisotropy_function(model: ScalingModel, params: Mapping[str, float]) -> tuple[Callable, str]:
-    """C(phi) for any phi, and a note saying how it was obtained.
-
-    Parameters
-    ----------
-    model : ScalingModel
-    params : mapping
-        Parameters in the x_c = 1 gauge.
-
-    Returns
-    -------
-    (callable, str)
-        ``C(phi) -> ndarray`` (x_c = 1 gauge) and a one-line description.
-    """
-    if model.anisotropy == "per_phi":
-        interp = InterpolatedAnisotropy(model.phis, [params[n] for n in model.anisotropy_names])
-        return interp, interp.note
-    form = "c1 phi + c0" if model.anisotropy == "linear" else "c2 phi^2 + c1 phi + c0"
-    return (lambda phi: model.C(params, phi)), f"C(phi) = {form}"
+#: Share of the ensemble members that must have DST in a cell for it to be coded DST.
+DST_DETERMINED = 0.95
+#: Quantiles of the bands: the 95 % and 68 % central intervals and the median.
+BAND_QUANTILES = (0.025, 0.16, 0.5, 0.84, 0.975)
 
 
 # --------------------------------------------------------------------------------------------
@@ -174,6 +131,74 @@ def bisect(fun: Callable[[np.ndarray], np.ndarray], lo, hi, *, tol: float = 1e-1
     return root
 
 
+def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), *, tol: float = 1e-15,
+                   max_iter: int = 100, f_lo=None, f_hi=None) -> np.ndarray:
+    """Vectorized regula falsi (Illinois variant): a root of ``fun`` in every bracket [lo, hi].
+
+    Like :func:`bisect`, but each step moves to where the chord crosses zero, and the value at an
+    end kept twice in a row is halved (Illinois), so a smooth function converges superlinearly
+    (about 6-10 evaluations for a narrow bracket instead of 45 halvings). Converged points leave
+    the working set, so the cost is set by the typical point, not the slowest.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x, *args)``, elementwise; called on subsets of the points.
+    lo, hi : array_like
+        Brackets (1-D, same length); ``fun(lo)`` and ``fun(hi)`` must differ in sign (or be zero).
+    args : sequence of array_like
+        Per-point arguments of ``fun``, each of the length of ``lo`` (subset with it).
+    tol : float
+        A point is done when its bracket is this narrow or its last step moved less than this.
+    max_iter : int
+    f_lo, f_hi : array_like, optional
+        ``fun`` at the ends, when the caller has them already.
+
+    Returns
+    -------
+    numpy.ndarray
+        The roots; NaN where the bracket holds no sign change.
+    """
+    lo = np.array(lo, dtype=float, ndmin=1)
+    hi = np.array(hi, dtype=float, ndmin=1)
+    args = [np.asarray(a, dtype=float) for a in args]
+    f_lo = fun(lo, *args) if f_lo is None else np.array(f_lo, dtype=float, ndmin=1)
+    f_hi = fun(hi, *args) if f_hi is None else np.array(f_hi, dtype=float, ndmin=1)
+    root = np.full(lo.shape, np.nan)
+    root[f_hi == 0] = hi[f_hi == 0]
+    root[f_lo == 0] = lo[f_lo == 0]
+    idx = np.flatnonzero(np.sign(f_lo) * np.sign(f_hi) < 0)
+    lo, hi, f_lo, f_hi = lo[idx], hi[idx], f_lo[idx], f_hi[idx]
+    args = [a[idx] for a in args]
+    kept = np.zeros(idx.size, dtype=np.int8)       # end kept at the last step: -1 lo, +1 hi
+    guess = 0.5 * (lo + hi)
+    for _ in range(max_iter):
+        if idx.size == 0:
+            break
+        with np.errstate(invalid="ignore", divide="ignore"):
+            new = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        new = np.where(np.isfinite(new) & (new > lo) & (new < hi), new, 0.5 * (lo + hi))
+        step = np.abs(new - guess)
+        guess = new
+        f_new = fun(guess, *args)
+        move_lo = np.sign(f_new) == np.sign(f_lo)
+        lo = np.where(move_lo, guess, lo)
+        f_lo = np.where(move_lo, f_new, f_lo)
+        hi = np.where(move_lo, hi, guess)
+        f_hi = np.where(move_lo, f_hi, f_new)
+        f_hi = np.where(move_lo & (kept == 1), 0.5 * f_hi, f_hi)     # hi kept twice
+        f_lo = np.where(~move_lo & (kept == -1), 0.5 * f_lo, f_lo)   # lo kept twice
+        kept = np.where(move_lo, 1, -1).astype(np.int8)
+        done = (f_new == 0) | (hi - lo <= tol) | (step <= tol)
+        if done.any():
+            root[idx[done]] = guess[done]
+            keep = ~done
+            idx, lo, hi, f_lo, f_hi, kept, guess = (a[keep] for a in (idx, lo, hi, f_lo, f_hi, kept, guess))
+            args = [a[keep] for a in args]
+    root[idx] = guess
+    return root
+
+
 # --------------------------------------------------------------------------------------------
 # jamming lines
 # --------------------------------------------------------------------------------------------
@@ -195,6 +220,41 @@ def _log_q(model: ScalingModel, params: Mapping[str, float], sigma, sigma_a) -> 
     return model.log_f(params, sigma, sa) + model.log_g(params, sa)
 
 
+#: Grid points on [phi_min, phi0] on which C(phi)/(phi0 - phi) is split into monotone pieces.
+PHI_SCAN_POINTS = 4097
+
+
+def monotone_brackets(C: Callable, phi_min: float, phi0: float, n: int = PHI_SCAN_POINTS) -> np.ndarray:
+    """The pieces of [phi_min, phi0] on which C(phi)/(phi0 - phi) is monotone, from a grid of ``n`` points.
+
+    x = f g C(phi)/(phi0 - phi) reaches a target at most once in each piece, so bisection in
+    every piece finds every root. A wiggle narrower than the grid spacing
+    ((phi0 - phi_min)/(n - 1)) is not resolved.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m, 2)
+        [lower, upper] of each piece, in increasing phi; m = 1 where the ratio is monotone.
+    """
+    grid = np.linspace(float(phi_min), float(phi0), int(n))
+    gap = phi0 - grid
+    c = np.asarray(C(grid), dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(gap > 0, c / gap, np.sign(c[-1]) * np.inf)
+    with np.errstate(invalid="ignore"):
+        step = np.sign(np.diff(s))
+    step[~np.isfinite(step)] = 0.0
+    # a flat cell continues the previous direction
+    nonzero = np.flatnonzero(step)
+    if nonzero.size == 0:
+        return np.array([[grid[0], grid[-1]]])
+    fill = np.maximum.accumulate(np.where(step != 0, np.arange(step.size), 0))
+    step = np.where(step != 0, step, step[np.maximum(fill, nonzero[0])])
+    turns = np.flatnonzero(step[1:] != step[:-1]) + 1          # grid indices of the extrema
+    edges = np.concatenate([[0], turns, [grid.size - 1]])
+    return np.column_stack([grid[edges[:-1]], grid[edges[1:]]])
+
+
 def phi_at_x(
     model: ScalingModel,
     params: Mapping[str, float],
@@ -205,6 +265,7 @@ def phi_at_x(
     method: str = "auto",
     phi_min: float = 0.0,
     C: Callable | None = None,
+    roots: str = "lowest",
 ) -> np.ndarray:
     """The volume fraction at which the scaling variable x reaches ``x_target`` (x_c = 1 gauge).
 
@@ -221,18 +282,26 @@ def phi_at_x(
     sigma_a : array_like, optional
         Perturbation (sigma_a*); None or 0 for none.
     method : {"auto", "closed_form", "bisection"}
-        "auto" uses the closed form for linear C and bisection otherwise.
+        "auto" uses the closed form for linear C (C/(phi0 - phi) is then monotone: one root at
+        most) and bisection otherwise.
     phi_min : float
-        Lower end of the bisection bracket.
+        Lower end of the search.
     C : callable, optional
         C(phi); default :func:`anisotropy_function`.
+    roots : {"lowest", "all"}
+        "lowest": the smallest root. "all": every root, one per monotone piece of
+        C/(phi0 - phi) (:func:`monotone_brackets`), along a last axis, NaN-padded and in
+        increasing phi (a piece without a root gives NaN).
 
     Returns
     -------
     numpy.ndarray
-        phi; phi0 where f g = 0 (no frictional contacts: only isotropic jamming); NaN where the
-        bracket [phi_min, phi0] holds no root (x >= x_target already at phi_min, or C(phi0) <= 0).
+        phi, shape of the broadcast inputs (plus a last axis of length m for ``roots="all"``);
+        phi0 where f g = 0 (no frictional contacts: only isotropic jamming); NaN where
+        [phi_min, phi0] holds no root (x >= x_target already at phi_min, or x never reaches it).
     """
+    if roots not in ("lowest", "all"):
+        raise ValueError(f"roots must be 'lowest' or 'all', got {roots!r}")
     q = np.exp(_log_q(model, params, sigma, sigma_a))
     x_target = np.asarray(x_target, dtype=float)
     q, x_target = np.broadcast_arrays(q, x_target)
@@ -249,7 +318,8 @@ def phi_at_x(
         # jamming point below phi0 needs C(phi0) > 0 and a rising residual. Decide on that, not on
         # the root itself, which round-off puts a few ulp above phi0 when f g is tiny.
         has_root = (c1 * phi0 + c0 > 0) & (x_target + c1 * q > 0)
-        return np.where(q == 0, phi0, np.where(has_root, np.minimum(root, phi0), np.nan))
+        out = np.where(q == 0, phi0, np.where(has_root, np.minimum(root, phi0), np.nan))
+        return out[..., None] if roots == "all" else out
     if method != "bisection":
         raise ValueError(f"method must be 'auto', 'closed_form' or 'bisection', got {method!r}")
     C = anisotropy_function(model, params)[0] if C is None else C
@@ -257,9 +327,21 @@ def phi_at_x(
     def residual(phi):
         return q * C(phi) - x_target * (phi0 - phi)
 
-    # bisect to adjacent floats: near phi0 (small f g) phi0 - phi_J is tiny and needs every digit
-    root = bisect(residual, np.full(q.shape, float(phi_min)), np.full(q.shape, float(phi0)), tol=0.0, max_iter=64)
-    return np.where(q == 0, phi0, root)
+    pieces = monotone_brackets(C, phi_min, phi0)
+    found = []
+    for lo, hi in pieces:
+        # bisect to adjacent floats: near phi0 (small f g) phi0 - phi_J is tiny and needs every digit
+        root = bisect(residual, np.full(q.shape, lo), np.full(q.shape, hi), tol=0.0, max_iter=64)
+        if found:   # a root on the grid point between two pieces is found by both
+            root = np.where(root == found[-1], np.nan, root)
+        found.append(np.where(q == 0, phi0 if not found else np.nan, root))
+    every = np.stack(found, axis=-1)
+    if roots == "all":
+        return every
+    lowest = every[..., 0]
+    for later in found[1:]:
+        lowest = np.where(np.isnan(lowest), later, lowest)
+    return lowest
 
 
 def phi_J(model: ScalingModel, params: Mapping[str, float], sigma, sigma_a=None, **kwargs) -> np.ndarray:
@@ -360,6 +442,7 @@ def dln_eta_dln_sigma(model: ScalingModel, params: Mapping[str, float], phi, sig
 # a fixed grid in xi = 1/x - 1 from 1e-10 to 1e10, for the DST edge of a non-monotone d ln F/d ln x
 _XI_GRID = np.logspace(10, -10, 4001)
 _X_GRID = 1.0 / (1.0 + _XI_GRID)
+_LOG_XI_GRID = np.log(_XI_GRID)
 
 
 def _x_dst_edge(model: ScalingModel, params: Mapping[str, float], k: np.ndarray, asymptote: bool) -> np.ndarray:
@@ -374,30 +457,53 @@ def _x_dst_edge(model: ScalingModel, params: Mapping[str, float], k: np.ndarray,
     -------
     ndarray
         x_edge in (0, 1]; 1 where k = 0 (no DST), the bottom of the grid if D k > 1 all the way down.
+
+    Notes
+    -----
+    d ln F/d ln x of the full form can dip below 0 (F non-monotone for small A/F0), so the edge is
+    located on a fixed grid of x first and refined by bisection inside its grid cell. The grid
+    point is found without an (n, grid) table: D k <= 1 is D <= 1/k for k > 0, and the largest
+    grid point with D_j <= t is the last one whose suffix minimum min_{i >= j} D_i is <= t; the
+    suffix minimum is non-decreasing, so one ``searchsorted`` per stress finds it (the suffix
+    maximum for k < 0). Memory is O(n + grid).
     """
     k = np.asarray(k, dtype=float)
     if asymptote or model.crossover != "ramaswamy":
         delta = 2.0 if model.crossover == "wyart_cates" else params["delta"]
         with np.errstate(over="ignore"):
             return 1.0 / (1.0 + delta * k)  # delta x/(1 - x) = 1/k
-    # d ln F/d ln x of the full form can dip below 0 (F non-monotone for small A/F0), so find the
-    # band's edge on a fine grid first, then refine by bisection inside the grid cell.
     D = dln_F_dln_x(model, params, _X_GRID)
     flat = k.ravel()
-    with np.errstate(invalid="ignore"):
-        below = D[None, :] * flat[:, None] <= 1.0
-    # scanning from x -> 1 downwards: the first grid point where D k <= 1
-    rev = below[:, ::-1]
-    has = rev.any(axis=1)
-    j = _X_GRID.size - 1 - np.argmax(rev, axis=1)  # index (ascending x) of that point
-    j = np.minimum(j, _X_GRID.size - 2)
-    lo, hi = _X_GRID[j], _X_GRID[j + 1]
+    j = np.full(flat.shape, -1, dtype=np.int64)
+    with np.errstate(divide="ignore"):
+        t = 1.0 / flat
+    rising, falling = flat > 0, flat < 0
+    suffix_min = np.minimum.accumulate(D[::-1])[::-1]
+    suffix_max = np.maximum.accumulate(D[::-1])[::-1]
+    j[rising] = np.searchsorted(suffix_min, t[rising], side="right") - 1
+    j[falling] = np.searchsorted(-suffix_max, -t[falling], side="right") - 1
+    has = j >= 0
+    j = np.clip(j, 0, _X_GRID.size - 2)
 
-    def residual(x):
-        return dln_F_dln_x(model, params, x) * flat - 1.0
+    # refine in u = ln xi, xi = 1/x - 1, on ln(D k): near x_c D ~ 1/xi, a straight line in these
+    # variables, so the chords converge in a few steps (D <= 0 is floored: its logarithm is only
+    # needed for its sign there)
+    def log_residual(u, log_k):
+        D_u = dln_F_dln_x(model, params, 1.0 / (1.0 + np.exp(u)))
+        return np.log(np.maximum(D_u, 1e-300)) + log_k
 
-    edge = bisect(residual, lo, hi, tol=1e-15)
-    edge = np.where(np.isnan(edge), hi, edge)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        log_k = np.log(np.where(rising, flat, 1.0))
+        u = false_position(log_residual, _LOG_XI_GRID[j + 1], _LOG_XI_GRID[j], (log_k,), tol=1e-13,
+                           f_lo=np.log(np.maximum(D[j + 1], 1e-300)) + log_k, f_hi=np.log(np.maximum(D[j], 1e-300)) + log_k)
+        edge_u = 1.0 / (1.0 + np.exp(u))
+        # k < 0 (not reached by an onset f, whose exponent is positive): the linear residual
+        edge_x = false_position(lambda x, k_: dln_F_dln_x(model, params, x) * k_ - 1.0, _X_GRID[j[falling]],
+                                _X_GRID[j[falling] + 1], (flat[falling],), tol=1e-15) if falling.any() else None
+    edge = edge_u
+    if edge_x is not None:
+        edge[falling] = edge_x
+    edge = np.where(np.isnan(edge), _X_GRID[j + 1], edge)
     edge = np.where(has, edge, _X_GRID[0])
     edge = np.where(flat == 0, 1.0, edge)
     return edge.reshape(k.shape)
