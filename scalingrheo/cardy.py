@@ -317,11 +317,22 @@ class CardyAnalysis:
             out["collapse_delta"] = float(self._params["delta"])
         return out
 
+    def model_curve(self, xi) -> np.ndarray:
+        """The collapse model's H(xi) in this analysis' gauge (NaN without a model), for the figure."""
+        if self._model is None or self._params is None:
+            return np.full(np.shape(xi), np.nan)
+        return model_cardy_curve(self._model, self._params, xi, self._x_c)
+
     def plot(self, ax=None, **kwargs):
         """Draw the Cardy plot (see :func:`scalingrheo.plotting.plot_cardy`); returns the Axes."""
         from scalingrheo.plotting import plot_cardy
 
         return plot_cardy(self, ax=ax, **kwargs)
+
+    def _repr_png_(self) -> bytes:
+        from scalingrheo.plotting import figure_png
+
+        return figure_png(self.plot().figure)
 
     def __repr__(self) -> str:
         return (f"CardyAnalysis(x_c={self._x_c:g}, far slope={self._far.slope:.3f}±{self._far.slope_stderr:.3f}, "

@@ -71,28 +71,15 @@ class DivergenceFit:
                 f"n = {n}, {self.n_points} points, redchi = {self.redchi:.3g}")
 
     def plot(self, ax=None, phi=None, eta_r=None, eta_r_err=None, label=None, **kwargs):
-        """Data (if given) and the fitted law on log-log axes of eta_r against phi_J - phi."""
-        import matplotlib.pyplot as plt
+        """Data (if given) and the fitted law (see :func:`scalingrheo.plotting.plot_divergence`); returns the Axes."""
+        from scalingrheo.plotting import plot_divergence
 
-        if ax is None:
-            _, ax = plt.subplots(figsize=(4.5, 3.5))
-        if phi is not None:
-            phi = np.asarray(phi, float)
-            ax.errorbar(self.phi_J - phi, eta_r, yerr=eta_r_err, fmt="o", ms=4, capsize=2,
-                        label=label, **kwargs)
-            dphi = self.phi_J - phi
-            lo, hi = dphi.min() / 1.5, dphi.max() * 1.5
-        else:
-            lo, hi = 1e-3, 0.3
-        grid = np.geomspace(lo, hi, 100)
-        ax.plot(grid, self.A * grid ** (-self.exponent), "-", lw=1,
-                color=ax.lines[-1].get_color() if ax.lines else None,
-                label=f"$\\phi_J$ = {self.phi_J:.3f} ± {self.phi_J_err:.3f}")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel(r"$\phi_J - \phi$")
-        ax.set_ylabel(r"$\eta_r$")
-        return ax
+        return plot_divergence(self, ax=ax, phi=phi, eta_r=eta_r, eta_r_err=eta_r_err, label=label, **kwargs)
+
+    def _repr_png_(self) -> bytes:
+        from scalingrheo.plotting import figure_png
+
+        return figure_png(self.plot().figure)
 
 
 def fit_jamming_divergence(phi, eta_r, eta_r_err=None, *, exponent: float = 2.0,

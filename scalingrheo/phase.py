@@ -55,14 +55,18 @@ __all__ = [
     "DST_DETERMINED",
     "REGION_CODES",
     "InterpolatedAnisotropy",
+    "JammedIslandWarning",
     "PhaseDiagram",
+    "PhaseDiagramError",
     "anisotropy_function",
     "bisect",
     "dln_eta_dln_sigma",
     "dln_F_dln_x",
     "dst_boundary",
+    "ensemble_bands",
     "ensemble_from_covariance",
     "false_position",
+    "monotone_brackets",
     "paper_model",
     "phase_diagram",
     "phi_at_x",
@@ -336,25 +340,21 @@ def phi_at_x(
             root = np.where(root == found[-1], np.nan, root)
         found.append(np.where(q == 0, phi0 if not found else np.nan, root))
     every = np.stack(found, axis=-1)
-    if roots == "all":
-        return every
-    lowest = every[..., 0]
-    for later in found[1:]:
-        lowest = np.where(np.isnan(lowest), later, lowest)
-    return lowest
+    return every if roots == "all" else np.fmin.reduce(every, axis=-1)   # the pieces are in increasing phi
 
 
 def phi_J(model: ScalingModel, params: Mapping[str, float], sigma, sigma_a=None, **kwargs) -> np.ndarray:
     """Frictional (shear) jamming volume fraction phi_J(sigma*, sigma_a*): x(phi_J) = x_c.
 
     See :func:`phi_at_x` for the parameters; for linear C this is
-    (x_c phi0 - c0 f g)/(x_c + c1 f g) with x_c = 1.
+    (x_c phi0 - c0 f g)/(x_c + c1 f g) with x_c = 1. Where x = x_c has several roots (C/(phi0 - phi)
+    not monotone) this is the lowest; ``roots="all"`` gives every one.
     """
     return phi_at_x(model, params, 1.0, sigma, sigma_a, **kwargs)
 
 
 def phi_mu(model: ScalingModel, params: Mapping[str, float], **kwargs) -> float:
-    """phi_J at sigma* -> inf without perturbation (f = g = 1): the frictional jamming point."""
+    """phi_J at sigma* -> inf without perturbation (f = g = 1): the frictional jamming point (lowest root)."""
     return float(phi_J(model, params, np.inf, 0.0 if model.perturbation else None, **kwargs))
 
 
@@ -542,6 +542,14 @@ def dst_boundary(model: ScalingModel, params: Mapping[str, float], sigma, sigma_
 # --------------------------------------------------------------------------------------------
 # the diagram
 # --------------------------------------------------------------------------------------------
+class PhaseDiagramError(ValueError):
+    """An ensemble or diagram request that cannot be honoured (bad parameter draws, no covariance)."""
+
+
+class JammedIslandWarning(UserWarning):
+    """The diagram has a shear-jammed region cut off from isotropic jamming by flowing states."""
+
+
 class PhaseDiagram:
     """Regions and lines of the sigma*-phi phase diagram at one or more sigma_a*.
 
@@ -552,40 +560,71 @@ class PhaseDiagram:
         and in CF ``flag_values``/``flag_meanings``. The stress and perturbation dimensions are
         named as in the fitted data: ``sigma_star`` (or ``sigma`` in Pa) and ``sigma_a_star`` (or
         ``perturbation``).
+    region_names : dict
+        Code -> name of every region (:data:`REGION_CODES`).
     lines : xarray.Dataset
-        phi_J, phi_dst (full crossover) and phi_dst_asymptote, dims (perturbation, stress).
+        phi_J, phi_dst (full crossover) and phi_dst_asymptote (the lowest root of each), dims
+        (perturbation, stress); ``phi_J_roots`` and ``phi_dst_roots`` with every root along
+        ``root`` (NaN-padded). With an ensemble also ``phi_J_band``, ``phi_dst_band`` (dim
+        ``quantile`` first, :data:`BAND_QUANTILES`) and ``phi_mu_band`` (dim ``quantile``).
+    dst_fraction : xarray.DataArray or None
+        Share of the ensemble members with DST in each cell (None without an ensemble).
+    ensemble_size : int
+        Members of the ensemble (0 without one).
+    jammed_islands : pandas.DataFrame
+        One row per jammed island (a shear-jammed region of the grid not connected to isotropic
+        jamming, i.e. with flowing states between it and phi0): perturbation level, stress and
+        phi extent, cells. Empty when there is none.
     stress_name, perturbation_name : str
         Those dimension names.
     phi0, phi_mu, x_c : float
-        Isotropic and frictional jamming points, and the critical scaling variable of the
-        reported gauge.
+        Isotropic and frictional jamming points (phi_mu the lowest root), and the critical
+        scaling variable of the reported gauge.
+    phi_mu_roots : numpy.ndarray
+        Every root of x = x_c at sigma* -> inf, sigma_a* = 0.
     assumed : str
         Which numbers were assumed rather than fitted (empty for a fit).
-    anisotropy_note : str
-        How C(phi) was evaluated between/outside fitted phis.
+    anisotropy_note, crossover_note, uncertainty_note : str
+        How C(phi) was evaluated, which F(x) gave the DST criterion, and where the DST and the
+        bands come from.
     """
 
-    def __init__(self, regions: xr.DataArray, lines: xr.Dataset, *, phi0, phi_mu, x_c, assumed, anisotropy_note, crossover_note):
+    def __init__(self, regions: xr.DataArray, lines: xr.Dataset, *, phi0, phi_mu, x_c, assumed, anisotropy_note,
+                 crossover_note, phi_mu_roots=(), dst_fraction: xr.DataArray | None = None, ensemble_size: int = 0,
+                 uncertainty_note: str = "", jammed_islands: pd.DataFrame | None = None):
         self._regions = regions
         self._lines = lines
         self._phi0, self._phi_mu, self._x_c = float(phi0), float(phi_mu), float(x_c)
+        self._phi_mu_roots = np.asarray(phi_mu_roots, dtype=float)
         self._assumed = assumed
         self._anisotropy_note = anisotropy_note
         self._crossover_note = crossover_note
+        self._uncertainty_note = uncertainty_note
+        self._dst_fraction = dst_fraction
+        self._ensemble_size = int(ensemble_size)
+        self._islands = jammed_islands if jammed_islands is not None else _jammed_islands(regions)
         self._regions.values.setflags(write=False)
         for name in lines.data_vars:
             lines[name].values.setflags(write=False)
+        if dst_fraction is not None:
+            dst_fraction.values.setflags(write=False)
 
     regions = property(lambda self: self._regions)
     lines = property(lambda self: self._lines)
     phi0 = property(lambda self: self._phi0)
     phi_mu = property(lambda self: self._phi_mu)
+    phi_mu_roots = property(lambda self: self._phi_mu_roots.copy())
     x_c = property(lambda self: self._x_c)
     assumed = property(lambda self: self._assumed)
     anisotropy_note = property(lambda self: self._anisotropy_note)
     crossover_note = property(lambda self: self._crossover_note)
+    uncertainty_note = property(lambda self: self._uncertainty_note)
+    dst_fraction = property(lambda self: self._dst_fraction)
+    ensemble_size = property(lambda self: self._ensemble_size)
+    jammed_islands = property(lambda self: self._islands.copy())
     perturbation_name = property(lambda self: self._regions.dims[0])
     stress_name = property(lambda self: self._regions.dims[1])
+    region_names = property(lambda self: dict(REGION_CODES))
 
     @property
     def sigma_a_star(self) -> np.ndarray:
@@ -597,6 +636,11 @@ class PhaseDiagram:
         """The stress axis (sigma*, or sigma in Pa)."""
         return self._regions[self.stress_name].values
 
+    @property
+    def has_bands(self) -> bool:
+        """Whether the diagram carries ensemble bands."""
+        return "phi_J_band" in self._lines
+
     def fractions(self) -> pd.DataFrame:
         """Share of the grid in each region, per perturbation level (rows) and region (columns)."""
         codes = self._regions.values
@@ -604,17 +648,31 @@ class PhaseDiagram:
         return pd.DataFrame(data, index=pd.Index(self.sigma_a_star, name=self.perturbation_name))
 
     def to_dataset(self) -> xr.Dataset:
-        """Regions and lines in one dataset (for netCDF)."""
+        """Regions, lines, bands and the DST share of the ensemble in one dataset (for netCDF)."""
         ds = self._lines.copy()
         ds["regions"] = self._regions
-        ds.attrs.update({"phi0": self._phi0, "phi_mu": self._phi_mu, "x_c": self._x_c, "assumed": self._assumed,
-                         "anisotropy_note": self._anisotropy_note, "crossover_note": self._crossover_note,
+        if self._dst_fraction is not None:
+            ds["dst_fraction"] = self._dst_fraction
+        ds.attrs.update({"phi0": self._phi0, "phi_mu": self._phi_mu, "phi_mu_roots": self._phi_mu_roots, "x_c": self._x_c,
+                         "assumed": self._assumed, "anisotropy_note": self._anisotropy_note,
+                         "crossover_note": self._crossover_note, "uncertainty_note": self._uncertainty_note,
+                         "ensemble_size": self._ensemble_size, "jammed_islands": self.islands_sentence(),
                          "description": "sigma*-phi phase diagram from a scaling collapse (scalingrheo.phase)"})
         return ds
 
     def lines_frame(self) -> pd.DataFrame:
-        """The lines as a long table: perturbation, stress, phi_J, phi_dst, phi_dst_asymptote."""
-        return self._lines.to_dataframe().reset_index()
+        """The lowest-root lines as a long table: perturbation, stress, phi_J, phi_dst, phi_dst_asymptote."""
+        names = ["phi_J", "phi_dst", "phi_dst_asymptote"]
+        return self._lines[names].to_dataframe()[names].reset_index()
+
+    def islands_sentence(self) -> str:
+        """A plain sentence naming the jammed islands, or an empty string."""
+        if self._islands.empty:
+            return ""
+        parts = [f"{self.perturbation_name} = {r.level:g}: phi {r.phi_low:.4g}-{r.phi_high:.4g} at "
+                 f"{self.stress_name} {r.stress_low:.3g}-{r.stress_high:.3g}" for r in self._islands.itertuples()]
+        return (f"The diagram has {len(parts)} jammed island(s), shear-jammed regions with flowing states between them "
+                f"and phi0 (x = x_c has several roots there): {'; '.join(parts)}.")
 
     def plot(self, ax=None, sigma_a_star: float | None = None, **kwargs):
         """Draw one diagram (see :func:`scalingrheo.plotting.plot_phase_diagram`); returns the Axes."""
@@ -622,9 +680,35 @@ class PhaseDiagram:
 
         return plot_phase_diagram(self, ax=ax, sigma_a_star=sigma_a_star, **kwargs)
 
+    def _repr_png_(self) -> bytes:
+        from scalingrheo.plotting import figure_png, plot_phase_diagrams
+
+        return figure_png(plot_phase_diagrams(self))
+
     def __repr__(self) -> str:
-        return (f"PhaseDiagram(phi0={self._phi0:.4g}, phi_mu={self._phi_mu:.4g}, x_c={self._x_c:.4g}, "
-                f"{self.perturbation_name}={self.sigma_a_star.tolist()}, grid={self.stress.size}x{self._regions.sizes['phi']})")
+        text = (f"PhaseDiagram(phi0={self._phi0:.4g}, phi_mu={self._phi_mu:.4g}, x_c={self._x_c:.4g}, "
+                f"{self.perturbation_name}={self.sigma_a_star.tolist()}, grid={self.stress.size}x{self._regions.sizes['phi']}, "
+                f"ensemble={self._ensemble_size})")
+        islands = self.islands_sentence()
+        return f"{text}\n{islands}" if islands else text
+
+
+def _jammed_islands(regions: xr.DataArray) -> pd.DataFrame:
+    """Shear-jammed components of each diagram that touch no isotropically jammed cell."""
+    rows = []
+    phi = regions["phi"].values
+    stress = regions[regions.dims[1]].values
+    for i, level in enumerate(regions[regions.dims[0]].values):
+        codes = regions.values[i]
+        labels, n = ndimage.label((codes == SHEAR_JAMMING) | (codes == ISOTROPIC_JAMMING))
+        for lab in range(1, n + 1):
+            cells = labels == lab
+            if (codes[cells] == ISOTROPIC_JAMMING).any():
+                continue
+            rows_, cols = np.nonzero(cells)
+            rows.append({"level": float(level), "stress_low": float(stress[rows_.min()]), "stress_high": float(stress[rows_.max()]),
+                         "phi_low": float(phi[cols.min()]), "phi_high": float(phi[cols.max()]), "cells": int(cells.sum())})
+    return pd.DataFrame(rows, columns=["level", "stress_low", "stress_high", "phi_low", "phi_high", "cells"])
 
 
 _AXIS_ATTRS = {
@@ -656,6 +740,195 @@ def _resolve(source) -> tuple[ScalingModel, dict[str, float], float, str, str, d
     return model, dict(params), float(params.get("x_c", 1.0)), "sigma_star", "sigma_a_star", dict(_AXIS_ATTRS["sigma_a_star"])
 
 
+# --------------------------------------------------------------------------------------------
+# ensembles of parameter sets
+# --------------------------------------------------------------------------------------------
+def ensemble_from_covariance(result: xr.Dataset, n: int = 200, *, seed: int = 0, max_batches: int = 50) -> pd.DataFrame:
+    """Parameter sets drawn from a collapse_result dataset's covariance (a Gaussian at the optimum).
+
+    The varied parameters are drawn from the normal distribution with the stored standard errors
+    and correlations; draws outside the fit's bounds are rejected (so a parameter the data do
+    not determine spreads over its whole allowed range); fixed parameters keep their value.
+
+    Parameters
+    ----------
+    result : xarray.Dataset
+        A collapse_result dataset with ``value``, ``stderr``, ``correlation``, ``vary``,
+        ``lower`` and ``upper``.
+    n : int
+        Number of draws.
+    seed : int
+        Seed of the random generator (the same seed gives the same draws).
+    max_batches : int
+        Batches of ``n`` candidate draws tried before giving up.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per draw, one column per parameter (x_c = 1 gauge).
+
+    Raises
+    ------
+    PhaseDiagramError
+        Without a finite covariance (a singular fit), or when fewer than ``n`` draws fall inside
+        the bounds after ``max_batches`` batches.
+    """
+    if result.attrs.get("schema") != "collapse_result":
+        raise PhaseDiagramError(f"ensemble_from_covariance needs a collapse_result dataset; this one has schema "
+                                f"{result.attrs.get('schema')!r}")
+    missing = [v for v in ("value", "stderr", "correlation") if v not in result]
+    if missing:
+        raise PhaseDiagramError(f"the collapse result has no {', '.join(missing)}: no covariance to draw an ensemble from")
+    names = [str(p) for p in result["parameter"].values]
+    value = np.asarray(result["value"].values, dtype=float)
+    err = np.asarray(result["stderr"].values, dtype=float)
+    vary = np.asarray(result["vary"].values, dtype=bool) if "vary" in result else np.isfinite(err) & (err > 0)
+    lower = np.asarray(result["lower"].values, dtype=float) if "lower" in result else np.full(value.size, -np.inf)
+    upper = np.asarray(result["upper"].values, dtype=float) if "upper" in result else np.full(value.size, np.inf)
+    corr = np.asarray(result["correlation"].values, dtype=float)
+    bad = [nm for nm, e, v in zip(names, err, vary) if v and not (np.isfinite(e) and e >= 0)]
+    if bad:
+        raise PhaseDiagramError(f"the collapse result's covariance is not finite (stderr of {', '.join(bad)} is not a number): "
+                                "no ensemble can be drawn from it; use bootstrap or profile draws instead")
+    free = np.flatnonzero(vary)
+    c = corr[np.ix_(free, free)]
+    c = np.where(np.isfinite(c), c, 0.0)
+    np.fill_diagonal(c, 1.0)
+    cov = c * np.outer(err[free], err[free])
+    rng = np.random.default_rng(seed)
+    kept: list[np.ndarray] = []
+    for _ in range(max_batches):
+        draws = rng.multivariate_normal(value[free], cov, size=n, method="eigh", check_valid="ignore")
+        inside = np.all((draws >= lower[free]) & (draws <= upper[free]), axis=1)
+        kept.append(draws[inside])
+        if sum(len(k) for k in kept) >= n:
+            break
+    draws = np.concatenate(kept)[:n]
+    if len(draws) < n:
+        raise PhaseDiagramError(f"only {len(draws)} of {n * max_batches} draws from the covariance fall inside the fit's "
+                                "bounds: the Gaussian is no description of these errors; use bootstrap or profile draws")
+    table = np.tile(value, (n, 1))
+    table[:, free] = draws
+    return pd.DataFrame(table, columns=names)
+
+
+def _members(ensemble, params: Mapping[str, float]) -> list[dict[str, float]]:
+    """Parameter dicts of an ensemble (list of mappings or DataFrame), missing names from ``params``."""
+    if isinstance(ensemble, pd.DataFrame):
+        rows = ensemble.to_dict("records")
+    else:
+        try:
+            rows = [dict(r) for r in ensemble]
+        except (TypeError, ValueError):
+            raise PhaseDiagramError("ensemble must be a pandas DataFrame (one row per draw) or a list of parameter "
+                                    f"dicts, got {type(ensemble).__name__}") from None
+    if len(rows) < 2:
+        raise PhaseDiagramError(f"an ensemble needs at least 2 parameter sets, got {len(rows)}")
+    if not any(name in rows[0] for name in params):
+        raise PhaseDiagramError(f"the ensemble's columns {sorted(map(str, rows[0]))[:8]} name none of the model's "
+                                f"parameters {sorted(params)[:8]}")
+    members = []
+    for i, row in enumerate(rows):
+        member = dict(params)
+        for name, v in row.items():
+            if name not in params:
+                continue
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise PhaseDiagramError(f"ensemble member {i}: {name} = {v!r} is not a number") from None
+            if not np.isfinite(v):
+                raise PhaseDiagramError(f"ensemble member {i}: {name} = {v} is not finite")
+            member[name] = v
+        members.append(member)
+    return members
+
+
+def _bands(values: np.ndarray, need: float = DST_DETERMINED) -> np.ndarray:
+    """Quantiles :data:`BAND_QUANTILES` over axis 0; NaN where fewer than ``need`` of the members are finite."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN slices: NaN, as wanted
+        q = np.nanquantile(values, BAND_QUANTILES, axis=0)
+    enough = np.isfinite(values).mean(axis=0) >= need
+    return np.where(enough, q, np.nan)
+
+
+# --------------------------------------------------------------------------------------------
+# the diagram
+# --------------------------------------------------------------------------------------------
+def _cells(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_star, sigma_a, phi):
+    """Isotropic, shear-jammed and DST masks on the grid (n_a, n_sigma, n_phi) for one parameter set."""
+    sa = sigma_a[:, None] if model.perturbation is not None else None
+    log_q = np.broadcast_to(_log_q(model, params, sigma_star[None, :], sa), (sigma_a.size, sigma_star.size))
+    k = np.broadcast_to(_stress_exponent(model, params, sigma_star[None, :], sa), log_q.shape)
+    gap = params["phi0"] - phi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shape_phi = np.where(gap > 0, C(phi) / gap, np.inf)                 # C/(phi0 - phi), (n_phi,)
+        x = np.exp(log_q)[..., None] * shape_phi[None, None, :]
+    iso = np.broadcast_to(gap <= 0, x.shape)
+    jammed = ~iso & (x >= 1.0)
+    D = dln_F_dln_x(model, params, x)
+    with np.errstate(invalid="ignore"):
+        slope = np.where((D == 0) | (k[..., None] == 0), 0.0, D * k[..., None])
+    dst = ~iso & ~jammed & (slope > 1.0)
+    return iso, jammed, dst, k
+
+
+def _lines(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_star, sigma_a, k, *, roots: str):
+    """phi_J, the full-crossover and the asymptote DST boundaries on (n_a, n_sigma)."""
+    shape = k.shape
+    sig2 = np.broadcast_to(sigma_star[None, :], shape)
+    sa2 = None if model.perturbation is None else np.broadcast_to(sigma_a[:, None], shape)
+    line_J = phi_at_x(model, params, 1.0, sig2, sa2, C=C, roots=roots)
+    line_dst = phi_at_x(model, params, _x_dst_edge(model, params, k, False), sig2, sa2, C=C, roots=roots)
+    line_asym = phi_at_x(model, params, _x_dst_edge(model, params, k, True), sig2, sa2, C=C)
+    return line_J, line_dst, line_asym
+
+
+def ensemble_bands(model: ScalingModel, members, sigma_star, sigma_a_star=0.0) -> xr.Dataset:
+    """Median and 68 %/95 % bands of phi_J and the DST boundary over an ensemble, on a stress axis.
+
+    The lines only (no region grid): for each member phi_J(sigma*, sigma_a*) and phi_dst (lowest
+    roots), then the quantiles :data:`BAND_QUANTILES` over the members. Cost and memory grow as
+    members x stresses x perturbation levels.
+
+    Parameters
+    ----------
+    model : ScalingModel
+    members : pandas.DataFrame or list of mapping
+        Parameter sets (x_c = 1 gauge), one per member; each must name every model parameter.
+    sigma_star : array_like
+        Stresses.
+    sigma_a_star : float or array_like
+
+    Returns
+    -------
+    xarray.Dataset
+        ``phi_J_band`` and ``phi_dst_band``, dims (quantile, sigma_a_star, sigma_star), and
+        ``phi_mu_band``, dim (quantile,). A quantile is NaN where fewer than 95 % of the members
+        have a root.
+    """
+    sigma_star = np.atleast_1d(np.asarray(sigma_star, dtype=float))
+    sigma_a = np.atleast_1d(np.asarray(sigma_a_star, dtype=float))
+    _check_perturbation(model, sigma_a)
+    first = members.iloc[0].to_dict() if isinstance(members, pd.DataFrame) else dict(members[0])
+    members = _members(members, first)
+    J = np.empty((len(members), sigma_a.size, sigma_star.size))
+    dst = np.empty_like(J)
+    mu = np.empty(len(members))
+    sa = sigma_a[:, None] if model.perturbation is not None else None
+    for m, p in enumerate(members):
+        C = anisotropy_function(model, p)[0]
+        k = np.broadcast_to(_stress_exponent(model, p, sigma_star[None, :], sa), J.shape[1:])
+        J[m], dst[m], _ = _lines(model, p, C, sigma_star, sigma_a, k, roots="lowest")
+        mu[m] = phi_mu(model, p, C=C)
+    dims = ("quantile", "sigma_a_star", "sigma_star")
+    coords = {"quantile": list(BAND_QUANTILES), "sigma_a_star": sigma_a, "sigma_star": sigma_star}
+    return xr.Dataset({"phi_J_band": (dims, _bands(J)), "phi_dst_band": (dims, _bands(dst)),
+                       "phi_mu_band": (("quantile",), _bands(mu))}, coords=coords,
+                      attrs={"ensemble_size": len(members)})
+
+
 def phase_diagram(
     source,
     sigma_a_star: float | Sequence[float] = 0.0,
@@ -667,6 +940,7 @@ def phase_diagram(
     phi_range: tuple[float, float] | None = None,
     x_c: float | None = None,
     assumed: str = "",
+    ensemble=None,
 ) -> PhaseDiagram:
     """Compute the sigma*-phi phase diagram of a collapse, fully vectorized.
 
@@ -688,18 +962,40 @@ def phase_diagram(
         Reported gauge, for labels only (default: the dataset's x_c attribute, or 1).
     assumed : str
         What was assumed rather than fitted; shown on the figure.
+    ensemble : pandas.DataFrame, list of mapping, "covariance" or None
+        Parameter sets (x_c = 1 gauge; one row or dict per draw, names missing from a draw take
+        the best-fit value), e.g. bootstrap or MCMC draws, or ``"covariance"`` for 200 draws from
+        a collapse_result dataset's covariance (:func:`ensemble_from_covariance`). With an
+        ensemble, DST is coded only where at least :data:`DST_DETERMINED` of the members have
+        d ln eta_r/d ln sigma* > 1, "DST possible" where some do, and the lines get bands. The
+        jamming regions stay those of the best fit (``source``). Without one (None) DST is that
+        of the best fit alone, and the diagram says so.
 
     Returns
     -------
     PhaseDiagram
+
+    Raises
+    ------
+    PhaseDiagramError
+        For an ensemble that cannot be used (see :func:`ensemble_from_covariance`).
     """
     model, params, source_x_c, stress_name, pert_name, pert_attrs = _resolve(source)
     x_c = source_x_c if x_c is None else float(x_c)
     sigma_a = np.atleast_1d(np.asarray(sigma_a_star, dtype=float))
     _check_perturbation(model, sigma_a)
+    if isinstance(ensemble, str):
+        if ensemble != "covariance":
+            raise PhaseDiagramError(f"ensemble must be a DataFrame, a list of parameter dicts, 'covariance' or None, got {ensemble!r}")
+        if not isinstance(source, xr.Dataset):
+            raise PhaseDiagramError("ensemble='covariance' needs a collapse_result dataset as the source")
+        ensemble = ensemble_from_covariance(source)
+    members = None if ensemble is None else _members(ensemble, params)
     C, anisotropy_note = anisotropy_function(model, params)
     phi0 = params["phi0"]
-    phi_m = phi_mu(model, params, C=C)
+    mu_roots = phi_J(model, params, np.inf, 0.0 if model.perturbation else None, C=C, roots="all")
+    mu_roots = mu_roots[np.isfinite(mu_roots)]
+    phi_m = float(mu_roots[0]) if mu_roots.size else np.nan
     if sigma_star is None:
         lo, hi = sigma_star_range if sigma_star_range is not None else (params["sigma0"] * 1e-2, params["sigma0"] * 1e3)
         sigma_star = np.logspace(np.log10(lo), np.log10(hi), grid)
@@ -710,22 +1006,29 @@ def phase_diagram(
     sigma_star = np.asarray(sigma_star, dtype=float)
     phi = np.asarray(phi, dtype=float)
 
-    sa = sigma_a[:, None] if model.perturbation is not None else None
-    log_q = _log_q(model, params, sigma_star[None, :], sa)                  # (n_a, n_sigma)
-    log_q = np.broadcast_to(log_q, (sigma_a.size, sigma_star.size))
-    k = np.broadcast_to(_stress_exponent(model, params, sigma_star[None, :], sa), log_q.shape)
-    gap = phi0 - phi
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shape_phi = np.where(gap > 0, C(phi) / gap, np.inf)                 # C/(phi0 - phi), (n_phi,)
-        x = np.exp(log_q)[..., None] * shape_phi[None, None, :]
-    iso = np.broadcast_to(gap <= 0, x.shape)
-    jammed = ~iso & (x >= 1.0)
-    D = dln_F_dln_x(model, params, x)
-    with np.errstate(invalid="ignore"):
-        slope = np.where((D == 0) | (k[..., None] == 0), 0.0, D * k[..., None])
-    dst = ~iso & ~jammed & (slope > 1.0)
-    codes = np.full(x.shape, CONTINUOUS, dtype=np.int8)
-    codes[dst] = DST
+    iso, jammed, dst, k = _cells(model, params, C, sigma_star, sigma_a, phi)
+    codes = np.full(iso.shape, CONTINUOUS, dtype=np.int8)
+    dst_share = None
+    if members is None:
+        codes[dst] = DST
+        uncertainty_note = "DST from the best fit alone (no ensemble: whether it exists is not tested)"
+    else:
+        count = np.zeros(iso.shape, dtype=np.int32)
+        J = np.empty((len(members),) + k.shape)
+        edge = np.empty_like(J)
+        mu = np.empty(len(members))
+        for m, p in enumerate(members):
+            C_m = anisotropy_function(model, p)[0]
+            _, _, dst_m, k_m = _cells(model, p, C_m, sigma_star, sigma_a, phi)
+            count += dst_m
+            J[m], edge[m], _ = _lines(model, p, C_m, sigma_star, sigma_a, k_m, roots="lowest")
+            mu[m] = phi_mu(model, p, C=C_m)
+        dst_share = count / len(members)
+        free = ~iso & ~jammed
+        codes[free & (dst_share >= DST_DETERMINED)] = DST
+        codes[free & (dst_share > 0) & (dst_share < DST_DETERMINED)] = DST_POSSIBLE
+        uncertainty_note = (f"DST where at least {DST_DETERMINED:.0%} of {len(members)} parameter sets have "
+                            "d ln eta/d ln sigma > 1, 'possible' where some do; bands: 68 % and 95 % of the ensemble")
     codes[jammed] = SHEAR_JAMMING
     codes[iso] = ISOTROPIC_JAMMING
 
@@ -733,32 +1036,53 @@ def phase_diagram(
     axis_attrs = {pert_name: pert_attrs, stress_name: _AXIS_ATTRS[stress_name], "phi": {"long_name": "volume fraction", "units": "1"}}
     coords = {pert_name: (pert_name, sigma_a, axis_attrs[pert_name]), stress_name: (stress_name, sigma_star, axis_attrs[stress_name]),
               "phi": ("phi", phi, axis_attrs["phi"])}
-    regions = xr.DataArray(codes, dims=(pert_name, stress_name, "phi"), coords=coords, name="regions",
+    dims3 = (pert_name, stress_name, "phi")
+    regions = xr.DataArray(codes, dims=dims3, coords=coords, name="regions",
                            attrs={"long_name": "phase-diagram region", "legend": legend,
                                   "flag_values": np.array(list(REGION_CODES), dtype=np.int8),
-                                  "flag_meanings": " ".join(n.replace(" ", "_") for n in REGION_CODES.values())})
+                                  "flag_meanings": " ".join(n.replace(" ", "_").replace("(", "").replace(")", "")
+                                                            for n in REGION_CODES.values())})
 
-    sig2 = np.broadcast_to(sigma_star[None, :], log_q.shape)
-    sa2 = None if model.perturbation is None else np.broadcast_to(sigma_a[:, None], log_q.shape)
-    line_J = phi_at_x(model, params, 1.0, sig2, sa2, C=C)
-    line_dst = phi_at_x(model, params, _x_dst_edge(model, params, k, False), sig2, sa2, C=C)
-    line_asym = phi_at_x(model, params, _x_dst_edge(model, params, k, True), sig2, sa2, C=C)
+    roots_J, roots_dst, line_asym = _lines(model, params, C, sigma_star, sigma_a, k, roots="all")
     line_coords = {pert_name: coords[pert_name], stress_name: coords[stress_name]}
     dims = (pert_name, stress_name)
+
     lines = xr.Dataset({
-        "phi_J": xr.DataArray(line_J, dims=dims, coords=line_coords,
-                              attrs={"long_name": "shear jamming volume fraction phi_J(sigma*, sigma_a*)", "units": "1"}),
-        "phi_dst": xr.DataArray(line_dst, dims=dims, coords=line_coords,
+        "phi_J": xr.DataArray(np.fmin.reduce(roots_J, axis=-1), dims=dims, coords=line_coords,
+                              attrs={"long_name": "shear jamming volume fraction phi_J(sigma*, sigma_a*) (lowest root of x = x_c)",
+                                     "units": "1"}),
+        "phi_dst": xr.DataArray(np.fmin.reduce(roots_dst, axis=-1), dims=dims, coords=line_coords,
                                 attrs={"long_name": "lower boundary of DST (full crossover function)", "units": "1"}),
         "phi_dst_asymptote": xr.DataArray(line_asym, dims=dims, coords=line_coords,
                                           attrs={"long_name": "lower boundary of DST (asymptote delta x/(x_c-x) beta (sigma0/sigma)^beta = 1)", "units": "1"}),
+        "phi_J_roots": xr.DataArray(roots_J, dims=dims + ("root",), coords=line_coords,
+                                    attrs={"long_name": "every root of x = x_c, one per monotone piece of C/(phi0 - phi), NaN-padded",
+                                           "units": "1"}),
+        "phi_dst_roots": xr.DataArray(roots_dst, dims=dims + ("root",), coords=line_coords,
+                                      attrs={"long_name": "every root of x = x_dst edge (full crossover), NaN-padded", "units": "1"}),
     })
+    share = None
+    if members is not None:
+        band_coords = {"quantile": ("quantile", list(BAND_QUANTILES), {"long_name": "quantile over the ensemble"}), **line_coords}
+        lines["phi_J_band"] = xr.DataArray(_bands(J), dims=("quantile",) + dims, coords=band_coords,
+                                           attrs={"long_name": "phi_J over the ensemble (quantiles)", "units": "1"})
+        lines["phi_dst_band"] = xr.DataArray(_bands(edge), dims=("quantile",) + dims, coords=band_coords,
+                                             attrs={"long_name": "DST boundary (full crossover) over the ensemble (quantiles)",
+                                                    "units": "1"})
+        lines["phi_mu_band"] = xr.DataArray(_bands(mu), dims=("quantile",), coords={"quantile": band_coords["quantile"]},
+                                            attrs={"long_name": "phi_mu over the ensemble (quantiles)", "units": "1"})
+        share = xr.DataArray(dst_share.astype(np.float32), dims=dims3, coords=coords, name="dst_fraction",
+                             attrs={"long_name": "share of the ensemble members with d ln eta/d ln sigma > 1", "units": "1"})
     crossover_note = {"ramaswamy": "DST from the full crossover F(x)", "asymptote": "DST from the asymptote F = A (x_c - x)^-delta",
                       "wyart_cates": "DST from Wyart-Cates F = F0 (1 - x/x_c)^-2"}[model.crossover]
     if model.crossover != "wyart_cates":
         crossover_note += f", delta = {params['delta']:.3g}"
-    return PhaseDiagram(regions, lines, phi0=phi0, phi_mu=phi_m, x_c=x_c, assumed=assumed,
-                        anisotropy_note=anisotropy_note, crossover_note=crossover_note)
+    diagram = PhaseDiagram(regions, lines, phi0=phi0, phi_mu=phi_m, x_c=x_c, assumed=assumed, anisotropy_note=anisotropy_note,
+                           crossover_note=crossover_note, phi_mu_roots=mu_roots, dst_fraction=share,
+                           ensemble_size=0 if members is None else len(members), uncertainty_note=uncertainty_note)
+    if diagram.islands_sentence():
+        warnings.warn(diagram.islands_sentence(), JammedIslandWarning, stacklevel=2)
+    return diagram
 
 
 def paper_model(phi0: float = 0.64, phi_mu: float = 0.58, x_c: float | None = None, delta: float = 1.48,

@@ -20,16 +20,21 @@ import numpy as np
 import xarray as xr
 
 from data_schema import atomic_write_bytes
+from scalingrheo.anisotropy import anisotropy_function
 from scalingrheo.models import ScalingModel, model_from_result
 
 __all__ = [
     "MARKERS",
     "REGION_COLOURS",
+    "figure_png",
     "plot_anisotropy",
+    "plot_blocking",
     "plot_cardy",
     "plot_collapse",
+    "plot_collapse_fit",
     "plot_contacts",
     "plot_delta_vs_x_c",
+    "plot_divergence",
     "plot_flow_curves",
     "plot_force_chains",
     "plot_local_slopes",
@@ -42,8 +47,9 @@ __all__ = [
 ]
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p")
-# Okabe-Ito: continuous (near white), DST (grey), shear jamming (bluish green), isotropic (vermillion)
-REGION_COLOURS = ("#f4f4f4", "#9a9a9a", "#009E73", "#D55E00")
+# by region code: continuous (near white), DST (grey), shear jamming (Okabe-Ito bluish green),
+# isotropic (vermillion), DST possible (light grey, between continuous and DST)
+REGION_COLOURS = ("#f4f4f4", "#9a9a9a", "#009E73", "#D55E00", "#d2d2d2")
 PHI_CMAP = "viridis"
 
 _X_LABEL = r"$x = f(\sigma^*)\,C(\phi)\,g(\sigma_a^*)\,/\,(\phi_0-\phi)$"
@@ -82,6 +88,14 @@ def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def figure_png(fig, *, dpi: int = 100) -> bytes:
+    """A figure as PNG bytes, and the figure closed (for ``_repr_png_``: a notebook shows it once)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    _pyplot().close(fig)
+    return buffer.getvalue()
 
 
 # --------------------------------------------------------------------------------------------
@@ -229,6 +243,11 @@ def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show
     return ax
 
 
+def plot_collapse_fit(fit, ax=None, **kwargs):
+    """The collapse of a :class:`scalingrheo.collapse.CollapseFit` (its ``to_dataset()``, drawn by :func:`plot_collapse`)."""
+    return plot_collapse(fit.to_dataset(), ax=ax, **kwargs)
+
+
 # --------------------------------------------------------------------------------------------
 # Cardy
 # --------------------------------------------------------------------------------------------
@@ -248,10 +267,7 @@ def plot_cardy(cardy, ax=None, *, model_curve: bool = True, max_decades: float =
     -------
     matplotlib.axes.Axes
     """
-    from scalingrheo.cardy import model_cardy_curve
-
     ax = _axes(ax)
-    plt = _pyplot()
     xi, H = cardy.xi, cardy.H
     ok = np.isfinite(xi) & np.isfinite(H) & (xi > 0) & (H > 0)
     below = ok & ~cardy.above_x_c
@@ -278,7 +294,7 @@ def plot_cardy(cardy, ax=None, *, model_curve: bool = True, max_decades: float =
         ax.axvspan(lo, hi, color=colour, alpha=0.08, zorder=0)
     if model_curve and cardy.model is not None and cardy.params is not None and ok.any():
         grid = np.logspace(np.log10(xi[ok].min()) - 0.3, np.log10(xi[ok].max()) + 0.3, 300)
-        ax.plot(grid, model_cardy_curve(cardy.model, cardy.params, grid, cardy.x_c), color="k", lw=1, ls=":",
+        ax.plot(grid, cardy.model_curve(grid), color="k", lw=1, ls=":",
                 label="collapse model", zorder=5)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -363,8 +379,6 @@ def plot_anisotropy(source, ax=None, *, x_c: float | None = None, phi_range: tup
     -------
     matplotlib.axes.Axes
     """
-    from scalingrheo.phase import anisotropy_function
-
     ax = _axes(ax)
     model, params = _model_pair(source)
     err = _stderr(source)
@@ -658,19 +672,27 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
 # --------------------------------------------------------------------------------------------
 # phase diagrams
 # --------------------------------------------------------------------------------------------
-def _region_handles():
+def _region_handles(diagram, codes=None):
     from matplotlib.patches import Patch
 
-    from scalingrheo.phase import REGION_CODES
+    names = diagram.region_names
+    shown = names if codes is None else {c: n for c, n in names.items() if c in codes}
+    return [Patch(facecolor=REGION_COLOURS[c], edgecolor="0.3", lw=0.5, label=name) for c, name in shown.items()]
 
-    return [Patch(facecolor=REGION_COLOURS[c], edgecolor="0.3", lw=0.5, label=name) for c, name in REGION_CODES.items()]
+
+def _present_codes(diagram) -> set[int]:
+    """Region codes that occur anywhere in the diagram (the legend lists only those, and always the four main ones)."""
+    return set(np.unique(diagram.regions.values).tolist()) | {0, 1, 2, 3}
 
 
 def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, legend: bool = True, annotate: bool = True):
     """One sigma*-phi phase diagram: regions, phi_J and the DST boundaries, phi0 and phi_mu.
 
     phi on the x axis, sigma* on a log y axis (as the paper's Fig. 4). phi0 and x_c are written
-    on the figure, with a note when they were assumed rather than fitted.
+    on the figure, with a note when they were assumed rather than fitted. Every root of
+    x = x_c is drawn (the lines bound every jammed region, islands included). With ensemble bands
+    the 95 % and 68 % bands of phi_J and of the DST boundary are shaded around their medians, and
+    phi_mu's 95 % band is a grey strip.
 
     Parameters
     ----------
@@ -699,8 +721,22 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     norm = BoundaryNorm(np.arange(-0.5, len(REGION_COLOURS) + 0.5), cmap.N)
     ax.pcolormesh(phi, sigma, regions.values, cmap=cmap, norm=norm, shading="nearest", rasterized=True)
     lines = diagram.lines.isel({diagram.perturbation_name: i})
-    ax.plot(lines["phi_J"].values, sigma, color="k", lw=1.8, label=r"$\phi_J(\sigma^*, \sigma_a^*)$")
-    ax.plot(lines["phi_dst"].values, sigma, color="k", lw=1.4, ls="--", label="DST boundary (full $\\mathcal{F}$)")
+    if "phi_J_band" in lines:
+        for name, colour, what in (("phi_J_band", "k", r"$\phi_J$"), ("phi_dst_band", "#0072B2", "DST boundary")):
+            band = lines[name].values
+            ax.fill_betweenx(sigma, band[0], band[4], color=colour, alpha=0.13, lw=0, label=f"{what}: 95 % of the ensemble")
+            ax.fill_betweenx(sigma, band[1], band[3], color=colour, alpha=0.22, lw=0, label=f"{what}: 68 %")
+        mu = lines["phi_mu_band"].values
+        if np.isfinite(mu[[0, 4]]).all():
+            ax.axvspan(mu[0], mu[4], color="0.3", alpha=0.12, lw=0)
+    roots_J = lines["phi_J_roots"].values if "phi_J_roots" in lines else lines["phi_J"].values[:, None]
+    roots_dst = lines["phi_dst_roots"].values if "phi_dst_roots" in lines else lines["phi_dst"].values[:, None]
+    for r in range(roots_J.shape[1]):
+        if np.isfinite(roots_J[:, r]).any():
+            ax.plot(roots_J[:, r], sigma, color="k", lw=1.8, label=r"$\phi_J(\sigma^*, \sigma_a^*)$" if r == 0 else None)
+    for r in range(roots_dst.shape[1]):
+        if np.isfinite(roots_dst[:, r]).any():
+            ax.plot(roots_dst[:, r], sigma, color="k", lw=1.4, ls="--", label="DST boundary (full $\\mathcal{F}$)" if r == 0 else None)
     ax.plot(lines["phi_dst_asymptote"].values, sigma, color="#0072B2", lw=1.2, ls=":",
             label=r"DST boundary (asymptote, $\delta x/(x_c-x)\,\beta(\sigma_0/\sigma^*)^\beta = 1$)")
     ax.axvline(diagram.phi0, color="k", lw=0.9, ls="-.", label=r"$\phi_0$")
@@ -719,11 +755,16 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
         text = (f"$\\phi_0$ = {diagram.phi0:.4g}, $x_c$ = {diagram.x_c:.4g}\n$\\phi_\\mu$ = {diagram.phi_mu:.4g}")
         if diagram.assumed:
             text += f"\n{diagram.assumed}"
+        islands = diagram.jammed_islands
+        islands = islands[np.isclose(islands["level"], sa)] if len(islands) else islands
+        if len(islands):
+            text += f"\n{len(islands)} jammed island(s): x = $x_c$ has several roots"
         ax.text(0.02, 0.02, text, transform=ax.transAxes, fontsize="x-small", va="bottom", ha="left",
                 bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
     if legend:  # outside, to the right: inside it would hide part of a region
         handles, _ = ax.get_legend_handles_labels()
-        ax.legend(handles=_region_handles() + handles, fontsize="x-small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        ax.legend(handles=_region_handles(diagram, _present_codes(diagram)) + handles, fontsize="x-small", loc="upper left",
+                  bbox_to_anchor=(1.02, 1.0))
     return ax
 
 
@@ -742,10 +783,12 @@ def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, 
     for ax in axes[0][1:]:
         ax.set_ylabel("")
     handles, _ = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles=_region_handles() + handles, loc="outside lower center", ncol=3 if n > 1 else 2, fontsize="small")
+    fig.legend(handles=_region_handles(diagram, _present_codes(diagram)) + handles, loc="outside lower center",
+               ncol=3 if n > 1 else 2, fontsize="small")
     title = suptitle or "phase diagram from the scaling collapse"
     width = int(16 * fig.get_figwidth())  # characters per line at this font size
-    notes = textwrap.fill(f"{diagram.crossover_note}; {diagram.anisotropy_note}", width)
+    notes = [diagram.crossover_note, diagram.anisotropy_note] + ([diagram.uncertainty_note] if diagram.uncertainty_note else [])
+    notes = textwrap.fill("; ".join(notes), width)
     fig.suptitle(f"{title}\n{notes}", fontsize="small")
     return fig
 
@@ -839,6 +882,57 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
     ax.set_ylabel(r"$n_{fc}$ (frictional contacts per particle)")
     ax.set_title(title)
     ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# steady state and the jamming divergence
+# --------------------------------------------------------------------------------------------
+def plot_blocking(steady, ax=None):
+    """Blocking curve of a :class:`scalingrheo.steady.SteadyState`: standard error against block size, and the chosen level."""
+    ax = _axes(ax, figsize=(4.8, 3.6))
+    ax.errorbar(steady.block_sizes, steady.block_stderr, yerr=steady.block_stderr_err, fmt="o-", ms=3)
+    ax.axvline(steady.block_size, color="0.6", ls="--", label=f"plateau: {steady.n_blocks} blocks")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("block size (samples)")
+    ax.set_ylabel("standard error of the mean")
+    ax.legend()
+    return ax
+
+
+def plot_divergence(fit, ax=None, *, phi=None, eta_r=None, eta_r_err=None, label=None, **kwargs):
+    """A :class:`scalingrheo.jamming.DivergenceFit`: data (if given) and the fitted law, eta_r against phi_J - phi (log-log).
+
+    Parameters
+    ----------
+    fit : scalingrheo.jamming.DivergenceFit
+    ax : matplotlib Axes, optional
+    phi, eta_r, eta_r_err : array_like, optional
+        Data to draw with the law.
+    label : str, optional
+        Legend label of the data.
+    **kwargs
+        Passed to ``errorbar`` for the data.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    ax = _axes(ax, figsize=(4.5, 3.5))
+    if phi is not None:
+        phi = np.asarray(phi, float)
+        ax.errorbar(fit.phi_J - phi, eta_r, yerr=eta_r_err, fmt="o", ms=4, capsize=2, label=label, **kwargs)
+        dphi = fit.phi_J - phi
+        lo, hi = dphi.min() / 1.5, dphi.max() * 1.5
+    else:
+        lo, hi = 1e-3, 0.3
+    grid = np.geomspace(lo, hi, 100)
+    ax.plot(grid, fit.A * grid ** (-fit.exponent), "-", lw=1, color=ax.lines[-1].get_color() if ax.lines else None,
+            label=f"$\\phi_J$ = {fit.phi_J:.3f} ± {fit.phi_J_err:.3f}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\phi_J - \phi$")
+    ax.set_ylabel(r"$\eta_r$")
     return ax
 
 

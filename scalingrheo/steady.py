@@ -115,17 +115,15 @@ class SteadyState:
         return not self.warnings
 
     def plot(self, ax=None):
-        """Plot the blocking curve (standard error against block size) and the chosen level."""
-        import matplotlib.pyplot as plt
+        """Plot the blocking curve (see :func:`scalingrheo.plotting.plot_blocking`); returns the Axes."""
+        from scalingrheo.plotting import plot_blocking
 
-        ax = ax or plt.gca()
-        ax.errorbar(self.block_sizes, self.block_stderr, yerr=self.block_stderr_err, fmt="o-", ms=3)
-        ax.axvline(self.block_size, color="0.6", ls="--", label=f"plateau: {self.n_blocks} blocks")
-        ax.set_xscale("log", base=2)
-        ax.set_xlabel("block size (samples)")
-        ax.set_ylabel("standard error of the mean")
-        ax.legend()
-        return ax
+        return plot_blocking(self, ax=ax)
+
+    def _repr_png_(self) -> bytes:
+        from scalingrheo.plotting import figure_png
+
+        return figure_png(self.plot().figure)
 
 
 def mser_truncation(x: np.ndarray, batch: int = MSER_BATCH) -> tuple[int, bool]:
