@@ -153,7 +153,8 @@ def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), 
     args : sequence of array_like
         Per-point arguments of ``fun``, each of the length of ``lo`` (subset with it).
     tol : float
-        A point is done when its bracket is this narrow or its last step moved less than this.
+        A point is done when its bracket is this narrow (or spans two floats) or its last step
+        moved less than this.
     max_iter : int
     f_lo, f_hi : array_like, optional
         ``fun`` at the ends, when the caller has them already.
@@ -175,13 +176,14 @@ def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), 
     lo, hi, f_lo, f_hi = lo[idx], hi[idx], f_lo[idx], f_hi[idx]
     args = [a[idx] for a in args]
     kept = np.zeros(idx.size, dtype=np.int8)       # end kept at the last step: -1 lo, +1 hi
-    guess = 0.5 * (lo + hi)
+    guess = np.full(idx.size, np.nan)               # no step yet: the first never counts as converged
     for _ in range(max_iter):
         if idx.size == 0:
             break
         with np.errstate(invalid="ignore", divide="ignore"):
             new = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        new = np.where(np.isfinite(new) & (new > lo) & (new < hi), new, 0.5 * (lo + hi))
+        # a chord that rounds onto an end (a root within an ulp of it) steps one float inside
+        new = np.where(np.isfinite(new), np.clip(new, np.nextafter(lo, hi), np.nextafter(hi, lo)), 0.5 * (lo + hi))
         step = np.abs(new - guess)
         guess = new
         f_new = fun(guess, *args)
@@ -193,7 +195,8 @@ def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), 
         f_hi = np.where(move_lo & (kept == 1), 0.5 * f_hi, f_hi)     # hi kept twice
         f_lo = np.where(~move_lo & (kept == -1), 0.5 * f_lo, f_lo)   # lo kept twice
         kept = np.where(move_lo, 1, -1).astype(np.int8)
-        done = (f_new == 0) | (hi - lo <= tol) | (step <= tol)
+        # done: a zero, a bracket or a step below tol, or a bracket of adjacent floats
+        done = (f_new == 0) | (hi - lo <= np.maximum(tol, 2.0 * np.spacing(np.abs(hi)))) | (step <= tol)
         if done.any():
             root[idx[done]] = guess[done]
             keep = ~done
@@ -328,14 +331,17 @@ def phi_at_x(
         raise ValueError(f"method must be 'auto', 'closed_form' or 'bisection', got {method!r}")
     C = anisotropy_function(model, params)[0] if C is None else C
 
-    def residual(phi):
-        return q * C(phi) - x_target * (phi0 - phi)
+    def residual(phi, q_, x_):
+        return q_ * C(phi) - x_ * (phi0 - phi)
 
     pieces = monotone_brackets(C, phi_min, phi0)
+    q_flat, x_flat = q.ravel(), x_target.ravel()
     found = []
     for lo, hi in pieces:
-        # bisect to adjacent floats: near phi0 (small f g) phi0 - phi_J is tiny and needs every digit
-        root = bisect(residual, np.full(q.shape, lo), np.full(q.shape, hi), tol=0.0, max_iter=64)
+        # to tol = 0 (until the chord stops moving): near phi0 (small f g) phi0 - phi_J is tiny
+        # and needs every digit; the residual is smooth, so a few chords get there
+        root = false_position(residual, np.full(q_flat.shape, lo), np.full(q_flat.shape, hi), (q_flat, x_flat), tol=0.0)
+        root = root.reshape(q.shape)
         if found:   # a root on the grid point between two pieces is found by both
             root = np.where(root == found[-1], np.nan, root)
         found.append(np.where(q == 0, phi0 if not found else np.nan, root))
@@ -846,9 +852,12 @@ def _members(ensemble, params: Mapping[str, float]) -> list[dict[str, float]]:
 
 def _bands(values: np.ndarray, need: float = DST_DETERMINED) -> np.ndarray:
     """Quantiles :data:`BAND_QUANTILES` over axis 0; NaN where fewer than ``need`` of the members are finite."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN slices: NaN, as wanted
-        q = np.nanquantile(values, BAND_QUANTILES, axis=0)
+    if np.isfinite(values).all():
+        q = np.quantile(values, BAND_QUANTILES, axis=0)
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN slices: NaN, as wanted
+            q = np.nanquantile(values, BAND_QUANTILES, axis=0)
     enough = np.isfinite(values).mean(axis=0) >= need
     return np.where(enough, q, np.nan)
 
@@ -940,7 +949,7 @@ def phase_diagram(
     phi_range: tuple[float, float] | None = None,
     x_c: float | None = None,
     assumed: str = "",
-    ensemble=None,
+    ensemble="auto",
 ) -> PhaseDiagram:
     """Compute the sigma*-phi phase diagram of a collapse, fully vectorized.
 
@@ -962,14 +971,16 @@ def phase_diagram(
         Reported gauge, for labels only (default: the dataset's x_c attribute, or 1).
     assumed : str
         What was assumed rather than fitted; shown on the figure.
-    ensemble : pandas.DataFrame, list of mapping, "covariance" or None
+    ensemble : pandas.DataFrame, list of mapping, "covariance", "auto" or None
         Parameter sets (x_c = 1 gauge; one row or dict per draw, names missing from a draw take
         the best-fit value), e.g. bootstrap or MCMC draws, or ``"covariance"`` for 200 draws from
-        a collapse_result dataset's covariance (:func:`ensemble_from_covariance`). With an
-        ensemble, DST is coded only where at least :data:`DST_DETERMINED` of the members have
-        d ln eta_r/d ln sigma* > 1, "DST possible" where some do, and the lines get bands. The
-        jamming regions stay those of the best fit (``source``). Without one (None) DST is that
-        of the best fit alone, and the diagram says so.
+        a collapse_result dataset's covariance (:func:`ensemble_from_covariance`). ``"auto"``
+        (default): ``"covariance"`` for a collapse_result dataset whose covariance is finite,
+        None otherwise. With an ensemble, DST is coded only where at least
+        :data:`DST_DETERMINED` of the members have d ln eta_r/d ln sigma* > 1, "DST possible"
+        where some do, and the lines get bands. The jamming regions stay those of the best fit
+        (``source``). Without one (None) DST is that of the best fit alone, and the diagram's
+        ``uncertainty_note`` says so.
 
     Returns
     -------
@@ -984,12 +995,23 @@ def phase_diagram(
     x_c = source_x_c if x_c is None else float(x_c)
     sigma_a = np.atleast_1d(np.asarray(sigma_a_star, dtype=float))
     _check_perturbation(model, sigma_a)
+    no_ensemble = "no ensemble"
     if isinstance(ensemble, str):
-        if ensemble != "covariance":
-            raise PhaseDiagramError(f"ensemble must be a DataFrame, a list of parameter dicts, 'covariance' or None, got {ensemble!r}")
+        if ensemble not in ("auto", "covariance"):
+            raise PhaseDiagramError(f"ensemble must be a DataFrame, a list of parameter dicts, 'covariance', 'auto' or None, "
+                                    f"got {ensemble!r}")
         if not isinstance(source, xr.Dataset):
-            raise PhaseDiagramError("ensemble='covariance' needs a collapse_result dataset as the source")
-        ensemble = ensemble_from_covariance(source)
+            if ensemble == "covariance":
+                raise PhaseDiagramError("ensemble='covariance' needs a collapse_result dataset as the source")
+            ensemble = None
+        elif ensemble == "covariance":
+            ensemble = ensemble_from_covariance(source)
+        else:
+            try:
+                ensemble = ensemble_from_covariance(source)
+            except PhaseDiagramError as err:
+                no_ensemble = f"no ensemble: {err}"
+                ensemble = None
     members = None if ensemble is None else _members(ensemble, params)
     C, anisotropy_note = anisotropy_function(model, params)
     phi0 = params["phi0"]
@@ -1011,7 +1033,7 @@ def phase_diagram(
     dst_share = None
     if members is None:
         codes[dst] = DST
-        uncertainty_note = "DST from the best fit alone (no ensemble: whether it exists is not tested)"
+        uncertainty_note = f"DST from the best fit alone ({no_ensemble}): whether it exists is not tested"
     else:
         count = np.zeros(iso.shape, dtype=np.int32)
         J = np.empty((len(members),) + k.shape)
@@ -1027,7 +1049,7 @@ def phase_diagram(
         free = ~iso & ~jammed
         codes[free & (dst_share >= DST_DETERMINED)] = DST
         codes[free & (dst_share > 0) & (dst_share < DST_DETERMINED)] = DST_POSSIBLE
-        uncertainty_note = (f"DST where at least {DST_DETERMINED:.0%} of {len(members)} parameter sets have "
+        uncertainty_note = (f"DST where at least {DST_DETERMINED * 100:g} % of {len(members)} parameter sets have "
                             "d ln eta/d ln sigma > 1, 'possible' where some do; bands: 68 % and 95 % of the ensemble")
     codes[jammed] = SHEAR_JAMMING
     codes[iso] = ISOTROPIC_JAMMING

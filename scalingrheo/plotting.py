@@ -724,11 +724,11 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     if "phi_J_band" in lines:
         for name, colour, what in (("phi_J_band", "k", r"$\phi_J$"), ("phi_dst_band", "#0072B2", "DST boundary")):
             band = lines[name].values
-            ax.fill_betweenx(sigma, band[0], band[4], color=colour, alpha=0.13, lw=0, label=f"{what}: 95 % of the ensemble")
-            ax.fill_betweenx(sigma, band[1], band[3], color=colour, alpha=0.22, lw=0, label=f"{what}: 68 %")
+            ax.fill_betweenx(sigma, band[0], band[4], color=colour, alpha=0.08, lw=0, label=f"{what}: 95 % of the ensemble")
+            ax.fill_betweenx(sigma, band[1], band[3], color=colour, alpha=0.16, lw=0, label=f"{what}: 68 %")
         mu = lines["phi_mu_band"].values
-        if np.isfinite(mu[[0, 4]]).all():
-            ax.axvspan(mu[0], mu[4], color="0.3", alpha=0.12, lw=0)
+        if np.isfinite(mu[[0, 4]]).all():   # a strip along the top, out of the way of the regions
+            ax.axvspan(mu[0], mu[4], ymin=0.97, color="0.3", alpha=0.5, lw=0, label=r"$\phi_\mu$: 95 % of the ensemble")
     roots_J = lines["phi_J_roots"].values if "phi_J_roots" in lines else lines["phi_J"].values[:, None]
     roots_dst = lines["phi_dst_roots"].values if "phi_dst_roots" in lines else lines["phi_dst"].values[:, None]
     for r in range(roots_J.shape[1]):

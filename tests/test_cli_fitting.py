@@ -94,7 +94,7 @@ def test_phase_diagram_from_fit(fit_path, workdir):
     assert rc == 0
     ds = xr.load_dataset(out / "phase_diagram.nc", engine="h5netcdf")
     assert ds["regions"].shape == (2, 40, 40)
-    assert set(np.unique(ds["regions"].values)) <= {0, 1, 2, 3}
+    assert set(np.unique(ds["regions"].values)) <= {0, 1, 2, 3, 4}      # 4: DST possible (not determined)
     lines = pd.read_csv(out / "phase_diagram_lines.csv")
     assert len(lines) == 80 and {"phi_J", "phi_dst", "phi_dst_asymptote"} <= set(lines.columns)
     assert np.all(lines["phi_J"] <= ds.attrs["phi0"] + 1e-12)
