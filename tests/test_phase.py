@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
 from hypothesis import given, settings
@@ -10,9 +11,10 @@ from hypothesis import strategies as st
 
 from exact_collapse import exact_result
 from scalingrheo.models import ScalingModel
-from scalingrheo.phase import (DST, ISOTROPIC_JAMMING, SHEAR_JAMMING, CONTINUOUS, InterpolatedAnisotropy, bisect,
-                               dln_eta_dln_sigma, dln_F_dln_x, dst_boundary, paper_model, phase_diagram, phi_at_x,
-                               phi_J, phi_mu)
+from scalingrheo.phase import (BAND_QUANTILES, DST, DST_POSSIBLE, ISOTROPIC_JAMMING, SHEAR_JAMMING, CONTINUOUS,
+                               InterpolatedAnisotropy, JammedIslandWarning, PhaseDiagramError, bisect, dln_eta_dln_sigma,
+                               dln_F_dln_x, dst_boundary, ensemble_bands, ensemble_from_covariance, false_position,
+                               monotone_brackets, paper_model, phase_diagram, phi_at_x, phi_J, phi_mu)
 
 LINEAR = ScalingModel("ramaswamy", "linear", "stretched_exp")
 
@@ -345,3 +347,213 @@ def test_closed_form_phi_J_at_tiny_f_is_phi0_not_nan():
     assert np.isfinite(closed)
     assert closed == pytest.approx(root, abs=1e-11)
     assert closed <= phi0
+
+
+# --------------------------------------------------------------------------------------------
+# dst_boundary without an (n, grid) table
+# --------------------------------------------------------------------------------------------
+def _x_edge_by_table(model, params, k):
+    """The former implementation, kept as the oracle: an (n, 4001) table of D k <= 1 on the x grid,
+    the last True from x -> 1 down, then bisection to 1e-15 in its cell."""
+    x_grid = 1.0 / (1.0 + np.logspace(10, -10, 4001))
+    D = dln_F_dln_x(model, params, x_grid)
+    with np.errstate(invalid="ignore"):
+        below = D[None, :] * k[:, None] <= 1.0
+    rev = below[:, ::-1]
+    has = rev.any(axis=1)
+    j = np.minimum(x_grid.size - 1 - np.argmax(rev, axis=1), x_grid.size - 2)
+    lo, hi = x_grid[j], x_grid[j + 1]
+    edge = bisect(lambda x: dln_F_dln_x(model, params, x) * k - 1.0, lo, hi, tol=1e-15)
+    edge = np.where(np.isnan(edge), hi, edge)
+    edge = np.where(has, edge, x_grid[0])
+    return np.where(k == 0, 1.0, edge)
+
+
+@pytest.mark.parametrize("over", [{}, {"A": 0.02, "w": 8.0}, {"w": 50.0, "delta": 3.0}, {"w": 0.01}, {"F0": 0.05, "A": 2.0}])
+def test_dst_boundary_agrees_with_the_table_implementation(over):
+    """The O(n) edge search (suffix minimum + regula falsi in ln xi) against the (n, 4001)-table
+    oracle, on stresses spanning f ~ 1e-100 to f ~ 1. Both refine to ~1e-15 in x; the tolerance
+    1e-12 leaves room for the different stopping rules (the new one stops at 1e-13 in ln xi), and
+    phi inherits it through phi_at_x (|d phi/d x| < 1 here)."""
+    p = linear_params(**over)
+    sigma = np.logspace(-3, 3, 2000)
+    k = -p["beta"] * LINEAR.log_f(p, sigma, 150.0)
+    from scalingrheo.phase import _x_dst_edge
+
+    new = _x_dst_edge(LINEAR, p, k, False)
+    old = _x_edge_by_table(LINEAR, p, k)
+    np.testing.assert_allclose(new, old, rtol=0, atol=1e-12)
+    phi_old = phi_at_x(LINEAR, p, old, sigma, 150.0)
+    np.testing.assert_allclose(dst_boundary(LINEAR, p, sigma, 150.0), phi_old, rtol=0, atol=1e-12)
+
+
+def test_false_position_finds_roots_to_the_last_float():
+    roots = np.array([0.1, 0.3333, 0.5, 0.999999])
+    lo, hi = np.zeros(4), np.ones(4)
+    got = false_position(lambda x, r: np.tanh(20 * (x - r)), lo, hi, (roots,), tol=0.0)
+    np.testing.assert_allclose(got, roots, rtol=0, atol=4e-16)             # a few ulp of 1
+    # a root within an ulp of an end, no sign change, exact zeros at the ends
+    near = false_position(lambda x: 1e-30 - (1.0 - x), np.zeros(1), np.ones(1), tol=0.0)
+    assert 1.0 - near[0] <= 2.3e-16
+    assert np.isnan(false_position(lambda x: x + 1.0, np.zeros(1), np.ones(1)))[0]
+    assert false_position(lambda x: x, np.zeros(1), np.ones(1))[0] == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# every root of x = x_c
+# --------------------------------------------------------------------------------------------
+QUADRATIC = ScalingModel("asymptote", "quadratic", None)
+
+
+def island_params(r1=0.55, r2=0.60, a=4.0):
+    """Quadratic C with C(phi) - (phi0 - phi) = -a (phi - r1)(phi - r2): at f = 1, x = 1 exactly at
+    r1 and r2, x > 1 between them and x < 1 above r2 up to phi0 (C(phi0) < 0): a jammed island."""
+    phi0 = 0.64
+    return {"sigma0": 0.25, "beta": 1.0, "phi0": phi0, "c2": -a, "c1": -1.0 + a * (r1 + r2), "c0": phi0 - a * r1 * r2,
+            "A": 1.0, "delta": 1.5}
+
+
+def test_every_root_of_a_non_monotone_C():
+    p = island_params()
+    roots = phi_J(QUADRATIC, p, np.inf, roots="all")
+    roots = roots[np.isfinite(roots)]
+    np.testing.assert_allclose(roots, [0.55, 0.60], rtol=0, atol=1e-12)   # bisection to adjacent floats
+    assert phi_mu(QUADRATIC, p) == pytest.approx(0.55, abs=1e-12)          # the lowest
+
+    # three roots: C = (phi0 - phi) + 4 (phi - r1)(phi - r2)(phi - r3), handed in directly, so that
+    # x = 1 + 4 (phi - r1)(phi - r2)(phi - r3)/(phi0 - phi) crosses 1 at r1, r2, r3 and diverges at phi0
+    r = (0.52, 0.57, 0.61)
+
+    def C(phi):
+        phi = np.asarray(phi, dtype=float)
+        return (0.64 - phi) + 4.0 * (phi - r[0]) * (phi - r[1]) * (phi - r[2])
+
+    assert len(monotone_brackets(C, 0.0, 0.64)) == 3
+    every = phi_at_x(QUADRATIC, p, 1.0, np.array([np.inf, np.inf]), C=C, roots="all")
+    assert every.shape == (2, 3)
+    np.testing.assert_allclose(every[0], r, rtol=0, atol=1e-12)
+    assert phi_at_x(QUADRATIC, p, 1.0, np.inf, C=C) == pytest.approx(r[0], abs=1e-12)
+
+
+def test_a_jammed_island_is_named_and_the_regions_follow_every_line():
+    p = island_params()
+    with pytest.warns(JammedIslandWarning, match="jammed island"):
+        d = phase_diagram((QUADRATIC, p), 0.0, sigma_star=np.logspace(0, 3, 40), phi=np.linspace(0.5, 0.66, 161))
+    assert len(d.jammed_islands) == 1
+    island = d.jammed_islands.iloc[0]
+    assert 0.55 <= island["phi_low"] < 0.56 and 0.59 < island["phi_high"] <= 0.60
+    assert "jammed island" in repr(d) and "jammed island" in d.to_dataset().attrs["jammed_islands"]
+    np.testing.assert_allclose(d.phi_mu_roots, [0.55, 0.60], atol=1e-12)
+    # every cell is shear-jammed exactly when an odd number of drawn roots lie below it
+    roots = d.lines["phi_J_roots"].values[0]                    # (stress, root)
+    phi = d.regions["phi"].values
+    codes = d.regions.values[0]
+    below = (roots[:, None, :] <= phi[None, :, None]).sum(axis=-1)
+    spacing = np.diff(phi)[0]
+    clear = np.all(np.abs(roots[:, None, :] - phi[None, :, None]) > spacing / 10, axis=-1) | np.all(np.isnan(roots), axis=-1)[:, None]
+    flowing_side = phi[None, :] < p["phi0"]
+    jammed = codes == SHEAR_JAMMING
+    assert np.array_equal(jammed[clear & flowing_side], (below % 2 == 1)[clear & flowing_side])
+    # left of the lowest line nothing is jammed (the former single root could be any of them)
+    lowest = np.fmin.reduce(roots, axis=1)                       # NaN where a stress has no root: no cell is then below it
+    assert not np.any(jammed & (phi[None, :] < lowest[:, None] - spacing))
+
+
+def test_a_monotone_C_has_one_root_and_no_island():
+    d = phase_diagram((LINEAR, linear_params()), 0.0, grid=50)
+    assert d.lines.sizes["root"] == 1 and d.jammed_islands.empty
+    assert "jammed island" not in repr(d)
+    np.testing.assert_array_equal(d.lines["phi_J"].values, d.lines["phi_J_roots"].values[..., 0])
+
+
+# --------------------------------------------------------------------------------------------
+# ensembles: DST where it is determined, bands
+# --------------------------------------------------------------------------------------------
+def test_dst_is_coded_only_where_the_ensemble_agrees():
+    """Half the members with delta = 1.2, half with 3: DST where both have it, 'possible' where one does."""
+    model = ScalingModel("asymptote", "linear", "stretched_exp")
+    p = linear_params()
+    a, b = dict(p, delta=1.2), dict(p, delta=3.0)
+    axes = {"sigma_star": np.logspace(-2, 2, 60), "phi": np.linspace(0.5, 0.65, 60)}
+    d = phase_diagram((model, p), 0.0, ensemble=[a] * 10 + [b] * 10, **axes)
+    only_a = phase_diagram((model, a), 0.0, ensemble=None, **axes).regions.values == DST
+    only_b = phase_diagram((model, b), 0.0, ensemble=None, **axes).regions.values == DST
+    assert d.ensemble_size == 20
+    share = d.dst_fraction.values
+    np.testing.assert_array_equal(share, 0.5 * only_a + 0.5 * only_b)
+    free = ~np.isin(d.regions.values, (SHEAR_JAMMING, ISOTROPIC_JAMMING))
+    np.testing.assert_array_equal(d.regions.values == DST, free & only_a & only_b)
+    np.testing.assert_array_equal(d.regions.values == DST_POSSIBLE, free & (only_a ^ only_b))
+    assert (d.regions.values == DST_POSSIBLE).any() and (d.regions.values == DST).any()
+    assert "95 %" in d.uncertainty_note
+
+
+def test_identical_members_reproduce_the_best_fit():
+    model, p, _ = paper_model()
+    axes = {"sigma_star": np.logspace(-2, 2, 40), "phi": np.linspace(0.5, 0.65, 40)}
+    best = phase_diagram((model, p), [0.0, 150.0], ensemble=None, **axes)
+    same = phase_diagram((model, p), [0.0, 150.0], ensemble=pd.DataFrame([p] * 5), **axes)
+    np.testing.assert_array_equal(same.regions.values, best.regions.values)
+    for q in range(len(BAND_QUANTILES)):
+        np.testing.assert_array_equal(same.lines["phi_J_band"].values[q], best.lines["phi_J"].values)
+        np.testing.assert_array_equal(same.lines["phi_dst_band"].values[q], best.lines["phi_dst"].values)
+    assert same.lines["phi_mu_band"].values == pytest.approx(best.phi_mu, abs=1e-15)
+    assert "not tested" in best.uncertainty_note and best.dst_fraction is None
+
+
+def test_bands_are_ordered_and_follow_the_spread_of_phi0(tmp_path):
+    """A spread of phi0 around the best fit: the quantiles rise, the 95 % band is wider than the 68 %
+    band, the best fit's line lies inside the 68 % band, and the bands survive a netCDF round trip."""
+    model, p, _ = paper_model()
+    rng = np.random.default_rng(3)
+    members = [dict(p, phi0=p["phi0"] + 0.005 * z) for z in rng.standard_normal(200)]
+    d = phase_diagram((model, p), 0.0, ensemble=members, sigma_star=np.logspace(-1, 3, 30), phi=np.linspace(0.5, 0.66, 30))
+    band = d.lines["phi_J_band"].values[:, 0]                      # (quantile, stress)
+    assert np.all(np.diff(band, axis=0) >= 0)
+    assert np.all(band[4] - band[0] > band[3] - band[1])
+    assert np.all((band[1] <= d.lines["phi_J"].values[0]) & (d.lines["phi_J"].values[0] <= band[3]))
+    mu = d.lines["phi_mu_band"].values
+    assert mu[0] < d.phi_mu < mu[4]
+    path = tmp_path / "bands.nc"
+    d.to_dataset().to_netcdf(path, engine="h5netcdf")
+    back = xr.load_dataset(path, engine="h5netcdf")
+    np.testing.assert_array_equal(back["phi_J_band"].values, d.lines["phi_J_band"].values)
+    assert back["dst_fraction"].shape == d.regions.shape and back.attrs["ensemble_size"] == 200
+    # the lines alone, on their own stress axis, give the same bands
+    alone = ensemble_bands(model, members, np.logspace(-1, 3, 30), 0.0)
+    np.testing.assert_allclose(alone["phi_J_band"].values, d.lines["phi_J_band"].values, rtol=0, atol=1e-15)
+
+
+def test_ensemble_from_covariance_respects_bounds_and_seed():
+    model = ScalingModel("asymptote", "linear", None)
+    p = {"sigma0": 2.0, "beta": 1.0, "phi0": 0.64, "c1": 0.3, "c0": -0.1, "A": 1.0, "delta": 1.5}
+    phi = np.repeat([0.50, 0.52, 0.54], 4)
+    sigma = np.tile([0.5, 2.0, 8.0, 30.0], 3)
+    ds = exact_result(model, p, phi, sigma, stderr_fraction=0.2)
+    names = [str(n) for n in ds["parameter"].values]
+    ds["lower"].values[names.index("delta")] = 1.4                   # a bound the Gaussian crosses
+    draws = ensemble_from_covariance(ds, 400, seed=7)
+    assert len(draws) == 400 and set(draws.columns) == set(names)
+    assert draws["delta"].min() >= 1.4
+    pd.testing.assert_frame_equal(draws, ensemble_from_covariance(ds, 400, seed=7))
+    # sigma0: stderr 0.4, 400 draws: the mean is within 4 standard errors (0.4/20 * 4 = 0.08)
+    assert abs(draws["sigma0"].mean() - 2.0) < 0.08
+    ds["stderr"].values[names.index("c1")] = np.nan
+    with pytest.raises(PhaseDiagramError, match="c1"):
+        ensemble_from_covariance(ds)
+    d = phase_diagram(ds, 0.0, grid=20)                               # auto: no ensemble, and it says why
+    assert d.ensemble_size == 0 and "not finite" in d.uncertainty_note
+
+
+@pytest.mark.parametrize("ensemble, message", [
+    ([{"delta": np.nan}, {"delta": 1.5}], "member 0: delta"),
+    ([{"delta": "abc"}, {"delta": 1.5}], "member 0: delta"),
+    ([{"delta": 1.5}], "at least 2"),
+    ([{"nonsense": 1.0}, {"nonsense": 2.0}], "none of the model's parameters"),
+    ("bootstrap", "ensemble must be"),
+    (42, "ensemble must be"),
+])
+def test_bad_ensembles_say_what_is_wrong(ensemble, message):
+    model, p, _ = paper_model()
+    with pytest.raises(PhaseDiagramError, match=message):
+        phase_diagram((model, p), 0.0, grid=10, ensemble=ensemble)
