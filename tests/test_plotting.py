@@ -162,3 +162,57 @@ def test_phase_diagram_plots(tmp_path):
     _saved(fig, tmp_path, "phase")
     with pytest.raises(ValueError, match="sigma_a_star"):
         diagram.plot(sigma_a_star=75.0)
+
+
+def test_phase_diagram_with_bands_and_an_island(tmp_path):
+    """Bands drawn as shaded areas, every root drawn, the island named on the figure."""
+    model, params, _ = paper_model()
+    rng = np.random.default_rng(5)
+    members = [dict(params, phi0=params["phi0"] + 0.004 * z, delta=params["delta"] + 0.1 * z)
+               for z in rng.standard_normal(40)]
+    diagram = phase_diagram((model, params), [0.0], grid=80, ensemble=members)
+    ax = diagram.plot()
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert r"$\phi_J$: 95 % of the ensemble" in labels and "DST boundary: 68 %" in labels
+    assert len(ax.collections) >= 5                       # the mesh and four bands
+    _saved(ax.figure, tmp_path, "bands")
+    fig = plotting.plot_phase_diagrams(diagram)
+    assert "95 %" in fig.get_suptitle()
+    plt.close(fig)
+
+    island = ScalingModel("asymptote", "quadratic", None)
+    p = {"sigma0": 0.25, "beta": 1.0, "phi0": 0.64, "c2": -4.0, "c1": -1.0 + 4.0 * 1.15, "c0": 0.64 - 4.0 * 0.55 * 0.60,
+         "A": 1.0, "delta": 1.5}                          # x = 1 at phi = 0.55 and 0.60 for f = 1 (see test_phase)
+    with pytest.warns(UserWarning, match="jammed island"):
+        d = phase_diagram((island, p), 0.0, sigma_star=np.logspace(0, 3, 40), phi=np.linspace(0.5, 0.66, 80))
+    ax = d.plot()
+    assert "1 jammed island(s)" in " ".join(t.get_text() for t in ax.texts)
+    phi_J_lines = [ln for ln in ax.lines if ln.get_color() == "k" and ln.get_linestyle() == "-"]
+    assert len(phi_J_lines) == 2                           # both roots of x = x_c
+    _saved(ax.figure, tmp_path, "island")
+
+
+def test_every_result_draws_itself_and_has_a_png_repr(active_result):
+    from scalingrheo.jamming import fit_jamming_divergence
+    from scalingrheo.steady import steady_state
+
+    model, params, _ = paper_model()
+    results = [phase_diagram((model, params), 0.0, grid=30), cardy_analysis(active_result),
+               steady_state(np.random.default_rng(0).standard_normal(4096)),
+               fit_jamming_divergence([0.5, 0.52, 0.54, 0.56], [20.0, 30.0, 55.0, 120.0])]
+    for result in results:
+        ax = result.plot()
+        assert ax.has_data()
+        open_figures = len(plt.get_fignums())
+        png = result._repr_png_()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+        assert len(plt.get_fignums()) == open_figures      # a notebook shows the PNG once: its figure is closed
+
+
+def test_plot_collapse_fit_draws_the_fit_dataset(active_result):
+    class Fit:                                             # what plot_collapse_fit needs of a CollapseFit
+        def to_dataset(self):
+            return active_result
+
+    ax = plotting.plot_collapse_fit(Fit())
+    assert ax.get_xscale() == "log" and "scaling collapse" in ax.get_title()
