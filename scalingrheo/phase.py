@@ -175,7 +175,8 @@ def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), 
     idx = np.flatnonzero(np.sign(f_lo) * np.sign(f_hi) < 0)
     lo, hi, f_lo, f_hi = lo[idx], hi[idx], f_lo[idx], f_hi[idx]
     args = [a[idx] for a in args]
-    kept = np.zeros(idx.size, dtype=np.int8)       # end kept at the last step: -1 lo, +1 hi
+    kept_lo = np.zeros(idx.size, dtype=bool)         # which end the last step kept
+    kept_hi = np.zeros(idx.size, dtype=bool)
     guess = np.full(idx.size, np.nan)               # no step yet: the first never counts as converged
     for _ in range(max_iter):
         if idx.size == 0:
@@ -183,24 +184,31 @@ def false_position(fun: Callable[..., np.ndarray], lo, hi, args: Sequence = (), 
         with np.errstate(invalid="ignore", divide="ignore"):
             new = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
         # a chord that rounds onto an end (a root within an ulp of it) steps one float inside
-        new = np.where(np.isfinite(new), np.clip(new, np.nextafter(lo, hi), np.nextafter(hi, lo)), 0.5 * (lo + hi))
+        np.clip(new, np.nextafter(lo, hi), np.nextafter(hi, lo), out=new)
+        bad = np.isnan(new)
+        if bad.any():
+            new[bad] = 0.5 * (lo[bad] + hi[bad])
         step = np.abs(new - guess)
         guess = new
         f_new = fun(guess, *args)
-        move_lo = np.sign(f_new) == np.sign(f_lo)
-        lo = np.where(move_lo, guess, lo)
-        f_lo = np.where(move_lo, f_new, f_lo)
-        hi = np.where(move_lo, hi, guess)
-        f_hi = np.where(move_lo, f_hi, f_new)
-        f_hi = np.where(move_lo & (kept == 1), 0.5 * f_hi, f_hi)     # hi kept twice
-        f_lo = np.where(~move_lo & (kept == -1), 0.5 * f_lo, f_lo)   # lo kept twice
-        kept = np.where(move_lo, 1, -1).astype(np.int8)
+        move_lo = np.signbit(f_new) == np.signbit(f_lo)
+        move_hi = ~move_lo
+        np.copyto(lo, guess, where=move_lo)
+        np.copyto(f_lo, f_new, where=move_lo)
+        np.copyto(hi, guess, where=move_hi)
+        np.copyto(f_hi, f_new, where=move_hi)
+        # Illinois: halve the value at an end kept twice in a row
+        f_hi[move_lo & kept_hi] *= 0.5
+        f_lo[move_hi & kept_lo] *= 0.5
+        kept_hi, kept_lo = move_lo, move_hi
         # done: a zero, a bracket or a step below tol, or a bracket of adjacent floats
-        done = (f_new == 0) | (hi - lo <= np.maximum(tol, 2.0 * np.spacing(np.abs(hi)))) | (step <= tol)
+        width = hi - lo
+        done = (f_new == 0) | (width <= tol) | (step <= tol) | (width <= 2.0 * np.spacing(np.abs(hi)))
         if done.any():
             root[idx[done]] = guess[done]
             keep = ~done
-            idx, lo, hi, f_lo, f_hi, kept, guess = (a[keep] for a in (idx, lo, hi, f_lo, f_hi, kept, guess))
+            idx, lo, hi, f_lo, f_hi, kept_lo, kept_hi, guess = (
+                a[keep] for a in (idx, lo, hi, f_lo, f_hi, kept_lo, kept_hi, guess))
             args = [a[keep] for a in args]
     root[idx] = guess
     return root
@@ -494,8 +502,14 @@ def _x_dst_edge(model: ScalingModel, params: Mapping[str, float], k: np.ndarray,
     # refine in u = ln xi, xi = 1/x - 1, on ln(D k): near x_c D ~ 1/xi, a straight line in these
     # variables, so the chords converge in a few steps (D <= 0 is floored: its logarithm is only
     # needed for its sign there)
+    delta, w = params["delta"], params["w"]
+    d2 = delta - 2.0 if abs(delta - 2.0) >= 1e-9 else 1e-9     # as in dln_F_dln_x
+    u0 = (np.log(params["A"]) - np.log(params["F0"])) / d2
+
     def log_residual(u, log_k):
-        D_u = dln_F_dln_x(model, params, 1.0 / (1.0 + np.exp(u)))
+        # dln_F_dln_x written in u: x = 1/(1 + e^u), 1 - x = e^u/(1 + e^u), so
+        # D = [(delta - 2)(1 - E)(1 + e^u) + 2] e^-u with 1 - E = expit(-2 w (u - u0))
+        D_u = ((delta - 2.0) * special.expit(-2.0 * w * (u - u0)) * (1.0 + np.exp(u)) + 2.0) * np.exp(-u)
         return np.log(np.maximum(D_u, 1e-300)) + log_k
 
     with np.errstate(invalid="ignore", divide="ignore"):
