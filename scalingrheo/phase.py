@@ -281,6 +281,7 @@ def phi_at_x(
     phi_min: float = 0.0,
     C: Callable | None = None,
     roots: str = "lowest",
+    brackets: np.ndarray | None = None,
 ) -> np.ndarray:
     """The volume fraction at which the scaling variable x reaches ``x_target`` (x_c = 1 gauge).
 
@@ -307,6 +308,9 @@ def phi_at_x(
         "lowest": the smallest root. "all": every root, one per monotone piece of
         C/(phi0 - phi) (:func:`monotone_brackets`), along a last axis, NaN-padded and in
         increasing phi (a piece without a root gives NaN).
+    brackets : ndarray, optional
+        ``monotone_brackets(C, phi_min, phi0)`` when the caller has it already (it depends on
+        the parameters only, not on the stress).
 
     Returns
     -------
@@ -342,7 +346,7 @@ def phi_at_x(
     def residual(phi, q_, x_):
         return q_ * C(phi) - x_ * (phi0 - phi)
 
-    pieces = monotone_brackets(C, phi_min, phi0)
+    pieces = monotone_brackets(C, phi_min, phi0) if brackets is None else brackets
     q_flat, x_flat = q.ravel(), x_target.ravel()
     found = []
     for lo, hi in pieces:
@@ -897,15 +901,20 @@ def _cells(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_
     return iso, jammed, dst, k
 
 
-def _lines(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_star, sigma_a, k, *, roots: str):
-    """phi_J, the full-crossover and the asymptote DST boundaries on (n_a, n_sigma)."""
+def _lines(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_star, sigma_a, k, *, roots: str,
+           asymptote: bool = True):
+    """phi_J, the full-crossover and (if ``asymptote``) the asymptote DST boundaries on (n_a, n_sigma),
+    and phi_mu (the lowest root at f = g = 1)."""
     shape = k.shape
     sig2 = np.broadcast_to(sigma_star[None, :], shape)
     sa2 = None if model.perturbation is None else np.broadcast_to(sigma_a[:, None], shape)
-    line_J = phi_at_x(model, params, 1.0, sig2, sa2, C=C, roots=roots)
-    line_dst = phi_at_x(model, params, _x_dst_edge(model, params, k, False), sig2, sa2, C=C, roots=roots)
-    line_asym = phi_at_x(model, params, _x_dst_edge(model, params, k, True), sig2, sa2, C=C)
-    return line_J, line_dst, line_asym
+    pieces = None if model.anisotropy == "linear" else monotone_brackets(C, 0.0, params["phi0"])
+    kw = {"C": C, "brackets": pieces}
+    line_J = phi_at_x(model, params, 1.0, sig2, sa2, roots=roots, **kw)
+    line_dst = phi_at_x(model, params, _x_dst_edge(model, params, k, False), sig2, sa2, roots=roots, **kw)
+    line_asym = phi_at_x(model, params, _x_dst_edge(model, params, k, True), sig2, sa2, **kw) if asymptote else None
+    mu = float(phi_at_x(model, params, 1.0, np.inf, 0.0 if model.perturbation else None, **kw))
+    return line_J, line_dst, line_asym, mu
 
 
 def ensemble_bands(model: ScalingModel, members, sigma_star, sigma_a_star=0.0) -> xr.Dataset:
@@ -943,8 +952,7 @@ def ensemble_bands(model: ScalingModel, members, sigma_star, sigma_a_star=0.0) -
     for m, p in enumerate(members):
         C = anisotropy_function(model, p)[0]
         k = np.broadcast_to(_stress_exponent(model, p, sigma_star[None, :], sa), J.shape[1:])
-        J[m], dst[m], _ = _lines(model, p, C, sigma_star, sigma_a, k, roots="lowest")
-        mu[m] = phi_mu(model, p, C=C)
+        J[m], dst[m], _, mu[m] = _lines(model, p, C, sigma_star, sigma_a, k, roots="lowest", asymptote=False)
     dims = ("quantile", "sigma_a_star", "sigma_star")
     coords = {"quantile": list(BAND_QUANTILES), "sigma_a_star": sigma_a, "sigma_star": sigma_star}
     return xr.Dataset({"phi_J_band": (dims, _bands(J)), "phi_dst_band": (dims, _bands(dst)),
@@ -1057,8 +1065,7 @@ def phase_diagram(
             C_m = anisotropy_function(model, p)[0]
             _, _, dst_m, k_m = _cells(model, p, C_m, sigma_star, sigma_a, phi)
             count += dst_m
-            J[m], edge[m], _ = _lines(model, p, C_m, sigma_star, sigma_a, k_m, roots="lowest")
-            mu[m] = phi_mu(model, p, C=C_m)
+            J[m], edge[m], _, mu[m] = _lines(model, p, C_m, sigma_star, sigma_a, k_m, roots="lowest", asymptote=False)
         dst_share = count / len(members)
         free = ~iso & ~jammed
         codes[free & (dst_share >= DST_DETERMINED)] = DST
@@ -1079,7 +1086,7 @@ def phase_diagram(
                                   "flag_meanings": " ".join(n.replace(" ", "_").replace("(", "").replace(")", "")
                                                             for n in REGION_CODES.values())})
 
-    roots_J, roots_dst, line_asym = _lines(model, params, C, sigma_star, sigma_a, k, roots="all")
+    roots_J, roots_dst, line_asym, _ = _lines(model, params, C, sigma_star, sigma_a, k, roots="all")
     line_coords = {pert_name: coords[pert_name], stress_name: coords[stress_name]}
     dims = (pert_name, stress_name)
 
