@@ -910,8 +910,11 @@ def _lines(model: ScalingModel, params: Mapping[str, float], C: Callable, sigma_
     sa2 = None if model.perturbation is None else np.broadcast_to(sigma_a[:, None], shape)
     pieces = None if model.anisotropy == "linear" else monotone_brackets(C, 0.0, params["phi0"])
     kw = {"C": C, "brackets": pieces}
-    line_J = phi_at_x(model, params, 1.0, sig2, sa2, roots=roots, **kw)
-    line_dst = phi_at_x(model, params, _x_dst_edge(model, params, k, False), sig2, sa2, roots=roots, **kw)
+    # phi_J and phi_dst in one root search: the targets 1 and x_edge stacked on a leading axis
+    targets = np.stack([np.ones(shape), _x_dst_edge(model, params, k, False)])
+    both = phi_at_x(model, params, targets, np.broadcast_to(sig2, targets.shape),
+                    None if sa2 is None else np.broadcast_to(sa2, targets.shape), roots=roots, **kw)
+    line_J, line_dst = both[0], both[1]
     line_asym = phi_at_x(model, params, _x_dst_edge(model, params, k, True), sig2, sa2, **kw) if asymptote else None
     mu = float(phi_at_x(model, params, 1.0, np.inf, 0.0 if model.perturbation else None, **kw))
     return line_J, line_dst, line_asym, mu
