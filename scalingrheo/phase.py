@@ -4,7 +4,8 @@ Everything follows the scaling form of docs/model.md, in the x_c = 1 gauge (C ab
 
 * the frictional jamming line phi_J(sigma, sigma_a) solves x(phi_J) = x_c, i.e.
   f g C(phi_J) = x_c (phi0 - phi_J). For linear C = c1 phi + c0 this is the closed form
-  phi_J = (x_c phi0 - c0 f g)/(x_c + c1 f g) (the paper's Eq. 0); otherwise a vectorized bisection;
+  phi_J = (x_c phi0 - c0 f g)/(x_c + c1 f g) (the paper's Eq. 0); otherwise a vectorized root search
+  (regula falsi, :func:`false_position`) in every piece where C/(phi0 - phi) is monotone;
 * phi_mu = phi_J(sigma -> inf, sigma_a = 0) (f = g = 1);
 * DST where d ln eta_r / d ln sigma > 1 at fixed phi and sigma_a. With eta_r = F(x)/(phi0 - phi)^2,
   d ln eta_r/d ln sigma = (d ln F/d ln x)(d ln f/d ln sigma) and d ln f/d ln sigma = beta

@@ -6,6 +6,10 @@ drew on; matplotlib is imported only when a figure is drawn. Volume fractions ar
 viridis and regions with the Okabe-Ito palette, both readable with the common colour-vision
 deficiencies; markers (not colours alone) tell perturbation levels apart.
 :func:`save_figure` writes a PNG atomically.
+
+Plotting reads only the result objects it is given (their attributes and methods) and imports
+none of the modules that make them; the results' ``plot(ax=None)`` and ``_repr_png_`` methods
+import this module when called.
 """
 
 from __future__ import annotations
