@@ -39,9 +39,8 @@ between the fitted phis for ``per_phi``); the diagram records how in its ``aniso
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
