@@ -40,7 +40,10 @@ class InterpolatedAnisotropy:
         self.values = np.asarray(C, dtype=float)[order]
         if self.phis.size >= 2:
             self._pchip = PchipInterpolator(self.phis, self.values, extrapolate=False)
-            self.slope = float(np.polyfit(self.phis, self.values, 1)[0])
+            # least-squares slope in closed form (np.polyfit's lstsq costs more than the
+            # interpolant when an ensemble builds one C per parameter set)
+            dphi = self.phis - self.phis.mean()
+            self.slope = float(np.dot(dphi, self.values - self.values.mean()) / np.dot(dphi, dphi))
         else:
             self._pchip = None
             self.slope = 0.0
