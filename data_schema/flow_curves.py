@@ -46,6 +46,12 @@ _attributes = (
 )
 
 
+#: Largest viscosity (eta_r, or eta in Pa s) a *valid* point may have. A suspension that flows at all
+#: stays orders of magnitude below it; 1e15 is a jammed run's number or a unit mistake. Importers flag
+#: points above a lower, adjustable threshold (scalingrheo.flags.HUGE_VISCOSITY, 1e8) as not valid.
+MAX_VALID_VISCOSITY = 1e12
+
+
 def _check_points(ds: xr.Dataset) -> list[Problem]:
     problems = []
     if "perturbation" in ds and "perturbation_name" not in ds.attrs:
@@ -58,6 +64,16 @@ def _check_points(ds: xr.Dataset) -> list[Problem]:
             bad = valid & np.isnan(np.asarray(ds[name].values, dtype=float))
             if bad.any():
                 problems.append(Problem(name, f"is NaN at {int(bad.sum())} valid point(s)", "numbers, or valid = False"))
+    for name in ("eta_r", "eta"):
+        if name in ds:
+            values = np.asarray(ds[name].values, dtype=float)
+            huge = valid & (values > MAX_VALID_VISCOSITY)
+            if huge.any():
+                first = int(np.flatnonzero(huge)[0])
+                problems.append(Problem(
+                    name, f"exceeds {MAX_VALID_VISCOSITY:g} at {int(huge.sum())} valid point(s) (first: point {first}, "
+                          f"{values[first]:g}): a jammed run's number or a unit mistake",
+                    "valid = False for such points, or the right units"))
     return problems
 
 

@@ -184,3 +184,13 @@ def test_describe_documents_every_variable():
         text = schema.describe()
         for name in schema.variable_names:
             assert f"`{name}`" in text
+
+
+def test_absurd_viscosity_at_a_valid_point_is_refused(flow_curves):
+    # eta_r = 1e15 is a jammed run's number or a unit mistake, never a flow-curve point to fit
+    ds = flow_curves.copy(deep=True)
+    ds["eta_r"].values[2] = 1e15
+    with pytest.raises(SchemaError, match=r"eta_r: exceeds 1e\+12 at 1 valid point\(s\) \(first: point 2, 1e\+15\)"):
+        FLOW_CURVES.validate(ds)
+    ds["valid"].values[2] = False  # kept as a flagged point, it is allowed
+    FLOW_CURVES.validate(ds)
