@@ -71,7 +71,7 @@ class SimulationConfig:
     mu_p : float
         Coulomb friction coefficient. 0 keeps no tangential history.
     strain : float
-        Total strain to run.
+        Total strain to run: a whole number of ``sample_every`` (the run stops exactly there).
     seed : int
         Seed of the packing and the activity.
     shear_rate, eta_f, a : float
@@ -150,11 +150,18 @@ class SimulationConfig:
         for name in ("f_r", "f_a", "mu_p", "stokes_number"):
             need(getattr(self, name) >= 0 and math.isfinite(getattr(self, name)), f"{name} = {getattr(self, name)}: expected a finite value >= 0")
         for name in ("strain", "shear_rate", "eta_f", "a", "debye_length", "sample_every", "checkpoint_every", "gap_clamp", "lubrication_cutoff", "max_overlap_abort"):
-            need(getattr(self, name) > 0, f"{name} = {getattr(self, name)}: expected > 0")
-        need(self.radius_ratio >= 1, f"radius_ratio = {self.radius_ratio}: expected >= 1")
+            value = getattr(self, name)
+            need(value > 0 and math.isfinite(value), f"{name} = {value}: expected a finite value > 0")
+        need(self.radius_ratio >= 1 and math.isfinite(self.radius_ratio), f"radius_ratio = {self.radius_ratio}: expected a finite value >= 1")
         for name in ("k_n", "k_t", "tau_p", "dt"):
             value = getattr(self, name)
-            need(value is None or value > 0, f"{name} = {value}: expected > 0 or None")
+            need(value is None or (value > 0 and math.isfinite(value)), f"{name} = {value}: expected a finite value > 0 or None")
+        if not problems:
+            need(_whole_samples(self.strain, self.sample_every) is not None,
+                 f"strain = {self.strain:g} is not a whole number of samples of sample_every = {self.sample_every:g} "
+                 + (f"(the smallest strain is {self.sample_every:g})" if self.strain < self.sample_every else
+                    f"(the nearest allowed are {math.floor(self.strain / self.sample_every) * self.sample_every:g} "
+                    f"and {math.ceil(self.strain / self.sample_every) * self.sample_every:g})"))
         need(self.integrator in INTEGRATORS, f"integrator = {self.integrator!r}: expected one of {INTEGRATORS}")
         need(self.integrator != "inertial" or self.stokes_number > 0, "stokes_number = 0 needs integrator = 'overdamped'")
         need(isinstance(self.seed, int) and self.seed >= 0, f"seed = {self.seed}: expected an integer >= 0")
@@ -163,6 +170,8 @@ class SimulationConfig:
         need(not (self.lubrication_rotation and self.integrator == "overdamped"),
              "lubrication_rotation = True is not supported by integrator = 'overdamped' yet (its resistance "
              "matrix and preconditioner have no rotational couple); use integrator = 'inertial' or switch it off")
+        if len(problems) == 1:
+            raise ConfigError(f"invalid simulation configuration: {problems[0]}")
         if problems:
             raise ConfigError("invalid simulation configuration:\n  - " + "\n  - ".join(problems))
 
@@ -271,6 +280,11 @@ class SimulationConfig:
         return min(limits)
 
     @property
+    def n_samples(self) -> int:
+        """Samples of the run: strain / sample_every, a whole number (checked on construction)."""
+        return _whole_samples(self.strain, self.sample_every)
+
+    @property
     def steps_per_sample(self) -> int:
         """Steps between samples: sample_every / (shear_rate max_time_step), rounded up."""
         return max(1, math.ceil(self.sample_every / (self.shear_rate * self.max_time_step) * (1 - 1e-12)))
@@ -319,5 +333,32 @@ class SimulationConfig:
     def from_gamma_dot_star(cls, gamma_dot_star: float, **kwargs) -> "SimulationConfig":
         """Make a config whose repulsion gives the requested dimensionless rate (inf: f_r = 0)."""
         probe = cls(**kwargs)
-        f_r = 0.0 if math.isinf(gamma_dot_star) else 6 * math.pi * probe.eta_f * probe.a**2 * probe.shear_rate / gamma_dot_star
-        return probe.replace(f_r=f_r)
+        return probe.replace(f_r=repulsion_for_gamma_dot_star(gamma_dot_star, probe.eta_f, probe.a, probe.shear_rate))
+
+
+def repulsion_for_gamma_dot_star(gamma_dot_star: float, eta_f: float = 1.0, a: float = 1.0,
+                                 shear_rate: float = 1.0) -> float:
+    """f_r = 6 pi eta_f a^2 shear_rate / gamma_dot_star (0, no repulsion, for gamma_dot_star = inf).
+
+    Raises
+    ------
+    ConfigError
+        If ``gamma_dot_star`` is not > 0 (0 would need an infinite repulsion; NaN means nothing).
+    """
+    if not gamma_dot_star > 0:
+        raise ConfigError(f"gamma_dot_star = {gamma_dot_star}: expected a value > 0 (inf: no repulsion, "
+                          "sigma* = inf)")
+    return 0.0 if math.isinf(gamma_dot_star) else 6 * math.pi * eta_f * a**2 * shear_rate / gamma_dot_star
+
+
+WHOLE_SAMPLE_TOLERANCE = 1e-9
+"""Relative slack of ``strain / sample_every`` around a whole number (decimal strains are not exact in binary)."""
+
+
+def _whole_samples(strain: float, sample_every: float) -> int | None:
+    """strain / sample_every as a whole number >= 1, or None if it is not one."""
+    ratio = strain / sample_every
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > WHOLE_SAMPLE_TOLERANCE * n:
+        return None
+    return n

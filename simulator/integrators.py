@@ -45,6 +45,21 @@ from simulator.threads import check_threads, numba_threads, serial_and_threaded
 OK = 0
 OVERFLOW = 1
 OVERLAP = 2
+UNSTABLE = 3
+
+REVERSAL_STEPS = 16
+"""The explicit scheme is unstable when a particle's net force reverses its direction on this many
+consecutive steps: forward stepping of the lubrication damping oscillates with period two steps once
+dt exceeds 2 / (its fastest relaxation rate), and grows. Stable runs at the default dt show at most
+one or two reversals in a row; unstable ones (2x the default dt at phi = 0.58, 3x at phi = 0.45-0.5)
+show hundreds within 10-60 steps (docs/benchmarks/integrators.md, the instability section)."""
+
+REVERSAL_COSINE = -0.5
+"""A reversal: cos(F_i(step), F_i(step - 1)) below this."""
+
+REVERSAL_FLOOR_OVERLAP = 1e-5
+"""Forces below k_n times this overlap (in a) are not counted as reversals: round-off of a force
+that is nearly zero may flip its sign on any step."""
 
 # How the inertial kernel sums the pair forces (simulator.pair_sums).
 PAIR_SCATTER = 0
@@ -152,11 +167,30 @@ def _kick(i, vel, omega, force, torque, mass, inertia, half):
         omega[i, c] += torque[i, c] * inv_i
 
 
+@njit(cache=True)
+def _count_reversal(i, force, previous_force, reversals, floor):
+    """Count the consecutive steps on which particle ``i``'s net force reversed (see REVERSAL_STEPS)."""
+    dot = 0.0
+    now = 0.0
+    before = 0.0
+    for c in range(3):
+        dot += force[i, c] * previous_force[i, c]
+        now += force[i, c] * force[i, c]
+        before += previous_force[i, c] * previous_force[i, c]
+    now = math.sqrt(now)
+    before = math.sqrt(before)
+    if min(now, before) > floor and dot < REVERSAL_COSINE * now * before:
+        reversals[i] += 1
+    else:
+        reversals[i] = 0
+
+
 def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque,
                   pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
                   cell_head, cell_next, n_cells, skin, reach, max_range,
                   params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort, pair_sum,
-                  incidence_start, incidence, incidence_fill, pair_active, pair_terms, chunk_stress, chunk_stats):
+                  incidence_start, incidence, incidence_fill, pair_active, pair_terms, chunk_stress, chunk_stats,
+                  previous_force, reversals, reversal_floor):
     # Compiled twice (serial_and_threaded): every prange writes only its own particle or chunk.
     n = pos.shape[0]
     dt = params[fk.P_DT]
@@ -180,6 +214,8 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
         step += 1
         shift = le_shift_at(step, dt, shear_rate, box_length)
         for i in prange(n):
+            for c in range(3):
+                previous_force[i, c] = force[i, c]
             _kick(i, vel, omega, force, torque, mass, inertia, half)
             disp[i, 0] += dt * (vel[i, 0] - shear_rate * pos[i, 1])
             disp[i, 1] += dt * vel[i, 1]
@@ -203,6 +239,7 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
                 gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
                                 incidence_start, incidence, pair_active, pair_terms, force, torque)
                 _kick(i, vel, omega, force, torque, mass, inertia, half)
+                _count_reversal(i, force, previous_force, reversals, reversal_floor)
         else:
             if pair_sum == PAIR_SCATTER:
                 scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, pair_i, pair_j,
@@ -213,12 +250,16 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
                                 sliding, params, flags, stress, stats)
             for i in prange(n):
                 _kick(i, vel, omega, force, torque, mass, inertia, half)
+                _count_reversal(i, force, previous_force, reversals, reversal_floor)
         if pair_sum != PAIR_UNCHUNKED:
             merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
         counters[C_STRESS_STEPS] += 1
         worst = stats[fk.STAT_MAX_REL_OVERLAP]
         if worst > overlap_abort or not math.isfinite(worst):
             return OVERLAP, s + 1
+        for i in range(n):
+            if reversals[i] >= REVERSAL_STEPS:
+                return UNSTABLE, s + 1
     return OK, n_steps
 
 
@@ -267,6 +308,9 @@ class InertialVerlet(Integrator):
         self.threads = check_threads(threads)
         self.pair_sum = pair_sum
         self._buffers: PairSumBuffers | None = None
+        self.reversals = np.zeros(0, np.int64)
+        """Per particle, the steps in a row on which its net force reversed (see REVERSAL_STEPS)."""
+        self._previous_force = np.zeros((0, 3))
 
     def prepare(self, system: System) -> None:
         nl = start_list(system)
@@ -292,16 +336,23 @@ class InertialVerlet(Integrator):
             b = self._buffers = allocate_buffers(system.n, system.nlist.capacity)
         return b
 
-    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        pair_sum = PAIR_SUMS[self.pair_sum_used]
-        kernel = _advance_verlet_threaded if self.threads > 1 else _advance_verlet
-        with numba_threads(self.threads):
-            return kernel(
-                system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
+    def kernel_args(self, system: System, n_steps: int, overlap_abort: float) -> tuple:
+        """The arguments of one call of the stepping kernel, in its order."""
+        if self.reversals.shape[0] != system.n:
+            self.reversals = np.zeros(system.n, np.int64)
+            self._previous_force = np.zeros((system.n, 3))
+        reversal_floor = float(system.params[fk.P_KN]) * REVERSAL_FLOOR_OVERLAP * float(system.radius.min())
+        return (system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
                 system.orientation, system.disp, system.force, system.torque,
                 *list_args(system.nlist), system.max_range,
                 system.params, system.flags, system.counters, system.stress, system.stats,
-                system.seed, system.tumble_steps, n_steps, overlap_abort, pair_sum, *self.buffers(system).args())
+                system.seed, system.tumble_steps, n_steps, overlap_abort, PAIR_SUMS[self.pair_sum_used],
+                *self.buffers(system).args(), self._previous_force, self.reversals, reversal_floor)
+
+    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        kernel = _advance_verlet_threaded if self.threads > 1 else _advance_verlet
+        with numba_threads(self.threads):
+            return kernel(*self.kernel_args(system, n_steps, overlap_abort))
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {"inertial": InertialVerlet}

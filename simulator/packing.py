@@ -23,8 +23,12 @@ TOLERANCE = 1e-4
 """Default largest overlap of a finished packing, in units of the smaller radius of the pair."""
 
 
-class PackingError(RuntimeError):
-    """A packing could not be relaxed below its overlap tolerance."""
+class PackingError(RuntimeError, ValueError):
+    """A packing could not be relaxed below its overlap tolerance.
+
+    Also a ``ValueError``: the cause is the requested state point (phi, N), which the message
+    names, so the command line reports it in one line.
+    """
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from simulator import forces as fk
 from simulator import measure
 from simulator.checkpoint import load_checkpoint, save_checkpoint
 from simulator.config import SimulationConfig
-from simulator.integrators import OK, OVERLAP, integrator_for
+from simulator.integrators import OK, OVERLAP, REVERSAL_STEPS, UNSTABLE, integrator_for
 from simulator.packing import make_packing
 from simulator.state import System, make_system
 
@@ -31,8 +31,13 @@ RUNAWAY_FACTOR = 100.0
 force_scale/(6π η_f a)) has run away: the integration is unstable."""
 
 
-class SimulationError(RuntimeError):
-    """The integration became unstable (NaN, an overlap beyond the limit, or runaway velocities)."""
+class SimulationError(RuntimeError, ValueError):
+    """The integration became unstable (NaN, an overlap beyond the limit, runaway velocities, or the
+    oscillation of an explicit step that is too long).
+
+    Also a ``ValueError``: the cause is a setting (dt, k_n) that the message names, so the command
+    line reports it in one line.
+    """
 
 
 def _state_point(config: SimulationConfig, system: System) -> str:
@@ -74,6 +79,15 @@ def _overlap_error(system: System, config: SimulationConfig, checkpoint_path) ->
     return SimulationError(
         f"particles {i} and {j} reached {what} (limit max_overlap_abort = {config.max_overlap_abort:g} a') "
         f"at strain {system.strain:.6g} ({_state_point(config, system)})." + _advice(checkpoint_path))
+
+
+def _instability_error(system: System, config: SimulationConfig, reversals: np.ndarray, checkpoint_path) -> SimulationError:
+    i = int(np.argmax(reversals))
+    return SimulationError(
+        f"the explicit integration is unstable: the net force on particle {i} reversed its direction on "
+        f"{int(reversals[i])} steps in a row (at most {REVERSAL_STEPS - 1} in a stable run) at strain "
+        f"{system.strain:.6g}; the time step is above the stability limit of the lubrication damping "
+        f"({_state_point(config, system)})." + _advice(checkpoint_path))
 
 
 def initial_system(config: SimulationConfig) -> System:
@@ -135,11 +149,12 @@ def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = N
     Raises
     ------
     SimulationError
-        If the integration blows up (the message names the particles, the strain, the state point
-        and what to change). The checkpoint, if any, keeps the last good state.
+        If the integration blows up or, with the inertial integrator, oscillates because dt is above
+        its stability limit (the message names the particles, the strain, the state point and what
+        to change). The checkpoint, if any, keeps the last good state; nothing else is written.
     """
     integrator = integrator_for(config.integrator, threads=threads)
-    n_samples = max(1, int(round(config.strain / config.sample_every)))
+    n_samples = config.n_samples
     per_checkpoint = max(1, int(round(config.checkpoint_every / config.sample_every)))
     steps = config.steps_per_sample
     if checkpoint_path is not None and Path(checkpoint_path).exists():
@@ -159,6 +174,8 @@ def simulate(config: SimulationConfig, *, checkpoint_path: str | Path | None = N
             status, _ = integrator.advance(system, steps, config.max_overlap_abort)
             if status == OVERLAP:
                 raise _overlap_error(system, config, checkpoint_path)
+            if status == UNSTABLE:
+                raise _instability_error(system, config, integrator.reversals, checkpoint_path)
             if status != OK:
                 raise SimulationError(f"integrator returned status {status} at strain {system.strain:.6g}")
             check_state(system, config, checkpoint_path)

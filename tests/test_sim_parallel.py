@@ -149,13 +149,8 @@ def test_threaded_compilation_on_one_thread_is_the_serial_one():
     numba.set_num_threads(1)
     try:
         # the threaded kernel, run by numba on one thread (numba_threads(2) would ask for two)
-        from simulator.integrators import _advance_verlet_threaded, list_args
-        status, _ = _advance_verlet_threaded(
-            threaded.pos, threaded.vel, threaded.omega, threaded.radius, threaded.mass, threaded.inertia,
-            threaded.orientation, threaded.disp, threaded.force, threaded.torque, *list_args(threaded.nlist),
-            threaded.max_range, threaded.params, threaded.flags, threaded.counters, threaded.stress, threaded.stats,
-            threaded.seed, threaded.tumble_steps, 800, config.max_overlap_abort, PAIR_SUMS["gather"],
-            *integrator.buffers(threaded).args())
+        from simulator.integrators import _advance_verlet_threaded
+        status, _ = _advance_verlet_threaded(*integrator.kernel_args(threaded, 800, config.max_overlap_abort))
     finally:
         numba.set_num_threads(before)
     assert status == 0

@@ -148,3 +148,63 @@ def test_cli_simulate_writes_a_valid_run_file(tmp_path, capsys):
     code = main(["simulate", str(toml), "--phi", "0.5", "--f-r", "2", "--strain", "0.01", "-o", str(out),
                  "--checkpoint", str(tmp_path / "c.npz"), "--no-progress"])
     assert code == 2 and "--resume" in capsys.readouterr().err
+
+
+DENSE = dict(N=40, phi=0.58, f_r=2.0, strain=0.02, sample_every=0.01)
+"""A dense state point: its clamped lubricated pairs make the default dt half the stability limit
+of the explicit step (at phi = 0.5 the same multiple of dt is still stable)."""
+
+
+@pytest.mark.parametrize("multiple", [2, 3, 5])
+def test_a_time_step_above_the_stability_limit_stops_the_run_early(multiple):
+    config = SimulationConfig(**DENSE, seed=4)
+    unstable = config.replace(dt=multiple * config.max_time_step)
+    with pytest.raises(SimulationError) as err:
+        simulate(unstable, progress=False)
+    text = str(err.value)
+    for needed in ("strain", "phi = 0.58", "dt = ", "smaller dt", "particle"):
+        assert needed in text
+    # it stops within the first sample, long before the end of the run
+    strain = float(text.split("at strain ")[1].split()[0].rstrip(";"))
+    assert strain < config.sample_every
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_default_time_step_does_not_trip_the_instability_check(seed):
+    ds = simulate(SimulationConfig(**DENSE, seed=seed), progress=False)
+    assert ds.sizes["time"] == 2 and np.isfinite(ds["eta_r"]).all()
+
+
+def test_cli_refuses_an_unstable_time_step_in_one_line_and_writes_nothing(tmp_path, capsys):
+    from scalingrheo.cli import main
+
+    config = SimulationConfig(**DENSE, seed=4)
+    out = tmp_path / "run.nc"
+    code = main(["simulate", "--phi", "0.58", "--N", "40", "--f-r", "2", "--strain", "0.02", "--seed", "4",
+                 "--dt", repr(3 * config.max_time_step), "-o", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "unstable" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("options,named", [
+    (["--strain", "0.001"], "the smallest strain is 0.01"),
+    (["--strain", "0.015"], "nearest allowed are 0.01 and 0.02"),
+    (["--strain", "inf"], "strain = inf"),
+    (["--gamma-dot-star", "0"], "gamma_dot_star = 0"),
+    (["--gamma-dot-star", "nan"], "gamma_dot_star = nan"),
+    (["--sample-every", "nan"], "sample_every = nan"),
+])
+def test_cli_refuses_a_bad_strain_or_rate_in_one_line(tmp_path, capsys, options, named):
+    from scalingrheo.cli import main
+
+    out = tmp_path / "run.nc"
+    code = main(["simulate", "--phi", "0.5", "--N", "40", "-o", str(out), "--no-progress", *options])
+    err = capsys.readouterr().err
+    assert code == 2 and named in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_run_ends_exactly_at_the_strain_asked():
+    ds = simulate(SimulationConfig(**{**SMALL, "strain": 0.03}), progress=False)
+    np.testing.assert_allclose(ds["strain"].values[-1], 0.03, rtol=1e-12)

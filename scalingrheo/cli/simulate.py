@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def config_from_args(args: argparse.Namespace):
     """The SimulationConfig of the command line: the TOML file, then the options on top."""
     from simulator import SimulationConfig
-    from simulator.config import ConfigError
+    from simulator.config import ConfigError, repulsion_for_gamma_dot_star
 
     settings = {}
     if args.config:
@@ -56,8 +56,8 @@ def config_from_args(args: argparse.Namespace):
     if args.gamma_dot_star is not None:
         if args.f_r is not None:
             raise ConfigError("give --f-r or --gamma-dot-star, not both")
-        settings["f_r"] = 0.0 if math.isinf(args.gamma_dot_star) else (
-            6 * math.pi * settings.get("eta_f", 1.0) * settings.get("a", 1.0) ** 2 * settings.get("shear_rate", 1.0) / args.gamma_dot_star)
+        settings["f_r"] = repulsion_for_gamma_dot_star(args.gamma_dot_star, settings.get("eta_f", 1.0),
+                                                       settings.get("a", 1.0), settings.get("shear_rate", 1.0))
     config = SimulationConfig.from_dict(settings)
     if args.sigma_a_star is not None:
         config = config.replace(f_a=args.sigma_a_star * 6 * math.pi * config.eta_f * config.shear_rate * config.a**2)
