@@ -32,8 +32,8 @@ import numpy as np
 from simulator import forces as fk
 from simulator import measure
 from simulator.config import SimulationConfig
-from simulator.integrators import InertialVerlet
-from simulator.overdamped import W_ITERATIONS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
+from simulator.integrators.inertial import InertialVerlet
+from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
 from simulator.packing import make_packing
 from simulator.state import System, make_system
 

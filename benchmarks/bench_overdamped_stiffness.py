@@ -36,8 +36,8 @@ import warnings
 import numpy as np
 
 from simulator import SimulationConfig, measure
-from simulator.integrators import InertialVerlet
-from simulator.overdamped import W_ITERATIONS, W_REFRESHES, W_RESTICKS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
+from simulator.integrators.inertial import InertialVerlet
+from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_REFRESHES, W_RESTICKS, W_SUBSTEPS, W_UNCONVERGED, OverdampedImplicit
 from simulator.run import initial_system
 
 VARIANTS = {

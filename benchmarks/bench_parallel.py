@@ -6,12 +6,12 @@
 ``run``: for each N a packing at phi = 0.56, f_r = 90, mu_p = 1 (k_n = 1e7, St = 0.01, seed 1: the
 settings of the cost-against-N table of docs/benchmarks/integrators.md), sheared for 0.002 strain
 so that contacts form. From copies of that one state, four variants of
-:class:`simulator.integrators.InertialVerlet` run the same ``--steps`` steps:
+:class:`simulator.integrators.inertial.InertialVerlet` run the same ``--steps`` steps:
 
 * ``old``: ``pair_sum="unchunked"``, the serial loop of ``forces.pair_forces`` (the only one before
   threads);
 * ``scatter 1``: the default on one thread, the same loop with the stress summed by chunks;
-* ``gather 1``: the two-pass gather (``simulator.pair_sums``) on one thread (serial compilation);
+* ``gather 1``: the two-pass gather (``simulator.integrators.pair_sums``) on one thread (serial compilation);
 * ``gather T``: the gather on ``--threads`` threads, the default for more than one.
 
 They are timed in turn, ``--repeats`` rounds (old, scatter 1, gather 1, gather T, old, ...), each
@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from simulator.config import SimulationConfig
-from simulator.integrators import InertialVerlet
+from simulator.integrators.inertial import InertialVerlet
 from simulator.packing import make_packing
 from simulator.state import System, make_system
 from simulator.threads import WAIT_POLICY

@@ -14,7 +14,8 @@ import tomllib
 from dataclasses import dataclass
 from typing import Any
 
-INTEGRATORS = ("inertial", "overdamped")
+from simulator.integrators import INTEGRATORS
+
 
 OVERLAP_TARGET = 0.001
 """Typical contact overlap aimed at by the default k_n: force_scale / k_n, in a (PHYSICS.md 2.3)."""
@@ -270,7 +271,7 @@ class SimulationConfig:
         """
         if self.dt is not None:
             return self.dt
-        if self.integrator == "overdamped":  # one outer step per sample; simulator.overdamped substeps adaptively
+        if self.integrator == "overdamped":  # one outer step per sample; the overdamped stepper substeps adaptively
             return self.sample_every / self.shear_rate
         m = self.small_mass
         limits = [self.lubrication_time_step, DT_SPRING * math.sqrt(0.5 * m / self.normal_stiffness),

@@ -8,7 +8,7 @@ Lees–Edwards velocity jump of j's image).
 Every pair is visited once (:func:`pair_block`); its force on i, F_i, goes to i and −F_i to j,
 so pair forces are exactly antisymmetric. :func:`pair_forces` adds them to the particles at once;
 the inertial integrator may instead store them per pair and let each particle gather its own, so
-that threads never write to the same particle (:mod:`simulator.pair_sums`). A tangential pair
+that threads never write to the same particle (:mod:`simulator.integrators.pair_sums`). A tangential pair
 force F_i^t acts at the surfaces, giving T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n × F_j with n the
 unit vector seen from j, n_ji = −n; both are the same torque. With one n for the pair the two torques
 have the same sign: the couple spins both spheres so as to reduce the slip.)
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from simulator.box import minimum_image
@@ -137,6 +136,29 @@ def _add_stress(stress, row, dx, dy, dz, fx, fy, fz):
 
 
 @njit(cache=True)
+def scatter_pair(force, torque, col, i, j, a_i, a_j, sign, fx, fy, fz, mx, my, mz):
+    """Add a pair's force and surface torques to its two particles: sign × F_i to i and −sign × F_i
+    to j (``force[:, 0:3]``), sign × a n × F_i^t to each with its own radius (``torque[:, col:col+3]``).
+
+    The one scatter of a pair's terms: the explicit pair forces (sign 1, col 0) and the overdamped
+    resistance operator (``out`` (N, 6) as both arrays, col 3; sign −1 for R x, 1 for the
+    background flow).
+    """
+    force[i, 0] += sign * fx
+    force[i, 1] += sign * fy
+    force[i, 2] += sign * fz
+    force[j, 0] -= sign * fx
+    force[j, 1] -= sign * fy
+    force[j, 2] -= sign * fz
+    torque[i, col] += sign * (a_i * mx)
+    torque[i, col + 1] += sign * (a_i * my)
+    torque[i, col + 2] += sign * (a_i * mz)
+    torque[j, col] += sign * (a_j * mx)
+    torque[j, col + 1] += sign * (a_j * my)
+    torque[j, col + 2] += sign * (a_j * mz)
+
+
+@njit(cache=True)
 def pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, stats,
                scatter, force, torque, pair_active, pair_terms):
     """The forces and torques of list pairs ``first`` to ``last − 1`` (lubrication, contact, repulsion, pump).
@@ -144,7 +166,7 @@ def pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding
     With ``scatter``, each pair's force and torques are added to its two particles in ``force`` and
     ``torque`` (:func:`pair_forces`), and ``pair_active``, ``pair_terms`` are not touched. Without,
     nothing that belongs to a particle is written: each pair's contributions go to its row of
-    ``pair_terms``, for a later gather (:mod:`simulator.pair_sums`), and ``force`` and ``torque``
+    ``pair_terms``, for a later gather (:mod:`simulator.integrators.pair_sums`), and ``force`` and ``torque``
     are not touched. Either way the
     block updates only its own pairs' history ``xi[p]``, ``sliding[p]`` (friction flag only; see
     :func:`pair_forces`) and the ``stress`` and ``stats`` accumulators it is given, so blocks with
@@ -340,18 +362,7 @@ def pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding
                 pair_terms[p, 7] = qy
                 pair_terms[p, 8] = qz
             continue
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[i, 2] += fz
-        force[j, 0] -= fx
-        force[j, 1] -= fy
-        force[j, 2] -= fz
-        torque[i, 0] += a_i * mx
-        torque[i, 1] += a_i * my
-        torque[i, 2] += a_i * mz
-        torque[j, 0] += a_j * mx
-        torque[j, 1] += a_j * my
-        torque[j, 2] += a_j * mz
+        scatter_pair(force, torque, 0, i, j, a_i, a_j, 1.0, fx, fy, fz, mx, my, mz)
         if use_rotation:
             torque[i, 0] -= qx
             torque[i, 1] -= qy
@@ -368,7 +379,7 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
     One serial pass in list order that scatters each pair's force to both of its particles
     (:func:`pair_block`), adding each pair's virial to ``stress`` in turn. The inertial integrator
     sums the stress by chunks of pairs instead, and gathers the forces when it has threads
-    (:mod:`simulator.pair_sums`); per particle all of them sum the same terms in the same order.
+    (:mod:`simulator.integrators.pair_sums`); per particle all of them sum the same terms in the same order.
 
     Parameters
     ----------
@@ -393,80 +404,3 @@ def pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, p
     # the per-pair buffers are not touched when scattering: any arrays of their types will do
     pair_block(0, n_pairs, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, stats,
                True, force, torque, sliding, force)
-
-
-@njit(cache=True)
-def drag_on(i, pos, vel, omega, radius, params, force, torque):
-    """Add the one-body Stokes drag on particle ``i``: F = 6π η_f a_i (U∞(y_i) − u_i), T = 8π η_f a_i³ (Ω∞ − ω_i)."""
-    shear_rate = params[P_SHEAR]
-    eta_f = params[P_ETA]
-    a = radius[i]
-    zeta = 6.0 * math.pi * eta_f * a
-    zeta_r = 8.0 * math.pi * eta_f * a * a * a
-    force[i, 0] += zeta * (shear_rate * pos[i, 1] - vel[i, 0])
-    force[i, 1] -= zeta * vel[i, 1]
-    force[i, 2] -= zeta * vel[i, 2]
-    torque[i, 0] -= zeta_r * omega[i, 0]
-    torque[i, 1] -= zeta_r * omega[i, 1]
-    torque[i, 2] += zeta_r * (-0.5 * shear_rate - omega[i, 2])
-
-
-@njit(cache=True)
-def drag_forces(pos, vel, omega, radius, params, force, torque):
-    """Add the one-body Stokes drag of every particle (:func:`drag_on`)."""
-    for i in range(pos.shape[0]):
-        drag_on(i, pos, vel, omega, radius, params, force, torque)
-
-
-@njit(cache=True)
-def _splitmix64(x):
-    x = x + np.uint64(0x9E3779B97F4A7C15)
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
-
-
-@njit(cache=True)
-def draw_orientations(seed, tumble, orientation):
-    """Run-and-tumble directions for tumble number ``tumble``: each component ±1 (PHYSICS.md 2.5).
-
-    A counter-based hash of (seed, tumble, particle, component), so a restart needs no generator
-    state and the draw does not depend on how the run was split into chunks.
-    """
-    base = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(tumble))
-    n = orientation.shape[0]
-    for i in range(n):
-        for c in range(3):
-            bits = _splitmix64(base ^ np.uint64(3 * i + c + 1))
-            orientation[i, c] = 1.0 if (bits >> np.uint64(63)) == np.uint64(1) else -1.0
-
-
-@njit(cache=True)
-def orientation_mean(orientation):
-    """The mean run-and-tumble direction (three components), subtracted so that Σ_i F_i^a = 0."""
-    n = orientation.shape[0]
-    mean_x = 0.0
-    mean_y = 0.0
-    mean_z = 0.0
-    for i in range(n):
-        mean_x += orientation[i, 0]
-        mean_y += orientation[i, 1]
-        mean_z += orientation[i, 2]
-    return mean_x / n, mean_y / n, mean_z / n
-
-
-@njit(cache=True)
-def active_on(i, orientation, mean_x, mean_y, mean_z, params, force):
-    """Add F_i^a = f_a (e_i − mean e) to particle ``i`` (the mean from :func:`orientation_mean`)."""
-    f_a = params[P_FA]
-    force[i, 0] += f_a * (orientation[i, 0] - mean_x)
-    force[i, 1] += f_a * (orientation[i, 1] - mean_y)
-    force[i, 2] += f_a * (orientation[i, 2] - mean_z)
-
-
-@njit(cache=True)
-def active_forces(orientation, params, force):
-    """Add F_i^a = f_a (e_i − mean e): zero net force, so the centre of mass does not drift."""
-    mean_x, mean_y, mean_z = orientation_mean(orientation)
-    for i in range(orientation.shape[0]):
-        active_on(i, orientation, mean_x, mean_y, mean_z, params, force)

@@ -25,10 +25,12 @@ HERE = Path(__file__).resolve().parent
 
 
 def source_hash(directory: Path = HERE) -> str:
-    """First 16 hex digits of sha256 over the ``*.py`` files of ``directory`` (names and contents)."""
+    """First 16 hex digits of sha256 over the ``*.py`` files of ``directory`` and its subpackages
+    (relative paths and contents)."""
     digest = hashlib.sha256()
-    for path in sorted(Path(directory).glob("*.py")):
-        digest.update(path.name.encode())
+    directory = Path(directory)
+    for path in sorted(directory.rglob("*.py")):
+        digest.update(path.relative_to(directory).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

@@ -279,16 +279,3 @@ def needs_rebuild(pos, vel, disp, shear_rate, time_since_build, dt, max_range, s
             v_max = v2
     margin = 2.0 * (math.sqrt(d_max) + dt * math.sqrt(v_max)) + shear_rate * (time_since_build + dt) * (max_range + skin)
     return margin >= skin
-
-
-def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, box_length: float, shift: float, reach: float, skin: float) -> set[tuple[int, int]]:
-    """All pairs in range by an O(N²) search in NumPy, for testing :func:`build_pairs`."""
-    from simulator.box import minimum_image_array
-
-    n = pos.shape[0]
-    i, j = np.triu_indices(n, 1)
-    dr, _ = minimum_image_array(pos[j] - pos[i], box_length, shift)
-    a_min = np.minimum(radius[i], radius[j])
-    cut = radius[i] + radius[j] + reach * a_min + skin
-    keep = np.einsum("ij,ij->i", dr, dr) < cut**2
-    return set(zip(i[keep].tolist(), j[keep].tolist()))

@@ -21,7 +21,9 @@ from simulator import forces as fk
 from simulator import measure
 from simulator.checkpoint import load_checkpoint, save_checkpoint
 from simulator.config import SimulationConfig
-from simulator.integrators import OK, OVERLAP, REVERSAL_STEPS, UNSTABLE, integrator_for
+from simulator.integrators import integrator_for
+from simulator.integrators.base import OK, OVERLAP, UNSTABLE
+from simulator.integrators.inertial import REVERSAL_STEPS
 from simulator.packing import make_packing
 from simulator.state import System, make_system
 

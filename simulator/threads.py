@@ -2,7 +2,7 @@
 
 The thread count never enters :class:`~simulator.config.SimulationConfig`, ids or checkpoints:
 the threaded kernels give the same numbers bit for bit with any number of threads (see
-:mod:`simulator.pair_sums`), so a run may be resumed with another count, and a 32-core node
+:mod:`simulator.integrators.pair_sums`), so a run may be resumed with another count, and a 32-core node
 repeats a laptop's run as far as the thread count goes (another CPU or libm may still round exp
 and log differently).
 

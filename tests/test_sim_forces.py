@@ -12,7 +12,8 @@ from scipy.integrate import solve_ivp
 
 from simulator import forces as fk
 from simulator.config import SimulationConfig
-from simulator.integrators import InertialVerlet
+from simulator import body_forces as bf
+from simulator.integrators.inertial import InertialVerlet
 from simulator.state import make_system
 
 BOX = 20.0
@@ -247,10 +248,10 @@ def test_repulsion_is_exponential_outside_contact_and_constant_inside():
 @given(n=st.integers(2, 300), seed=st.integers(0, 2**31), tumble=st.integers(0, 10**6))
 def test_active_forces_sum_to_zero_and_have_unit_components(n, seed, tumble):
     orientation = np.zeros((n, 3))
-    fk.draw_orientations(seed, tumble, orientation)
+    bf.draw_orientations(seed, tumble, orientation)
     assert set(np.unique(orientation)) <= {-1.0, 1.0}
     force = np.zeros((n, 3))
-    fk.active_forces(orientation, _params(FA=7.5), force)
+    bf.active_forces(orientation, _params(FA=7.5), force)
     np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-11 * n)
     np.testing.assert_allclose(force, 7.5 * (orientation - orientation.mean(axis=0)), rtol=1e-14)
 
@@ -258,8 +259,8 @@ def test_active_forces_sum_to_zero_and_have_unit_components(n, seed, tumble):
 def test_tumbles_draw_fresh_directions():
     a = np.zeros((500, 3))
     b = np.zeros((500, 3))
-    fk.draw_orientations(3, 0, a)
-    fk.draw_orientations(3, 1, b)
+    bf.draw_orientations(3, 0, a)
+    bf.draw_orientations(3, 1, b)
     # independent ±1 draws: about half agree; both signs appear about equally
     assert 0.4 < np.mean(a == b) < 0.6
     assert abs(a.mean()) < 0.1

@@ -10,8 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from simulator.box import le_shift, minimum_image, minimum_image_array, wrap_particle
-from simulator.neighbours import allocate, brute_force_pairs, build_pairs, rebuild
+from simulator.neighbours import allocate, build_pairs, rebuild
 from simulator.packing import bidisperse_radii, box_length_for
+
+
+def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, box_length: float, shift: float, reach: float, skin: float) -> set[tuple[int, int]]:
+    """All pairs in range by an O(N²) search in NumPy: the oracle of :func:`simulator.neighbours.build_pairs`."""
+    n = pos.shape[0]
+    i, j = np.triu_indices(n, 1)
+    dr, _ = minimum_image_array(pos[j] - pos[i], box_length, shift)
+    a_min = np.minimum(radius[i], radius[j])
+    cut = radius[i] + radius[j] + reach * a_min + skin
+    keep = np.einsum("ij,ij->i", dr, dr) < cut**2
+    return set(zip(i[keep].tolist(), j[keep].tolist()))
 
 
 def _images(dr, L, shift):

@@ -14,21 +14,14 @@ from simulator import forces as fk
 from simulator import measure
 from simulator.box import minimum_image_array
 from simulator.config import SimulationConfig
-from simulator.integrators import InertialVerlet
+from simulator import body_forces as bf
+from simulator.integrators.inertial import InertialVerlet
 from simulator.neighbours import allocate, rebuild
-from simulator.overdamped import (
-    PRECONDITIONERS,
-    OverdampedImplicit,
-    apply_resistance,
-    coefficients_changed,
-    background_forces,
-    block_jacobi,
-    pair_coefficients,
-    pair_geometry,
-    precondition,
-    prepare_preconditioner,
-    solve_resistance,
-)
+from simulator.integrators.overdamped.cg import solve_resistance
+from simulator.integrators.overdamped.preconditioners import (PRECONDITIONERS, block_jacobi, coefficients_changed,
+                                                              precondition, prepare_preconditioner)
+from simulator.integrators.overdamped.resistance import apply_resistance, background_forces, pair_coefficients, pair_geometry
+from simulator.integrators.overdamped.stepper import OverdampedImplicit
 from simulator.packing import make_packing
 from simulator.state import make_system
 
@@ -279,7 +272,7 @@ def test_same_forces_as_the_explicit_kernels_and_pair_forces_sum_to_zero(seed):
     torque = np.zeros((n, 3))
     fk.pair_forces(pos, vel, omega, radius, nl.pair_i, nl.pair_j, m, nl.xi, nl.sliding, params, flags, force, torque,
                    np.zeros((3, 6)), np.zeros(fk.N_STATS))
-    fk.drag_forces(pos, vel, omega, radius, params, force, torque)
+    bf.drag_forces(pos, vel, omega, radius, params, force, torque)
     # pair_forces always adds the normal contact spring of overlapping pairs: take it out again
     contact_force = np.zeros((n, 3))
     contact_torque = np.zeros((n, 3))
@@ -431,7 +424,7 @@ def test_simulate_with_the_overdamped_integrator_gives_a_valid_resumable_run(tmp
 
 
 def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
-    from simulator.overdamped import restick
+    from simulator.integrators.overdamped.stepper import restick
 
     radius = np.array([1.0, 1.0])
     pair_i, pair_j = np.array([0]), np.array([1])
@@ -454,7 +447,7 @@ def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
 def test_a_better_preconditioner_gives_the_jacobi_trajectory_within_the_solver_tolerance():
     """Over a short window (before the trajectories of a dense suspension diverge), the default and
     the block-Jacobi solves stay as close to a tightly converged run as the CG tolerance allows."""
-    from simulator.overdamped import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
+    from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
 
     config = SimulationConfig(phi=0.56, N=40, f_r=2.0, mu_p=1.0, seed=5, sample_every=0.01, stokes_number=0.0,
                               integrator="overdamped")

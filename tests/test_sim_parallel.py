@@ -1,4 +1,4 @@
-"""Threaded pair forces of the inertial integrator (simulator.pair_sums): the same numbers as the
+"""Threaded pair forces of the inertial integrator (simulator.integrators.pair_sums): the same numbers as the
 serial loop, bit for bit with any number of threads; the incidence list; threads as a run-time option.
 
 Thread counts are set explicitly (CI has two cores). The first threaded call in a fresh numba
@@ -19,10 +19,10 @@ import xarray as xr
 
 from simulator import SimulationConfig, simulate
 from simulator import forces as fk
-from simulator.integrators import PAIR_SUMS, InertialVerlet
+from simulator.integrators.inertial import InertialVerlet
 from simulator.neighbours import allocate
 from simulator.packing import make_packing
-from simulator.pair_sums import PAIR_CHUNK, allocate_buffers, build_incidence
+from simulator.integrators.pair_sums import PAIR_CHUNK, allocate_buffers, build_incidence
 from simulator.state import C_BUILDS, C_STEP, System, make_system
 from simulator.sweep import POINTS_DIR, Sweep, run_sweep, slurm_script
 from simulator.threads import check_threads
@@ -149,7 +149,7 @@ def test_threaded_compilation_on_one_thread_is_the_serial_one():
     numba.set_num_threads(1)
     try:
         # the threaded kernel, run by numba on one thread (numba_threads(2) would ask for two)
-        from simulator.integrators import _advance_verlet_threaded
+        from simulator.integrators.inertial import _advance_verlet_threaded
         status, _ = _advance_verlet_threaded(*integrator.kernel_args(threaded, 800, config.max_overlap_abort))
     finally:
         numba.set_num_threads(before)

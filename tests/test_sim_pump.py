@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 from simulator import SimulationConfig, simulate
 from simulator import forces as fk
 from simulator.config import ConfigError
-from simulator.integrators import InertialVerlet, integrator_for
+from simulator.integrators import integrator_for
+from simulator.integrators.inertial import InertialVerlet
 from simulator.run import initial_system
 from simulator.state import make_params, make_system
 from simulator.sweep import point_id

@@ -12,7 +12,7 @@ from data_schema import RUN
 from simulator import SimulationConfig, SimulationError, make_packing, simulate
 from simulator import forces as fk
 from simulator.checkpoint import CheckpointError
-from simulator.integrators import InertialVerlet
+from simulator.integrators.inertial import InertialVerlet
 from simulator.state import make_system
 
 SMALL = dict(N=40, phi=0.5, f_r=2.0, strain=0.02, sample_every=0.01, seed=4)

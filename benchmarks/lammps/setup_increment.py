@@ -11,7 +11,7 @@ import numpy as np
 import simulator.run as driver
 from simulator import SimulationConfig, simulate
 from simulator import forces as fk
-from simulator.integrators import evaluate_forces
+from simulator.integrators.inertial import evaluate_forces
 
 made = driver.initial_system
 

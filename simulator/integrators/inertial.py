@@ -1,51 +1,50 @@
-"""Time integrators behind one interface, :class:`Integrator`.
+"""The inertial integrator, :class:`InertialVerlet`: the paper's scheme (as LAMMPS ``fix nve/sphere``).
 
-:class:`InertialVerlet` is the paper's scheme (as LAMMPS ``fix nve/sphere``): velocity Verlet for
-Newton's equations with m_i = (4/3)πρ a_i³ and I_i = (2/5) m_i a_i² at Stokes number
-St = ρ shear_rate a²/η_f. Velocity-dependent forces (drag, lubrication, the Cundall–Strack
+Velocity Verlet for Newton's equations with m_i = (4/3)πρ a_i³ and I_i = (2/5) m_i a_i² at Stokes
+number St = ρ shear_rate a²/η_f. Velocity-dependent forces (drag, lubrication, the Cundall–Strack
 increment) use the half-step velocities. Everything is explicit, so the time step must resolve the
 lubrication relaxation at the clamped gap, m/(6π η_f â²/h_clamp) (see
-:attr:`SimulationConfig.time_step`).
+:attr:`SimulationConfig.time_step`). The forces are the pair forces of :mod:`simulator.forces` and
+the body forces of :mod:`simulator.body_forces`.
 
 Its stepping kernel (``_verlet_steps``) runs whole chunks of steps in compiled code. Every
-per-particle loop (kicks, drift, wrap; drag and activity) is a ``prange`` whose iterations write
+per-particle loop (kicks, drift, wrap; the body forces) is a ``prange`` whose iterations write
 only their own particle; the pair forces are summed either serially (``scatter``) or race-free
 with threads (``gather``: per-pair terms in fixed chunks of the list, then each particle gathers
 its own in list order, from an incidence list rebuilt with the neighbour list;
-:mod:`simulator.pair_sums`). The kernel is compiled twice (:func:`simulator.threads.serial_and_threaded`):
-one thread runs the serial compilation with ``scatter``, more threads the threaded one with
-``gather``. Both sum the same terms in the same order, so a run is the same bit for bit with any
-number of threads (``threads`` is a run-time option, not part of the configuration), and also the
-same as with the loop used before threads (:func:`simulator.forces.pair_forces`), except for the
-stress sums, which differ at round-off. Costs: docs/benchmarks/parallel.md.
+:mod:`simulator.integrators.pair_sums`). The kernel is compiled twice
+(:func:`simulator.threads.serial_and_threaded`): one thread runs the serial compilation with
+``scatter``, more threads the threaded one with ``gather``. Both sum the same terms in the same
+order, so a run is the same bit for bit with any number of threads (``threads`` is a run-time
+option, not part of the configuration), and also the same as with the loop used before threads
+(:func:`simulator.forces.pair_forces`), except for the stress sums, which differ at round-off.
+Costs: docs/benchmarks/parallel.md.
 
-An integrator advances a :class:`~simulator.state.System` by whole steps and never allocates per
-step. Another integrator (for instance an overdamped, implicit one) implements the same three
-methods and registers itself in :data:`INTEGRATORS`; the driver (:mod:`simulator.run`) only uses
-this interface.
+Instability: an explicit step above the stability limit of the lubrication damping (about twice
+the default dt at phi = 0.58, three times at phi = 0.5) does not blow up at once; its
+period-two oscillation saturates and biases the stresses. The kernel watches for it (each
+particle's net force reversing on :data:`REVERSAL_STEPS` consecutive steps) and stops with
+status ``UNSTABLE``, which the driver reports as a :class:`~simulator.run.SimulationError`.
 """
 
 from __future__ import annotations
 
-import abc
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
+from simulator import body_forces as bf
 from simulator import forces as fk
 from simulator.box import wrap_particle
-from simulator.pair_sums import (PAIR_CHUNK, PairSumBuffers, allocate_buffers, build_incidence, gather_particle,
-                                 merge_chunks, pair_chunk, scatter_forces)
-from simulator.neighbours import NeighbourList, needs_rebuild, rebuild
-from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, UNSTABLE, Integrator, list_arrays, particles_of,
+                                        rebuild_list, run_arrays, start_list)
+from simulator.integrators.pair_sums import (PAIR_CHUNK, PairSumBuffers, allocate_buffers, build_incidence,
+                                             gather_particle, merge_chunks, pair_chunk, scatter_forces)
+from simulator.neighbours import needs_rebuild
+from simulator.state import C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 from simulator.threads import check_threads, numba_threads, serial_and_threaded
-
-# Status codes returned by the step kernels.
-OK = 0
-OVERFLOW = 1
-OVERLAP = 2
-UNSTABLE = 3
 
 REVERSAL_STEPS = 16
 """The explicit scheme is unstable when a particle's net force reverses its direction on this many
@@ -61,100 +60,26 @@ REVERSAL_FLOOR_OVERLAP = 1e-5
 """Forces below k_n times this overlap (in a) are not counted as reversals: round-off of a force
 that is nearly zero may flip its sign on any step."""
 
-# How the inertial kernel sums the pair forces (simulator.pair_sums).
+# How the inertial kernel sums the pair forces (simulator.integrators.pair_sums).
 PAIR_SCATTER = 0
 PAIR_GATHER = 1
 PAIR_UNCHUNKED = 2
 PAIR_SUMS = {"scatter": PAIR_SCATTER, "gather": PAIR_GATHER, "unchunked": PAIR_UNCHUNKED}
 """``pair_sum`` of :class:`InertialVerlet`: ``scatter`` (serial) and ``gather`` (race-free with
-threads) give the same result bit for bit (:mod:`simulator.pair_sums`); ``unchunked`` is the loop
+threads) give the same result bit for bit (:mod:`simulator.integrators.pair_sums`); ``unchunked`` is the loop
 of :func:`simulator.forces.pair_forces`, serial, with every pair's virial added to the stress in
 turn: the same trajectory bit for bit, stresses that differ at round-off. It was the only loop
 before threads and stays as the baseline of ``benchmarks/bench_parallel.py``."""
 
 
-class Integrator(abc.ABC):
-    """How a :class:`System` moves forward in time.
-
-    Implementations must be deterministic (the same state and step count give bitwise the same
-    result however the steps are split into calls), keep all evolving state inside the
-    :class:`System` arrays (so checkpoints are complete), and fill ``system.stress`` /
-    ``system.stats`` / ``counters[C_STRESS_STEPS]`` for :mod:`simulator.measure`.
-    """
-
-    name: str = ""
-    threads: int = 1
-    """Numba threads of the stepping kernels, a run-time choice that must not change the result
-    (set by :func:`integrator_for`; integrators with serial kernels ignore it)."""
-
-    @abc.abstractmethod
-    def prepare(self, system: System) -> None:
-        """Build the neighbour list and evaluate the forces of the initial state (strain 0)."""
-
-    @abc.abstractmethod
-    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        """One call of the compiled stepping loop for up to ``n_steps`` steps.
-
-        Returns
-        -------
-        status : int
-            ``OK``; ``OVERFLOW`` (the neighbour list needs more room: grow it and call again; the
-            state is consistent); or ``OVERLAP`` (a pair overlapped by more than
-            ``overlap_abort`` times its smaller radius: the state is not trustworthy).
-        steps_done : int
-        """
-
-    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
-        """Advance by ``n_steps`` steps, growing the neighbour list whenever it overflows.
-
-        Returns ``(OK, n_steps)``, or ``(OVERLAP, steps_done)`` (see :meth:`run_kernel`).
-        """
-        done = 0
-        while done < n_steps:
-            status, steps = self.run_kernel(system, n_steps - done, overlap_abort)
-            done += steps
-            if status == OVERFLOW:
-                grow_list(system)
-                continue
-            if status != OK:
-                return status, done
-        return OK, done
-
-
-def list_args(nl: NeighbourList):
-    """The neighbour-list arrays in the order the compiled stepping loops take them."""
-    return (nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
-            nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach)
-
-
-@njit(cache=True)
-def rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding, n_pairs,
-                 old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
-    """Rebuild the neighbour list (carrying the tangential history) and reset the skin displacement.
-
-    Returns False, with the old list intact, when the list needs more room (OVERFLOW).
-    """
-    count = rebuild(pos, radius, params[fk.P_L], params[fk.P_SHIFT], reach, skin, n_cells, cell_head,
-                    cell_next, pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
-                    flags[fk.F_FRICTION] != 0)
-    if count > pair_i.shape[0]:
-        return False
-    counters[C_STEP_AT_BUILD] = counters[C_STEP]
-    counters[C_BUILDS] += 1
-    disp[:, :] = 0.0
-    return True
-
-
 @njit(cache=True)
 def evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i, pair_j, n_pairs, xi,
                     sliding, params, flags, stress, stats):
-    """Total force and torque of the current state (pairs, drag, activity), overwriting ``force``/``torque``."""
+    """Total force and torque of the current state (pairs, then body forces), overwriting ``force``/``torque``."""
     force[:, :] = 0.0
     torque[:, :] = 0.0
     fk.pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs[0], xi, sliding, params, flags, force, torque, stress, stats)
-    fk.drag_forces(pos, vel, omega, radius, params, force, torque)
-    if flags[fk.F_ACTIVITY] != 0:
-        fk.active_forces(orientation, params, force)
+    bf.add_all_body_forces(pos, vel, omega, radius, orientation, params, flags, force, torque)
 
 
 @njit(cache=True)
@@ -185,13 +110,22 @@ def _count_reversal(i, force, previous_force, reversals, floor):
         reversals[i] = 0
 
 
-def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque,
-                  pair_i, pair_j, xi, sliding, n_pairs, old_i, old_j, old_xi, old_sliding,
-                  cell_head, cell_next, n_cells, skin, reach, max_range,
-                  params, flags, counters, stress, stats, seed, tumble_steps, n_steps, overlap_abort, pair_sum,
-                  incidence_start, incidence, incidence_fill, pair_active, pair_terms, chunk_stress, chunk_stats,
-                  previous_force, reversals, reversal_floor):
+class StabilityMonitor(NamedTuple):
+    """What the kernel keeps to detect its own instability (see REVERSAL_STEPS); not physical state."""
+
+    previous_force: np.ndarray
+    reversals: np.ndarray
+    floor: float
+
+
+def _verlet_steps(particles, lists, run, buffers, monitor, n_steps, overlap_abort, pair_sum):
     # Compiled twice (serial_and_threaded): every prange writes only its own particle or chunk.
+    pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque = particles
+    pair_i, pair_j, xi, sliding, n_pairs = lists.pair_i, lists.pair_j, lists.xi, lists.sliding, lists.n_pairs
+    params, flags, counters, stress, stats, seed, tumble_steps, max_range = run
+    incidence_start, incidence, incidence_fill, pair_active, pair_terms, chunk_stress, chunk_stats = buffers
+    previous_force, reversals, reversal_floor = monitor
+    skin = lists.skin
     n = pos.shape[0]
     dt = params[fk.P_DT]
     shear_rate = params[fk.P_SHEAR]
@@ -206,8 +140,7 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
         step = counters[C_STEP]
         since = (step - counters[C_STEP_AT_BUILD]) * dt
         if needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
-            if not rebuild_list(pos, radius, params, flags, counters, disp, pair_i, pair_j, xi, sliding,
-                                n_pairs, old_i, old_j, old_xi, old_sliding, cell_head, cell_next, n_cells, skin, reach):
+            if not rebuild_list(particles, lists, run):
                 return OVERFLOW, s
             if gather:
                 build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
@@ -226,10 +159,10 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
         counters[C_STEP] = step
         params[fk.P_SHIFT] = shift
         if use_activity and step % tumble_steps == 0:
-            fk.draw_orientations(seed, step // tumble_steps, orientation)
+            bf.draw_orientations(seed, step // tumble_steps, orientation)
         n_pair = n_pairs[0]
         n_chunks = (n_pair + PAIR_CHUNK - 1) // PAIR_CHUNK
-        mean_x, mean_y, mean_z = fk.orientation_mean(orientation) if use_activity else (0.0, 0.0, 0.0)
+        mean_x, mean_y, mean_z = bf.driving_means(orientation, flags)
         if gather:
             for c in prange(n_chunks):
                 pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pair, xi, sliding, params, flags, stats,
@@ -264,27 +197,6 @@ def _verlet_steps(pos, vel, omega, radius, mass, inertia, orientation, disp, for
 
 
 _advance_verlet, _advance_verlet_threaded = serial_and_threaded(_verlet_steps)
-
-
-def grow_list(system: System) -> NeighbourList:
-    """Replace the system's neighbour list by one with 1.5x the room (after an OVERFLOW); returns it."""
-    system.nlist = system.nlist.grown(int(system.nlist.capacity * 1.5) + 16)
-    return system.nlist
-
-
-def start_list(system: System) -> NeighbourList:
-    """Start (or restart) a run: set the Lees–Edwards shift of the current step, build the neighbour
-    list (growing it until it fits, history carried over) and draw the current run-and-tumble
-    directions. Shared by every integrator's ``prepare``; returns the list."""
-    nl = system.nlist
-    system.params[fk.P_SHIFT] = le_shift_at(system.step, system.dt, system.shear_rate, system.box_length)
-    while not rebuild_list(system.pos, system.radius, system.params, system.flags, system.counters, system.disp,
-                           nl.pair_i, nl.pair_j, nl.xi, nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi,
-                           nl.old_sliding, nl.cell_head, nl.cell_next, nl.n_cells, nl.skin, nl.reach):
-        nl = grow_list(system)
-    if system.flags[fk.F_ACTIVITY]:
-        fk.draw_orientations(system.seed, system.step // system.tumble_steps, system.orientation)
-    return nl
 
 
 class InertialVerlet(Integrator):
@@ -342,39 +254,11 @@ class InertialVerlet(Integrator):
             self.reversals = np.zeros(system.n, np.int64)
             self._previous_force = np.zeros((system.n, 3))
         reversal_floor = float(system.params[fk.P_KN]) * REVERSAL_FLOOR_OVERLAP * float(system.radius.min())
-        return (system.pos, system.vel, system.omega, system.radius, system.mass, system.inertia,
-                system.orientation, system.disp, system.force, system.torque,
-                *list_args(system.nlist), system.max_range,
-                system.params, system.flags, system.counters, system.stress, system.stats,
-                system.seed, system.tumble_steps, n_steps, overlap_abort, PAIR_SUMS[self.pair_sum_used],
-                *self.buffers(system).args(), self._previous_force, self.reversals, reversal_floor)
+        monitor = StabilityMonitor(self._previous_force, self.reversals, reversal_floor)
+        return (particles_of(system), list_arrays(system.nlist), run_arrays(system), self.buffers(system), monitor,
+                n_steps, overlap_abort, PAIR_SUMS[self.pair_sum_used])
 
     def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
         kernel = _advance_verlet_threaded if self.threads > 1 else _advance_verlet
         with numba_threads(self.threads):
             return kernel(*self.kernel_args(system, n_steps, overlap_abort))
-
-
-INTEGRATORS: dict[str, type[Integrator]] = {"inertial": InertialVerlet}
-"""Integrator classes by :attr:`SimulationConfig.integrator` name."""
-
-
-def integrator_for(name: str, threads: int = 1) -> Integrator:
-    """An integrator instance by name, with ``threads`` numba threads; a clear error for one not written yet.
-
-    An integrator whose kernels are serial (the overdamped one) runs on one thread whatever ``threads`` says.
-    """
-    try:
-        cls = INTEGRATORS[name]
-    except KeyError:
-        raise NotImplementedError(
-            f"integrator {name!r} is not implemented yet (available: {sorted(INTEGRATORS)}); "
-            "set integrator = 'inertial' in the configuration"
-        ) from None
-    integrator = cls()
-    integrator.threads = check_threads(threads)
-    return integrator
-
-
-# The overdamped integrator lives in its own module and registers itself in INTEGRATORS.
-from simulator import overdamped as _overdamped  # noqa: E402,F401

@@ -24,11 +24,12 @@ the stress differs, at round-off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from simulator import body_forces as bf
 from simulator import forces as fk
 
 PAIR_CHUNK = 256
@@ -41,9 +42,9 @@ def chunks_for(capacity: int) -> int:
     return max(1, -(-capacity // PAIR_CHUNK))
 
 
-@dataclass
-class PairSumBuffers:
-    """Work arrays of the pair sums for N particles and a neighbour list of a given capacity.
+class PairSumBuffers(NamedTuple):
+    """Work arrays of the pair sums for N particles and a neighbour list of a given capacity (one
+    argument of the stepping kernel).
 
     Nothing here is state: the incidence list is rebuilt from the neighbour list whenever that
     changes, and the per-pair and per-chunk buffers are overwritten by every evaluation.
@@ -80,11 +81,6 @@ class PairSumBuffers:
     @property
     def n_particles(self) -> int:
         return self.incidence_fill.shape[0]
-
-    def args(self) -> tuple:
-        """The arrays in the order the stepping kernels take them."""
-        return (self.incidence_start, self.incidence, self.incidence_fill, self.pair_active, self.pair_terms,
-                self.chunk_stress, self.chunk_stats)
 
 
 def allocate_buffers(n_particles: int, capacity: int) -> PairSumBuffers:
@@ -158,17 +154,9 @@ def pair_chunk(c, pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding,
 
 
 @njit(cache=True)
-def one_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque):
-    """Add particle ``i``'s drag and, with activity, its active force (mean direction ``mean_*``)."""
-    fk.drag_on(i, pos, vel, omega, radius, params, force, torque)
-    if flags[fk.F_ACTIVITY] != 0:
-        fk.active_on(i, orientation, mean_x, mean_y, mean_z, params, force)
-
-
-@njit(cache=True)
 def scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, pair_i, pair_j, n_pairs,
                    xi, sliding, params, flags, force, torque, stats, pair_active, pair_terms, chunk_stress, chunk_stats):
-    """Overwrite ``force``/``torque`` with the pair, drag and active forces, serially, chunk by chunk.
+    """Overwrite ``force``/``torque`` with the pair and body forces, serially, chunk by chunk.
 
     The chunk stresses and maxima are left for :func:`merge_chunks`.
     """
@@ -182,14 +170,14 @@ def scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_
         fk.pair_block(first, last, pos, vel, omega, radius, pair_i, pair_j, xi, sliding, params, flags, stress, local,
                       True, force, torque, pair_active, pair_terms)
     for i in range(n):
-        one_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
+        bf.add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
 
 
 @njit(cache=True)
 def gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
                     incidence_start, incidence, pair_active, pair_terms, force, torque):
     """Gather pass for particle ``i``: overwrite its force and torque with the sum of its pairs'
-    terms (in list order), its drag and, with activity, its active force."""
+    terms (in list order), then its body forces (:func:`simulator.body_forces.add_body_forces`)."""
     use_rotation = flags[fk.F_LUBRICATION] != 0 and flags[fk.F_ROTATION] != 0
     a = radius[i]
     fx = 0.0
@@ -231,7 +219,7 @@ def gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mea
     torque[i, 0] = tx
     torque[i, 1] = ty
     torque[i, 2] = tz
-    one_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
+    bf.add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
 
 
 @njit(cache=True)

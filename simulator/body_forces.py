@@ -1,0 +1,134 @@
+"""One-body forces on each particle, beside the pair forces of :mod:`simulator.forces`: the hook
+that every integrator calls.
+
+* Stokes drag against the imposed flow (:func:`drag_on`): linear in the particle's own velocity.
+  The inertial integrator adds it explicitly; the overdamped one has it on the diagonal of its
+  resistance matrix (:mod:`simulator.integrators.overdamped.resistance`).
+* Driving forces that do not depend on the velocities (:func:`add_driving_forces`): the
+  run-and-tumble activity F_i^a = f_a (e_i − mean e) (docs/physics_conventions.md), whose
+  directions are redrawn every persistence time by a counter-based hash
+  (:func:`draw_orientations`). Both integrators add them explicitly.
+
+A new body force goes into :func:`add_driving_forces` (velocity-independent; its parameters in
+``params``, a flag in ``flags``), or beside :func:`drag_on` in :func:`add_body_forces` if it depends
+on the velocities (then the overdamped resistance needs its linear part too). Per particle the
+terms are added in a fixed order (drag, then the driving forces), which both the serial and the
+threaded pair sums keep, so results stay bitwise independent of the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from simulator import forces as fk
+
+
+@njit(cache=True)
+def driving_means(orientation, flags):
+    """The per-step constants of the driving forces: the mean run-and-tumble direction (or zeros
+    without activity), subtracted so that the active forces sum to zero."""
+    if flags[fk.F_ACTIVITY] != 0:
+        return orientation_mean(orientation)
+    return 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def add_driving_forces(i, orientation, mean_x, mean_y, mean_z, params, flags, force):
+    """Add the velocity-independent body forces on particle ``i`` (activity, if its flag is set)."""
+    if flags[fk.F_ACTIVITY] != 0:
+        active_on(i, orientation, mean_x, mean_y, mean_z, params, force)
+
+
+@njit(cache=True)
+def add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque):
+    """Add every body force on particle ``i``: its drag, then its driving forces (explicit integrators)."""
+    drag_on(i, pos, vel, omega, radius, params, force, torque)
+    add_driving_forces(i, orientation, mean_x, mean_y, mean_z, params, flags, force)
+
+
+@njit(cache=True)
+def add_all_body_forces(pos, vel, omega, radius, orientation, params, flags, force, torque):
+    """:func:`add_body_forces` for every particle."""
+    mean_x, mean_y, mean_z = driving_means(orientation, flags)
+    for i in range(pos.shape[0]):
+        add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
+
+
+@njit(cache=True)
+def drag_on(i, pos, vel, omega, radius, params, force, torque):
+    """Add the one-body Stokes drag on particle ``i``: F = 6π η_f a_i (U∞(y_i) − u_i), T = 8π η_f a_i³ (Ω∞ − ω_i)."""
+    shear_rate = params[fk.P_SHEAR]
+    eta_f = params[fk.P_ETA]
+    a = radius[i]
+    zeta = 6.0 * math.pi * eta_f * a
+    zeta_r = 8.0 * math.pi * eta_f * a * a * a
+    force[i, 0] += zeta * (shear_rate * pos[i, 1] - vel[i, 0])
+    force[i, 1] -= zeta * vel[i, 1]
+    force[i, 2] -= zeta * vel[i, 2]
+    torque[i, 0] -= zeta_r * omega[i, 0]
+    torque[i, 1] -= zeta_r * omega[i, 1]
+    torque[i, 2] += zeta_r * (-0.5 * shear_rate - omega[i, 2])
+
+
+@njit(cache=True)
+def drag_forces(pos, vel, omega, radius, params, force, torque):
+    """Add the one-body Stokes drag of every particle (:func:`drag_on`)."""
+    for i in range(pos.shape[0]):
+        drag_on(i, pos, vel, omega, radius, params, force, torque)
+
+
+@njit(cache=True)
+def _splitmix64(x):
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+@njit(cache=True)
+def draw_orientations(seed, tumble, orientation):
+    """Run-and-tumble directions for tumble number ``tumble``: each component ±1 (PHYSICS.md 2.5).
+
+    A counter-based hash of (seed, tumble, particle, component), so a restart needs no generator
+    state and the draw does not depend on how the run was split into chunks.
+    """
+    base = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(tumble))
+    n = orientation.shape[0]
+    for i in range(n):
+        for c in range(3):
+            bits = _splitmix64(base ^ np.uint64(3 * i + c + 1))
+            orientation[i, c] = 1.0 if (bits >> np.uint64(63)) == np.uint64(1) else -1.0
+
+
+@njit(cache=True)
+def orientation_mean(orientation):
+    """The mean run-and-tumble direction (three components), subtracted so that Σ_i F_i^a = 0."""
+    n = orientation.shape[0]
+    mean_x = 0.0
+    mean_y = 0.0
+    mean_z = 0.0
+    for i in range(n):
+        mean_x += orientation[i, 0]
+        mean_y += orientation[i, 1]
+        mean_z += orientation[i, 2]
+    return mean_x / n, mean_y / n, mean_z / n
+
+
+@njit(cache=True)
+def active_on(i, orientation, mean_x, mean_y, mean_z, params, force):
+    """Add F_i^a = f_a (e_i − mean e) to particle ``i`` (the mean from :func:`orientation_mean`)."""
+    f_a = params[fk.P_FA]
+    force[i, 0] += f_a * (orientation[i, 0] - mean_x)
+    force[i, 1] += f_a * (orientation[i, 1] - mean_y)
+    force[i, 2] += f_a * (orientation[i, 2] - mean_z)
+
+
+@njit(cache=True)
+def active_forces(orientation, params, force):
+    """Add F_i^a = f_a (e_i − mean e): zero net force, so the centre of mass does not drift."""
+    mean_x, mean_y, mean_z = orientation_mean(orientation)
+    for i in range(orientation.shape[0]):
+        active_on(i, orientation, mean_x, mean_y, mean_z, params, force)

@@ -1,0 +1,204 @@
+"""The resistance operator R of the overdamped integrator, applied matrix-free pair by pair.
+
+In the St → 0 limit (docs/physics_conventions.md) every particle is force- and torque-free at every
+instant:
+
+    drag(U) + lubrication(U) + contact + repulsion + activity = 0,
+
+with the same drag and lubrication as :mod:`simulator.forces`. Both are linear in the velocities,
+so with W = U − U∞ (U∞ = shear_rate y x̂ and Ω∞ = −shear_rate/2 ẑ for every particle) this is
+
+    R · W = F_other + G(Δv∞),
+
+where R is the resistance matrix (6N × 6N; drag 6π η_f a_i and 8π η_f a_i³ on the diagonal plus,
+per pair, Bᵀ C B with B W = Δw the surface slip of W and C = ζ_n nn + ζ_t (I − nn)), and G(Δv∞) is
+the lubrication force of the background flow: the pair forces that the explicit kernel computes for
+particles moving affinely (relative surface velocity Δv∞ = shear_rate dy x̂ − (a_i + a_j) Ω∞ × n,
+the Lees–Edwards velocity jump of an image included through the minimum-image dy). Drag vanishes on
+U∞. So at any velocity the forces here are exactly those of ``forces.pair_forces`` and of the drag
+in :mod:`simulator.body_forces`: the two integrators describe the same model.
+
+R is symmetric positive definite (drag > 0, each pair block Bᵀ C B ≥ 0). Contacts and repulsion
+linearised over a substep of length δ (:mod:`simulator.integrators.overdamped.stepper`) enter it as
+extra pair resistance (δ k_n, δ k_t) of the same form as lubrication (:func:`pair_coefficients`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from simulator import forces as fk
+from simulator.box import minimum_image
+
+
+@njit(cache=True)
+def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags, normal, distance, zeta_n, zeta_t,
+                  stiff_n, stiff_t):
+    """Unit vectors, distances, lubrication coefficients and linearised stiffnesses of the listed pairs.
+
+    Pairs beyond the interaction range (h >= reach · a') get all coefficients zero.
+
+    Parameters
+    ----------
+    pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags : as in ``forces.pair_forces``.
+    normal : (capacity, 3) float array, out
+        n = r_ij/|r_ij| (nearest Lees–Edwards image).
+    distance : (capacity,) float array, out
+        |r_ij| (a).
+    zeta_n, zeta_t : (capacity,) float arrays, out
+        Squeeze and shear lubrication coefficients (``forces.resistance_coefficients``), 0 without
+        the lubrication flag.
+    stiff_n, stiff_t : (capacity,) float arrays, out
+        d|F|/dh of the normal contact spring plus the repulsion (k_n for h < 0, f_r/λ e^(−h/λ) for
+        h > 0) and of the tangential spring (k_t for sticking frictional contacts, else 0), in
+        code_force per a.
+
+    Returns
+    -------
+    rate_limit : float
+        The smallest ζ/k over the pairs with a stiffness (ζ = lubrication + reduced drag
+        3π η_f a'), the relaxation time that bounds an explicit step (inf if none).
+    """
+    box_length = params[fk.P_L]
+    shift = params[fk.P_SHIFT]
+    eta_f = params[fk.P_ETA]
+    k_n = params[fk.P_KN]
+    k_t = params[fk.P_KT]
+    f_r = params[fk.P_FR]
+    debye = params[fk.P_DEBYE]
+    reach = params[fk.P_REACH]
+    clamp = params[fk.P_CLAMP]
+    use_lubrication = flags[fk.F_LUBRICATION] != 0
+    use_friction = flags[fk.F_FRICTION] != 0
+    use_repulsion = flags[fk.F_REPULSION] != 0
+    rate_limit = math.inf
+    for p in range(n_pairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx, dy, dz, k = minimum_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], box_length, shift)
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        a_i = radius[i]
+        a_j = radius[j]
+        a_min = min(a_i, a_j)
+        h = r - a_i - a_j
+        distance[p] = r
+        normal[p, 0] = dx / r
+        normal[p, 1] = dy / r
+        normal[p, 2] = dz / r
+        zeta_n[p] = 0.0
+        zeta_t[p] = 0.0
+        stiff_n[p] = 0.0
+        stiff_t[p] = 0.0
+        if h >= reach * a_min:
+            continue
+        if use_lubrication:
+            zn, zt = fk.resistance_coefficients(a_i, a_j, h, eta_f, clamp)
+            zeta_n[p] = zn
+            zeta_t[p] = zt
+        if h < 0.0:
+            stiff_n[p] = k_n
+            if use_friction and sliding[p] == 0:
+                stiff_t[p] = k_t
+        elif use_repulsion:
+            stiff_n[p] = f_r / debye * math.exp(-h / debye)
+        drag = 3.0 * math.pi * eta_f * a_min
+        if stiff_n[p] > 0.0:
+            rate_limit = min(rate_limit, (zeta_n[p] + drag) / stiff_n[p])
+        if stiff_t[p] > 0.0:
+            rate_limit = min(rate_limit, (zeta_t[p] + drag) / stiff_t[p])
+    return rate_limit
+
+
+@njit(cache=True)
+def pair_coefficients(n_pairs, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t):
+    """Pair resistance of the solve: ζ + dt · k (dt = 0 for explicit contacts)."""
+    for p in range(n_pairs):
+        coef_n[p] = zeta_n[p] + dt * stiff_n[p]
+        coef_t[p] = zeta_t[p] + dt * stiff_t[p]
+
+
+# ---------------------------------------------------------------------------------------------
+# the resistance operator
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True)
+def slip_force(cn, ct, nx, ny, nz, sx, sy, sz):
+    """F_i = cn (Δv·n) n + ct (I − nn) Δv and its tangential part."""
+    s_n = sx * nx + sy * ny + sz * nz
+    tx = ct * (sx - s_n * nx)
+    ty = ct * (sy - s_n * ny)
+    tz = ct * (sz - s_n * nz)
+    return cn * s_n * nx + tx, cn * s_n * ny + ty, cn * s_n * nz + tz, tx, ty, tz
+
+
+@njit(cache=True)
+def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, out):
+    """out = R · x for a 6N vector x stored as (N, 6): velocities [:, :3], spins [:, 3:].
+
+    R = diag(6π η_f a_i, 8π η_f a_i³) + Σ_pairs Bᵀ C B: the pair force on i for a motion x is
+    F_i = C Δv with Δv = x_j − x_i − (a_i ω_i + a_j ω_j) × n, and R x holds minus the pair forces
+    and torques (−F_i, +F_i, −a_i n × F_i^t, −a_j n × F_i^t) (code_force, code_force · a).
+    """
+    n = x.shape[0]
+    for i in range(n):
+        a = radius[i]
+        zeta = 6.0 * math.pi * eta_f * a
+        zeta_r = 8.0 * math.pi * eta_f * a * a * a
+        for c in range(3):
+            out[i, c] = zeta * x[i, c]
+            out[i, 3 + c] = zeta_r * x[i, 3 + c]
+    for p in range(n_pairs):
+        cn = coef_n[p]
+        ct = coef_t[p]
+        if cn == 0.0 and ct == 0.0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        a_i = radius[i]
+        a_j = radius[j]
+        nx = normal[p, 0]
+        ny = normal[p, 1]
+        nz = normal[p, 2]
+        wx = a_i * x[i, 3] + a_j * x[j, 3]
+        wy = a_i * x[i, 4] + a_j * x[j, 4]
+        wz = a_i * x[i, 5] + a_j * x[j, 5]
+        sx = x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
+        sy = x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
+        sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, nx, ny, nz, sx, sy, sz)
+        mx = ny * tz - nz * ty
+        my = nz * tx - nx * tz
+        mz = nx * ty - ny * tx
+        fk.scatter_pair(out, out, 3, i, j, a_i, a_j, -1.0, fx, fy, fz, mx, my, mz)
+
+
+@njit(cache=True)
+def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n, coef_t, shear_rate, out):
+    """Add the pair forces and torques of the affine motion (U∞, Ω∞) to ``out`` (N, 6).
+
+    Δv∞ = shear_rate dy x̂ − (a_i + a_j) Ω∞ × n with Ω∞ = −shear_rate/2 ẑ and dy the y component of
+    the nearest-image separation (which carries the Lees–Edwards velocity jump).
+    """
+    for p in range(n_pairs):
+        cn = coef_n[p]
+        ct = coef_t[p]
+        if cn == 0.0 and ct == 0.0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        a_i = radius[i]
+        a_j = radius[j]
+        nx = normal[p, 0]
+        ny = normal[p, 1]
+        nz = normal[p, 2]
+        half = 0.5 * shear_rate * (a_i + a_j)
+        # Ω∞ × n = (shear_rate/2)(n_y, −n_x, 0)
+        sx = shear_rate * distance[p] * ny - half * ny
+        sy = half * nx
+        sz = 0.0
+        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, nx, ny, nz, sx, sy, sz)
+        mx = ny * tz - nz * ty
+        my = nz * tx - nx * tz
+        mz = nx * ty - ny * tx
+        fk.scatter_pair(out, out, 3, i, j, a_i, a_j, 1.0, fx, fy, fz, mx, my, mz)

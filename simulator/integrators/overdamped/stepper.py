@@ -1,0 +1,572 @@
+"""The overdamped (St → 0) integrator: solve R·(U − U∞) = F each substep by preconditioned CG.
+
+The resistance operator R is in :mod:`.resistance`, its preconditioners in :mod:`.preconditioners`
+and the solver in :mod:`.cg`; this module steps. R is inverted by preconditioned conjugate gradients,
+warm-started from the previous step's velocities (linearly extrapolated from the two previous
+substeps within an outer step). The preconditioner's blocks (D or D̃) are set up again at the first
+solve of an outer step, after a rebuild of the neighbour list, when a pair's coefficient has changed
+by more than a factor ``refresh_change`` (4) since the last set-up (a contact that starts or stops
+sliding or touching), and at least every ``refresh_every`` (32) solves; in between they are used
+with the current L_s (M is still SPD).
+
+Contacts and repulsion are stiff. By default (``implicit_contacts=True``) they are linearised over
+the step (linearly implicit Euler): a contact with normal stiffness k_n and (sticking) tangential
+stiffness k_t exerts at the end of a step of length δ the force k_n (h + δ Δv·n) n + k_t (ξ + δ Δv_t),
+so its stiffness enters R as extra pair resistance (δ k_n, δ k_t) of the same form as lubrication
+(and the repulsion's δ f_r/λ e^(−h/λ) in the normal part). Sliding contacts keep their Coulomb
+force explicit, except that a sliding contact whose solved slip turns back against its friction
+force is made sticking again and the system solved again (:func:`restick`); without that, explicit
+Coulomb forces chatter between ± the cap once δ k_t exceeds the pair's tangential resistance, which
+biased eta_r by up to −75 % at phi = 0.56 (docs/benchmarks/integrators.md). Then the step is limited only by
+the displacement per step. (The linearised stiffnesses act on the whole relative motion, so G(Δv∞)
+above then also carries their affine part, δ k Δv∞.) With ``implicit_contacts=False`` everything but the hydrodynamics is explicit and the step is also
+bounded by ``spring_safety`` · ζ / k over the contacts (ζ the pair's clamped lubrication plus the
+reduced drag), which with the tangential spring against the weak logarithmic shear resistance is
+about as small as the inertial step.
+
+Time: the :class:`~simulator.state.System` step is a fixed outer step Δ = ``config.time_step``
+(so t = step · Δ stays exact and the driver, checkpoints and measurements are unchanged). Each
+outer step is covered by adaptive substeps δ ≤ ``max_displacement`` · a_min / v, v = 2 max|u − U∞| +
+shear_rate · r_max (r_max the largest centre distance of an interacting pair; the velocities of the
+last solve; spins slide surfaces but do not change gaps and are left out), equal in length within
+an outer step. Per substep: solve W at the current positions; record the lubrication stress
+with the solved velocities; move (explicit Euler) and wrap; re-evaluate contact and repulsion at the
+new positions with ``forces.pair_forces`` (which advances the Cundall–Strack history by δ Δv_t with
+the solved velocities, re-projects and caps it, exactly as in the inertial scheme) and record their
+stress. Stresses are weighted by δ/Δ so that each outer step adds one time-averaged evaluation to
+``system.stress`` (``counters[C_STRESS_STEPS]`` += 1), as :mod:`simulator.measure` expects.
+``system.force``/``system.torque`` hold the explicit pair forces (contact + repulsion) of the
+current state; ``system.vel``/``system.omega`` the last solved velocities (lab frame).
+
+The Stokes number and the masses are not used: this is the St → 0 limit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from simulator import body_forces as bf
+from simulator import forces as fk
+from simulator.box import wrap_particle
+from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, Integrator, grow_list, list_arrays, particles_of,
+                                        rebuild_list, run_arrays, start_list)
+from simulator.integrators.overdamped.cg import solve_resistance
+from simulator.integrators.overdamped.preconditioners import PRECONDITIONERS, coefficients_changed, prepare_preconditioner
+from simulator.integrators.overdamped.resistance import slip_force, background_forces, pair_coefficients, pair_geometry
+from simulator.neighbours import needs_rebuild
+from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
+
+TOLERANCE = 1e-4
+"""Default CG stopping rule: |b − R W| <= TOLERANCE |b| (Euclidean norm over the 6N force/torque entries).
+At phi = 0.56 the window means of eta_r and n_fc do not change between 1e-3 and 1e-6 (docs/benchmarks/integrators.md)."""
+
+MAX_DISPLACEMENT = 5e-4
+"""Default largest relative displacement of a near pair per substep, in units of a. At phi = 0.56,
+sigma* ~ 7 (docs/benchmarks/integrators.md) it is both the cheapest and within 1.5 % of the converged eta_r:
+larger substeps need disproportionately more CG iterations (the contact stiffness δ k grows)."""
+
+SPRING_SAFETY = 0.5
+"""Explicit-contact mode: δ <= SPRING_SAFETY · ζ / k for every contact (and repulsive) pair."""
+
+PRECONDITIONER = "dilu"
+"""Default CG preconditioner (see :data:`PRECONDITIONERS`)."""
+
+DEFLATE = True
+"""Default: solve the three uniform translations exactly inside CG (see :func:`solve_resistance`)."""
+
+REFRESH_EVERY = 32
+"""Default: the preconditioner's blocks are set up again after at most this many CG solves."""
+
+REFRESH_CHANGE = 4.0
+"""Default: the preconditioner's blocks are also set up again when a pair's coefficient (ζ + δ k,
+normal or tangential) has changed by more than this factor since the last set-up (a contact that
+starts or stops sliding or touching), or when the neighbour list was rebuilt (see
+:func:`coefficients_changed`). 2 instead of 4 set it up more often at
+N = 500, k_n = 1e7 (every 1.9 against 2.3 solves) for the same iterations and 10 % more time
+(docs/benchmarks/integrators.md)."""
+
+STRONG = 25.0
+"""Default: the Gauss–Seidel and DILU sweeps couple only pairs with a resistance of at least this
+many times the drag 6π η_f a' (see :func:`pair_incidence`; 0: all pairs)."""
+
+MAX_ITERATIONS = 2000
+"""CG iterations per solve before giving up (counted in ``work[W_UNCONVERGED]``)."""
+
+# Entries of the diagnostics vector ``OverdampedImplicit.work`` (not physics state, not checkpointed).
+W_SUBSTEPS = 0
+W_ITERATIONS = 1
+W_UNCONVERGED = 2
+W_MIDSTEP_OVERFLOWS = 3
+W_RESTICKS = 4
+W_REFRESHES = 5
+N_WORK = 6
+
+RESTICK_ROUNDS = 3
+"""Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# pair geometry and coefficients
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zeta_n, zeta_t, shear_rate, weight, stress):
+    """Add weight · Σ r_ij ⊗ F_i of the lubrication at the velocities U∞ + x to ``stress[S_LUBRICATION]``.
+
+    The same force as ``forces.pair_forces``: F_i = ζ_n (u_ij·n) n + ζ_t (I − nn) Δv with the
+    lab-frame (affine plus disturbance) velocities.
+    """
+    for p in range(n_pairs):
+        zn = zeta_n[p]
+        zt = zeta_t[p]
+        if zn == 0.0 and zt == 0.0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        a_i = radius[i]
+        a_j = radius[j]
+        nx = normal[p, 0]
+        ny = normal[p, 1]
+        nz = normal[p, 2]
+        d = distance[p]
+        half = 0.5 * shear_rate * (a_i + a_j)
+        wx = a_i * x[i, 3] + a_j * x[j, 3]
+        wy = a_i * x[i, 4] + a_j * x[j, 4]
+        wz = a_i * x[i, 5] + a_j * x[j, 5]
+        sx = shear_rate * d * ny - half * ny + x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
+        sy = half * nx + x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
+        sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+        fx, fy, fz, tx, ty, tz = slip_force(zn, zt, nx, ny, nz, sx, sy, sz)
+        dx = d * nx
+        dy = d * ny
+        dz = d * nz
+        row = fk.S_LUBRICATION
+        stress[row, 0] += weight * dx * fx
+        stress[row, 1] += weight * dy * fy
+        stress[row, 2] += weight * dz * fz
+        stress[row, 3] += weight * dx * fy
+        stress[row, 4] += weight * dx * fz
+        stress[row, 5] += weight * dy * fz
+
+
+@njit(cache=True)
+def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, stiff_t, k_t, shear_rate):
+    """Give back the tangential stiffness k_t to sliding contacts whose solved slip reverses.
+
+    A sliding contact keeps its Coulomb force k_t ξ (at the cap) explicit in the solve. If the solved
+    slip Δv_t of the pair (affine plus disturbance) points against ξ, the contact is unloading and
+    should stick: kept explicit, it would slide back by δ |Δv_t|, overshoot its elastic range
+    |ξ| = μ_p |F_n| / k_t whenever δ k_t exceeds the pair's tangential resistance, and chatter
+    between ± the cap. Returns the number of contacts switched (the caller then solves again).
+    """
+    changed = 0
+    for p in range(n_pairs):
+        if sliding[p] == 0 or stiff_t[p] != 0.0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        a_i = radius[i]
+        a_j = radius[j]
+        d = distance[p]
+        if d >= a_i + a_j:
+            continue
+        nx = normal[p, 0]
+        ny = normal[p, 1]
+        nz = normal[p, 2]
+        half = 0.5 * shear_rate * (a_i + a_j)
+        wx = a_i * x[i, 3] + a_j * x[j, 3]
+        wy = a_i * x[i, 4] + a_j * x[j, 4]
+        wz = a_i * x[i, 5] + a_j * x[j, 5]
+        sx = shear_rate * d * ny - half * ny + x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
+        sy = half * nx + x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
+        sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+        # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ
+        if sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2] < 0.0:
+            stiff_t[p] = k_t
+            changed += 1
+    return changed
+
+
+# ---------------------------------------------------------------------------------------------
+# the step
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True)
+def explicit_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, sub_params, params, flags,
+                    explicit_flags, dt, force, torque, scratch_stress, stress, weight, stats):
+    """Contact and repulsion forces of the current state into ``force``/``torque`` (overwritten).
+
+    Calls ``forces.pair_forces`` without lubrication and with the step ``dt`` (the Cundall–Strack
+    history advances by dt · Δv_t of the given velocities), adding weight × their stress to
+    ``stress``.
+    """
+    for c in range(sub_params.shape[0]):
+        sub_params[c] = params[c]
+    sub_params[fk.P_DT] = dt
+    for c in range(flags.shape[0]):
+        explicit_flags[c] = flags[c]
+    explicit_flags[fk.F_LUBRICATION] = 0
+    force[:, :] = 0.0
+    torque[:, :] = 0.0
+    scratch_stress[:, :] = 0.0
+    fk.pair_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs[0], xi, sliding, sub_params, explicit_flags,
+                   force, torque, scratch_stress, stats)
+    for row in range(scratch_stress.shape[0]):
+        if row == fk.S_LUBRICATION:
+            continue
+        for c in range(scratch_stress.shape[1]):
+            stress[row, c] += weight * scratch_stress[row, c]
+
+
+class SolverScratch(NamedTuple):
+    """The work arrays of the overdamped kernel (per particle, per list pair, and its diagnostics
+    ``work``), as one argument; allocated once, again only when the list grows."""
+
+    external: np.ndarray
+    x: np.ndarray
+    previous: np.ndarray
+    b: np.ndarray
+    r: np.ndarray
+    z: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    factor: np.ndarray
+    start: np.ndarray
+    order: np.ndarray
+    tmp: np.ndarray
+    normal: np.ndarray
+    distance: np.ndarray
+    zeta_n: np.ndarray
+    zeta_t: np.ndarray
+    stiff_n: np.ndarray
+    stiff_t: np.ndarray
+    coef_n: np.ndarray
+    coef_t: np.ndarray
+    refresh_n: np.ndarray
+    refresh_t: np.ndarray
+    sub_params: np.ndarray
+    explicit_flags: np.ndarray
+    scratch_stress: np.ndarray
+    work: np.ndarray
+
+
+class SolverSettings(NamedTuple):
+    """The numerical settings of :class:`OverdampedImplicit`, as one kernel argument."""
+
+    tolerance: float
+    max_iterations: int
+    max_displacement: float
+    implicit_contacts: bool
+    spring_safety: float
+    preconditioner: int
+    deflate: bool
+    refresh_every: int
+    refresh_change: float
+    strong: float
+
+
+@njit(cache=True)
+def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overlap_abort):
+    pos, vel, omega, radius, mass, inertia, orientation, disp, force, torque = particles
+    pair_i, pair_j, xi, sliding, n_pairs = lists.pair_i, lists.pair_j, lists.xi, lists.sliding, lists.n_pairs
+    skin = lists.skin
+    params, flags, counters, stress, stats, seed, tumble_steps, max_range = run
+    (external, x, previous, b, r, z, p, q, factor, start, order, tmp, normal, distance, zeta_n, zeta_t, stiff_n,
+     stiff_t, coef_n, coef_t, refresh_n, refresh_t, sub_params, explicit_flags, scratch_stress, work) = scratch
+    (tolerance, max_iterations, max_displacement, implicit_contacts, spring_safety, preconditioner, deflate,
+     refresh_every, refresh_change, strong) = settings
+    n = pos.shape[0]
+    big_dt = params[fk.P_DT]
+    shear_rate = params[fk.P_SHEAR]
+    box_length = params[fk.P_L]
+    eta_f = params[fk.P_ETA]
+    use_activity = flags[fk.F_ACTIVITY] != 0
+    use_friction = flags[fk.F_FRICTION] != 0
+    k_t = params[fk.P_KT]
+    a_min = radius[0]
+    for i in range(n):
+        a_min = min(a_min, radius[i])
+    pending_overflow = False
+    for s in range(n_steps):
+        step = counters[C_STEP]
+        since = (step - counters[C_STEP_AT_BUILD]) * big_dt
+        # look ahead over the whole outer step so that a rebuild mid-step is rare
+        if needs_rebuild(pos, vel, disp, shear_rate, since, big_dt, max_range, skin):
+            if not rebuild_list(particles, lists, run):
+                return OVERFLOW, s
+        # disturbance velocities of the last solve: the warm start
+        for i in range(n):
+            x[i, 0] = vel[i, 0] - shear_rate * pos[i, 1]
+            x[i, 1] = vel[i, 1]
+            x[i, 2] = vel[i, 2]
+            x[i, 3] = omega[i, 0]
+            x[i, 4] = omega[i, 1]
+            x[i, 5] = omega[i, 2] + 0.5 * shear_rate
+        elapsed = 0.0
+        t0 = step * big_dt
+        have_previous = False
+        previous_dt = 1.0
+        since_refresh = refresh_every  # the first solve of an outer step sets the preconditioner up
+        builds_at_refresh = counters[C_BUILDS]
+        while elapsed < big_dt:
+            n_pair = n_pairs[0]
+            rate_limit = pair_geometry(pos, radius, pair_i, pair_j, n_pair, sliding, params, flags, normal, distance,
+                                       zeta_n, zeta_t, stiff_n, stiff_t)
+            # step size from the displacement bound (and the springs when they are explicit)
+            # (spins slide surfaces past each other but do not change gaps: they do not enter)
+            v_max = 0.0
+            for i in range(n):
+                v2 = x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] + x[i, 2] * x[i, 2]
+                if v2 > v_max:
+                    v_max = v2
+            speed = 2.0 * math.sqrt(v_max) + shear_rate * max_range
+            dt_max = max_displacement * a_min / speed if speed > 0.0 else big_dt
+            if not implicit_contacts:
+                dt_max = min(dt_max, spring_safety * rate_limit)
+            remaining = big_dt - elapsed
+            pieces = math.ceil(remaining / dt_max * (1.0 - 1e-12))
+            if pieces < 1:
+                pieces = 1
+            dt = remaining / pieces
+            if pieces == 1:
+                dt = remaining
+            pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, dt if implicit_contacts else 0.0, coef_n, coef_t)
+            # warm start: the last solution, linearly extrapolated from the one before within an outer step
+            # (the outer step starts from the stored velocities alone, so runs do not depend on chunking)
+            if have_previous:
+                for i in range(n):
+                    for c in range(6):
+                        current = x[i, c]
+                        x[i, c] = current + (current - previous[i, c]) * (dt / previous_dt)
+                        previous[i, c] = current
+            else:
+                for i in range(n):
+                    for c in range(6):
+                        previous[i, c] = x[i, c]
+            have_previous = True
+            previous_dt = dt
+            work[W_SUBSTEPS] += 1
+            for attempt in range(RESTICK_ROUNDS + 1):
+                # right-hand side: explicit pair forces, activity, external, and the background flow
+                for i in range(n):
+                    for c in range(3):
+                        b[i, c] = force[i, c] + external[i, c]
+                        b[i, 3 + c] = torque[i, c] + external[i, 3 + c]
+                # the body forces but the drag, which is in R (simulator.body_forces)
+                mean_x, mean_y, mean_z = bf.driving_means(orientation, flags)
+                for i in range(n):
+                    bf.add_driving_forces(i, orientation, mean_x, mean_y, mean_z, params, flags, b)
+                background_forces(radius, pair_i, pair_j, n_pair, normal, distance, coef_n, coef_t, shear_rate, b)
+                refresh = (since_refresh >= refresh_every or counters[C_BUILDS] != builds_at_refresh
+                           or coefficients_changed(n_pair, coef_n, coef_t, refresh_n, refresh_t, refresh_change))
+                if refresh:
+                    since_refresh = 0
+                    builds_at_refresh = counters[C_BUILDS]
+                    for k in range(n_pair):
+                        refresh_n[k] = coef_n[k]
+                        refresh_t[k] = coef_t[k]
+                    work[W_REFRESHES] += 1
+                since_refresh += 1
+                prepare_preconditioner(preconditioner, refresh, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                                       factor, start, order, tmp)
+                its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                                       preconditioner, deflate, factor, start, order, r, z, p, q, tmp,
+                                       tolerance, max_iterations)
+                if its < 0:
+                    work[W_UNCONVERGED] += 1
+                    work[W_ITERATIONS] += max_iterations
+                else:
+                    work[W_ITERATIONS] += its
+                if not (implicit_contacts and use_friction) or attempt == RESTICK_ROUNDS:
+                    break
+                # sliding contacts whose slip turned back against the friction stick again (see restick)
+                if restick(x, radius, pair_i, pair_j, n_pair, normal, distance, xi, sliding, stiff_t, k_t, shear_rate) == 0:
+                    break
+                work[W_RESTICKS] += 1
+                pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t)
+            weight = dt / big_dt
+            lubrication_stress(x, radius, pair_i, pair_j, n_pair, normal, distance, zeta_n, zeta_t, shear_rate, weight, stress)
+            # move with the solved velocities (explicit Euler), then wrap with the new Lees–Edwards shift
+            for i in range(n):
+                vel[i, 0] = shear_rate * pos[i, 1] + x[i, 0]
+                vel[i, 1] = x[i, 1]
+                vel[i, 2] = x[i, 2]
+                omega[i, 0] = x[i, 3]
+                omega[i, 1] = x[i, 4]
+                omega[i, 2] = x[i, 5] - 0.5 * shear_rate
+                for c in range(3):
+                    disp[i, c] += dt * x[i, c]
+                    pos[i, c] += dt * vel[i, c]
+            elapsed += dt
+            if pieces == 1:
+                elapsed = big_dt
+                shift = le_shift_at(step + 1, big_dt, shear_rate, box_length)
+            else:
+                strain = shear_rate * (t0 + elapsed)
+                shift = (strain - math.floor(strain)) * box_length
+            params[fk.P_SHIFT] = shift
+            for i in range(n):
+                wrap_particle(pos, vel, i, box_length, shift, shear_rate)
+            # a list that might miss a pair during the next substep is rebuilt now
+            since = (step - counters[C_STEP_AT_BUILD]) * big_dt + elapsed
+            if elapsed < big_dt and needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
+                if not rebuild_list(particles, lists, run):
+                    # keep the old list for the rest of this outer step and grow it before the next
+                    pending_overflow = True
+                    work[W_MIDSTEP_OVERFLOWS] += 1
+            explicit_forces(pos, vel, omega, radius, pair_i, pair_j, n_pairs, xi, sliding, sub_params, params, flags,
+                            explicit_flags, dt, force, torque, scratch_stress, stress, weight, stats)
+            worst = stats[fk.STAT_MAX_REL_OVERLAP]
+            if worst > overlap_abort or not math.isfinite(worst):
+                counters[C_STEP] = step + 1
+                counters[C_STRESS_STEPS] += 1
+                return OVERLAP, s + 1
+        step += 1
+        counters[C_STEP] = step
+        counters[C_STRESS_STEPS] += 1
+        if use_activity and step % tumble_steps == 0:
+            bf.draw_orientations(seed, step // tumble_steps, orientation)
+        if pending_overflow:
+            return OVERFLOW, s + 1
+    return OK, n_steps
+
+
+class OverdampedImplicit(Integrator):
+    """Overdamped (St → 0) dynamics: velocities from R·(U − U∞) = F by preconditioned CG each substep.
+
+    Parameters
+    ----------
+    tolerance : float
+        CG relative residual |b − R W| / |b| at which a solve stops.
+    max_displacement : float
+        Largest relative displacement of a near pair per substep, in units of the smallest radius.
+    implicit_contacts : bool
+        Linearise the contact springs and the repulsion over the substep (default), or keep them
+        explicit with the step bounded by ``spring_safety`` · ζ/k.
+    spring_safety : float
+        See ``implicit_contacts``.
+    max_iterations : int
+        CG iterations per solve before giving up (the step continues with the last iterate and
+        ``work[W_UNCONVERGED]`` counts it).
+    external : (N, 6) array, optional
+        A constant external force (code_force) and torque on each particle, e.g. for tests.
+    preconditioner : {"dilu", "sgs", "jacobi"}
+        CG preconditioner (module docstring). ``preconditioner="jacobi", deflate=False,
+        refresh_every=1`` is the solver as it was before the DILU preconditioner.
+    deflate : bool
+        Solve the uniform translations exactly inside CG (:func:`solve_resistance`).
+    refresh_every, refresh_change : int, float
+        Set the preconditioner's diagonal blocks (D or the DILU pivots) up again after at most
+        ``refresh_every`` CG solves (1: every solve), or when a pair coefficient has changed by more
+        than the factor ``refresh_change`` since the last set-up (module docstring).
+    strong : float
+        The Gauss–Seidel and DILU sweeps couple the pairs with max(ζ_n + δ k_n, ζ_t + δ k_t) at least
+        ``strong`` times 6π η_f a' (0: all pairs); the others enter only through D.
+
+    Attributes
+    ----------
+    work : int64 array (N_WORK,)
+        Substeps, CG iterations, unconverged solves, mid-step list overflows, re-solves after
+        re-sticking and preconditioner set-ups since creation (diagnostics only; not part of the
+        physical state). CG solves = substeps + re-solves.
+    """
+
+    name = "overdamped"
+
+    def __init__(self, tolerance: float = TOLERANCE, max_displacement: float = MAX_DISPLACEMENT,
+                 implicit_contacts: bool = True, spring_safety: float = SPRING_SAFETY,
+                 max_iterations: int = MAX_ITERATIONS, external: np.ndarray | None = None,
+                 preconditioner: str = PRECONDITIONER, deflate: bool = DEFLATE, refresh_every: int = REFRESH_EVERY,
+                 refresh_change: float = REFRESH_CHANGE, strong: float = STRONG):
+        if not (tolerance > 0 and max_displacement > 0 and spring_safety > 0 and max_iterations >= 1):
+            raise ValueError(
+                f"OverdampedImplicit: tolerance = {tolerance}, max_displacement = {max_displacement}, "
+                f"spring_safety = {spring_safety}, max_iterations = {max_iterations}: all must be > 0")
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"OverdampedImplicit: preconditioner = {preconditioner!r}; "
+                             f"expected one of {', '.join(map(repr, PRECONDITIONERS))}")
+        self.preconditioner = preconditioner
+        self.deflate = bool(deflate)
+        if not refresh_every >= 1:
+            raise ValueError(f"OverdampedImplicit: refresh_every = {refresh_every}; must be >= 1")
+        self.refresh_every = int(refresh_every)
+        if not refresh_change > 1:
+            raise ValueError(f"OverdampedImplicit: refresh_change = {refresh_change}; must be > 1")
+        self.refresh_change = float(refresh_change)
+        if not strong >= 0:
+            raise ValueError(f"OverdampedImplicit: strong = {strong}; must be >= 0")
+        self.strong = float(strong)
+        self.tolerance = float(tolerance)
+        self.max_displacement = float(max_displacement)
+        self.implicit_contacts = bool(implicit_contacts)
+        self.spring_safety = float(spring_safety)
+        self.max_iterations = int(max_iterations)
+        self.external = None if external is None else np.ascontiguousarray(external, dtype=np.float64)
+        self.work = np.zeros(N_WORK, np.int64)
+        self._scratch = None
+
+    # per-particle and per-pair work arrays, allocated once (again only when the list grows)
+    def _arrays(self, system: System) -> dict:
+        n = system.n
+        capacity = system.nlist.capacity
+        s = self._scratch
+        if s is None or s["x"].shape[0] != n:
+            s = {name: np.zeros((n, 6)) for name in ("x", "previous", "b", "r", "z", "p", "q")}
+            s["factor"] = np.zeros((n, 6, 6))
+            s["start"] = np.zeros(n + 1, np.int64)
+            s["tmp"] = np.zeros((16, 6))
+            s["sub_params"] = np.zeros(fk.N_PARAMS)
+            s["explicit_flags"] = np.zeros(fk.N_FLAGS, np.int64)
+            s["scratch_stress"] = np.zeros((3, 6))
+            s["capacity"] = -1
+            if self.external is None:
+                s["external"] = np.zeros((n, 6))
+            else:
+                if self.external.shape != (n, 6):
+                    raise ValueError(f"external force of shape {self.external.shape}; expected ({n}, 6)")
+                s["external"] = self.external
+        if s["capacity"] != capacity:
+            s["normal"] = np.zeros((capacity, 3))
+            s["order"] = np.zeros(capacity, np.int64)
+            for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "coef_n", "coef_t", "refresh_n", "refresh_t"):
+                s[name] = np.zeros(capacity)
+            s["capacity"] = capacity
+        self._scratch = s
+        return s
+
+    def _refuse_unsupported(self, system: System) -> None:
+        # the explicit kernel runs with lubrication off here, so a rotational couple would be dropped silently
+        if system.flags[fk.F_ROTATION]:
+            raise NotImplementedError(
+                "the overdamped integrator has no rotational ('pump') lubrication in its resistance matrix yet; "
+                "run with integrator = 'inertial' or lubrication_rotation = False")
+
+    def prepare(self, system: System) -> None:
+        self._refuse_unsupported(system)
+        nl = start_list(system)
+        s = self._arrays(system)
+        # contact forces of the initial state; dt = 0 leaves the history as it is
+        explicit_forces(system.pos, system.vel, system.omega, system.radius, nl.pair_i, nl.pair_j, nl.n_pairs,
+                        nl.xi, nl.sliding, s["sub_params"], system.params, system.flags, s["explicit_flags"], 0.0,
+                        system.force, system.torque, s["scratch_stress"], np.zeros((3, 6)), 0.0, np.zeros(fk.N_STATS))
+
+    def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        self._refuse_unsupported(system)
+        return super().advance(system, n_steps, overlap_abort)
+
+    def run_kernel(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
+        nl = system.nlist
+        # headroom, so that a rebuild in the middle of an outer step practically never overflows
+        if nl.n_pairs[0] > 0.8 * nl.capacity:
+            nl = grow_list(system)
+        s = self._arrays(system)
+        scratch = SolverScratch(**{name: s[name] for name in SolverScratch._fields if name != "work"}, work=self.work)
+        settings = SolverSettings(self.tolerance, self.max_iterations, self.max_displacement, self.implicit_contacts,
+                                  self.spring_safety, PRECONDITIONERS[self.preconditioner], self.deflate,
+                                  self.refresh_every, self.refresh_change, self.strong)
+        return _advance_overdamped(particles_of(system), list_arrays(nl), run_arrays(system), scratch, settings,
+                                   n_steps, overlap_abort)
