@@ -208,3 +208,17 @@ def test_cli_refuses_a_bad_strain_or_rate_in_one_line(tmp_path, capsys, options,
 def test_a_run_ends_exactly_at_the_strain_asked():
     ds = simulate(SimulationConfig(**{**SMALL, "strain": 0.03}), progress=False)
     np.testing.assert_allclose(ds["strain"].values[-1], 0.03, rtol=1e-12)
+
+
+def test_the_integrator_registry_is_the_one_list_of_names():
+    from simulator import config as config_module
+    from simulator.integrators import INTEGRATORS, integrator_class, integrator_for
+    from simulator.integrators.base import Integrator
+
+    assert config_module.INTEGRATORS is INTEGRATORS
+    for name in INTEGRATORS:
+        cls = integrator_class(name)
+        assert issubclass(cls, Integrator) and cls.name == name
+        assert isinstance(integrator_for(name), cls)
+    with pytest.raises(ValueError, match="integrator = 'leapfrog'"):
+        SimulationConfig(phi=0.5, integrator="leapfrog")

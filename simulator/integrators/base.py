@@ -55,15 +55,16 @@ class Integrator(abc.ABC):
         -------
         status : int
             ``OK``; ``OVERFLOW`` (the neighbour list needs more room: grow it and call again; the
-            state is consistent); or ``OVERLAP`` (a pair overlapped by more than
-            ``overlap_abort`` times its smaller radius: the state is not trustworthy).
+            state is consistent); ``OVERLAP`` (a pair overlapped by more than ``overlap_abort``
+            times its smaller radius: the state is not trustworthy); or ``UNSTABLE`` (an explicit
+            integrator's step oscillates: its dt is above the stability limit).
         steps_done : int
         """
 
     def advance(self, system: System, n_steps: int, overlap_abort: float) -> tuple[int, int]:
         """Advance by ``n_steps`` steps, growing the neighbour list whenever it overflows.
 
-        Returns ``(OK, n_steps)``, or ``(OVERLAP, steps_done)`` (see :meth:`run_kernel`).
+        Returns ``(OK, n_steps)``, or ``(OVERLAP or UNSTABLE, steps_done)`` (see :meth:`run_kernel`).
         """
         done = 0
         while done < n_steps:
