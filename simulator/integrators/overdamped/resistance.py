@@ -133,6 +133,20 @@ def slip_force(cn, ct, nx, ny, nz, sx, sy, sz):
 
 
 @njit(cache=True)
+def lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate):
+    """Δv of the pair (i, j) at distance ``d`` along n for the lab-frame motion U∞ + x: the
+    affine part shear_rate d n_y x̂ − (a_i + a_j) Ω∞ × n plus x_j − x_i − (a_i ω_i + a_j ω_j) × n."""
+    half = 0.5 * shear_rate * (a_i + a_j)
+    wx = a_i * x[i, 3] + a_j * x[j, 3]
+    wy = a_i * x[i, 4] + a_j * x[j, 4]
+    wz = a_i * x[i, 5] + a_j * x[j, 5]
+    sx = shear_rate * d * ny - half * ny + x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
+    sy = half * nx + x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
+    sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+    return sx, sy, sz
+
+
+@njit(cache=True)
 def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, out):
     """out = R · x for a 6N vector x stored as (N, 6): velocities [:, :3], spins [:, 3:].
 

@@ -56,7 +56,8 @@ from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, Integrator, grow_
                                         rebuild_list, run_arrays, start_list)
 from simulator.integrators.overdamped.cg import solve_resistance
 from simulator.integrators.overdamped.preconditioners import PRECONDITIONERS, coefficients_changed, prepare_preconditioner
-from simulator.integrators.overdamped.resistance import slip_force, background_forces, pair_coefficients, pair_geometry
+from simulator.integrators.overdamped.resistance import (background_forces, lab_slip, pair_coefficients, pair_geometry,
+                                                         slip_force)
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
@@ -134,13 +135,7 @@ def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zet
         ny = normal[p, 1]
         nz = normal[p, 2]
         d = distance[p]
-        half = 0.5 * shear_rate * (a_i + a_j)
-        wx = a_i * x[i, 3] + a_j * x[j, 3]
-        wy = a_i * x[i, 4] + a_j * x[j, 4]
-        wz = a_i * x[i, 5] + a_j * x[j, 5]
-        sx = shear_rate * d * ny - half * ny + x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
-        sy = half * nx + x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
-        sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+        sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
         fx, fy, fz, tx, ty, tz = slip_force(zn, zt, nx, ny, nz, sx, sy, sz)
         dx = d * nx
         dy = d * ny
@@ -178,13 +173,7 @@ def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, s
         nx = normal[p, 0]
         ny = normal[p, 1]
         nz = normal[p, 2]
-        half = 0.5 * shear_rate * (a_i + a_j)
-        wx = a_i * x[i, 3] + a_j * x[j, 3]
-        wy = a_i * x[i, 4] + a_j * x[j, 4]
-        wz = a_i * x[i, 5] + a_j * x[j, 5]
-        sx = shear_rate * d * ny - half * ny + x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
-        sy = half * nx + x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
-        sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
+        sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
         # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ
         if sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2] < 0.0:
             stiff_t[p] = k_t
