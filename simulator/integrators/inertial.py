@@ -69,7 +69,9 @@ PAIR_SUMS = {"scatter": PAIR_SCATTER, "gather": PAIR_GATHER, "unchunked": PAIR_U
 threads) give the same result bit for bit (:mod:`simulator.integrators.pair_sums`); ``unchunked`` is the loop
 of :func:`simulator.forces.pair_forces`, serial, with every pair's virial added to the stress in
 turn: the same trajectory bit for bit, stresses that differ at round-off. It was the only loop
-before threads and stays as the baseline of ``benchmarks/bench_parallel.py``."""
+before threads and stays as the reference of the thread tests (``tests/test_sim_parallel.py``) and
+the baseline of ``benchmarks/bench_parallel.py``, whose published table it regenerates. No
+configuration, command or sweep reaches it: runs use ``scatter`` on one thread, ``gather`` on more."""
 
 
 @njit(cache=True)

@@ -133,6 +133,14 @@ def slip_force(cn, ct, nx, ny, nz, sx, sy, sz):
 
 
 @njit(cache=True)
+def pair_frame(p, pair_i, pair_j, radius, normal):
+    """List pair ``p``: its particles, their radii and its unit vector n (from :func:`pair_geometry`)."""
+    i = pair_i[p]
+    j = pair_j[p]
+    return i, j, radius[i], radius[j], normal[p, 0], normal[p, 1], normal[p, 2]
+
+
+@njit(cache=True)
 def lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate):
     """Δv of the pair (i, j) at distance ``d`` along n for the lab-frame motion U∞ + x: the
     affine part shear_rate d n_y x̂ − (a_i + a_j) Ω∞ × n plus x_j − x_i − (a_i ω_i + a_j ω_j) × n."""
@@ -167,13 +175,7 @@ def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t,
         ct = coef_t[p]
         if cn == 0.0 and ct == 0.0:
             continue
-        i = pair_i[p]
-        j = pair_j[p]
-        a_i = radius[i]
-        a_j = radius[j]
-        nx = normal[p, 0]
-        ny = normal[p, 1]
-        nz = normal[p, 2]
+        i, j, a_i, a_j, nx, ny, nz = pair_frame(p, pair_i, pair_j, radius, normal)
         wx = a_i * x[i, 3] + a_j * x[j, 3]
         wy = a_i * x[i, 4] + a_j * x[j, 4]
         wz = a_i * x[i, 5] + a_j * x[j, 5]
@@ -199,13 +201,7 @@ def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n,
         ct = coef_t[p]
         if cn == 0.0 and ct == 0.0:
             continue
-        i = pair_i[p]
-        j = pair_j[p]
-        a_i = radius[i]
-        a_j = radius[j]
-        nx = normal[p, 0]
-        ny = normal[p, 1]
-        nz = normal[p, 2]
+        i, j, a_i, a_j, nx, ny, nz = pair_frame(p, pair_i, pair_j, radius, normal)
         half = 0.5 * shear_rate * (a_i + a_j)
         # Ω∞ × n = (shear_rate/2)(n_y, −n_x, 0)
         sx = shear_rate * distance[p] * ny - half * ny

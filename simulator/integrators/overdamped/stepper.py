@@ -56,8 +56,8 @@ from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, Integrator, grow_
                                         rebuild_list, run_arrays, start_list)
 from simulator.integrators.overdamped.cg import solve_resistance
 from simulator.integrators.overdamped.preconditioners import PRECONDITIONERS, coefficients_changed, prepare_preconditioner
-from simulator.integrators.overdamped.resistance import (background_forces, lab_slip, pair_coefficients, pair_geometry,
-                                                         slip_force)
+from simulator.integrators.overdamped.resistance import (background_forces, lab_slip, pair_coefficients, pair_frame,
+                                                         pair_geometry, slip_force)
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at
 
@@ -127,13 +127,7 @@ def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zet
         zt = zeta_t[p]
         if zn == 0.0 and zt == 0.0:
             continue
-        i = pair_i[p]
-        j = pair_j[p]
-        a_i = radius[i]
-        a_j = radius[j]
-        nx = normal[p, 0]
-        ny = normal[p, 1]
-        nz = normal[p, 2]
+        i, j, a_i, a_j, nx, ny, nz = pair_frame(p, pair_i, pair_j, radius, normal)
         d = distance[p]
         sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
         fx, fy, fz, tx, ty, tz = slip_force(zn, zt, nx, ny, nz, sx, sy, sz)
@@ -426,6 +420,13 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
 
 class OverdampedImplicit(Integrator):
     """Overdamped (St → 0) dynamics: velocities from R·(U − U∞) = F by preconditioned CG each substep.
+
+    Runs (:func:`simulator.simulate`, the command line, sweeps) always use the defaults. The
+    other values of ``implicit_contacts``, ``preconditioner``, ``deflate`` and ``refresh_every``
+    are the earlier solvers, kept so that ``benchmarks/bench_integrators.py`` and
+    ``benchmarks/bench_overdamped_stiffness.py`` can repeat the comparisons of
+    docs/benchmarks/integrators.md and the tests can check the solvers against each other;
+    ``external`` is a test hook (a known right-hand side).
 
     Parameters
     ----------
