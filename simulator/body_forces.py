@@ -5,7 +5,7 @@ that every integrator calls.
   The inertial integrator adds it explicitly; the overdamped one has it on the diagonal of its
   resistance matrix (:mod:`simulator.integrators.overdamped.resistance`).
 * Driving forces that do not depend on the velocities (:func:`add_driving_forces`): the
-  run-and-tumble activity F_i^a = f_a (e_i − mean e) (docs/physics_conventions.md), whose
+  run-and-tumble activity F_i^a = f_a (e_i − mean e) (docs/model.md), whose
   directions are redrawn every persistence time by a counter-based hash
   (:func:`draw_orientations`). Both integrators add them explicitly.
 
@@ -90,7 +90,7 @@ def _splitmix64(x):
 
 @njit(cache=True)
 def draw_orientations(seed, tumble, orientation):
-    """Run-and-tumble directions for tumble number ``tumble``: each component ±1 (PHYSICS.md 2.5).
+    """Run-and-tumble directions for tumble number ``tumble``: each component ±1 (docs/model.md).
 
     A counter-based hash of (seed, tumble, particle, component), so a restart needs no generator
     state and the draw does not depend on how the run was split into chunks.

@@ -10,8 +10,8 @@
 first asked for), so the configuration can read the names without compiling or importing the
 simulator's state.
 
-Layout: :mod:`.base` (status codes, the :class:`~simulator.integrators.base.Integrator` interface,
-neighbour-list helpers), :mod:`.inertial`, :mod:`.pair_sums` (the inertial pair sums, serial and
+Layout: :mod:`.base` (status codes, the :class:`~simulator.integrators.base.Integrator` interface, the
+neighbour-list functions), :mod:`.inertial`, :mod:`.pair_sums` (the inertial pair sums, serial and
 threaded), and :mod:`.overdamped` (``resistance``, ``preconditioners``, ``cg``, ``stepper``). Every
 integrator takes the pair forces of :mod:`simulator.forces` and the body forces of
 :mod:`simulator.body_forces`.

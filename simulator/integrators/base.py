@@ -1,5 +1,5 @@
 """What every integrator shares: the kernels' status codes, the :class:`Integrator` interface and
-the neighbour-list helpers of the stepping loops.
+the neighbour-list functions of the stepping loops.
 
 An integrator advances a :class:`~simulator.state.System` by whole steps and never allocates per
 step. A new integrator implements :meth:`Integrator.prepare` and :meth:`Integrator.run_kernel`,

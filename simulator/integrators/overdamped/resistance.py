@@ -1,6 +1,6 @@
 """The resistance operator R of the overdamped integrator, applied matrix-free pair by pair.
 
-In the St → 0 limit (docs/physics_conventions.md) every particle is force- and torque-free at every
+In the St → 0 limit (docs/model.md) every particle is force- and torque-free at every
 instant:
 
     drag(U) + lubrication(U) + contact + repulsion + activity = 0,
