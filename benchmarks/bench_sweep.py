@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the toy runner lives with the tests
 
-from scalingrheo.collect import collect_runs  # noqa: E402
+from scalingrheo.importers.collect import collect_runs  # noqa: E402
 from scalingrheo.steady import steady_state  # noqa: E402
 from simulator.sweep import Sweep, run_sweep  # noqa: E402
 from test_sweep_runners import ar1_runner  # noqa: E402

@@ -52,7 +52,24 @@ OPTIONAL_DEFAULTS = {"lubrication_rotation": False}
 
 
 class ConfigError(ValueError):
-    """A simulation configuration is invalid; the message lists every bad field."""
+    """A simulation configuration is invalid; the message lists every bad field.
+
+    Attributes
+    ----------
+    problems : list of str
+        One sentence per bad field (a single string is one problem, said in full).
+    """
+
+    def __init__(self, problems: str | list[str]):
+        if isinstance(problems, str):  # one problem said in full
+            self.problems = [problems]
+            super().__init__(problems)
+            return
+        self.problems = list(problems)
+        if len(self.problems) == 1:
+            super().__init__(f"invalid simulation configuration: {self.problems[0]}")
+        else:
+            super().__init__("invalid simulation configuration:\n  - " + "\n  - ".join(self.problems))
 
 
 @dataclass(frozen=True)
@@ -171,10 +188,8 @@ class SimulationConfig:
         need(not (self.lubrication_rotation and self.integrator == "overdamped"),
              "lubrication_rotation = True is not supported by integrator = 'overdamped' yet (its resistance "
              "matrix and preconditioner have no rotational couple); use integrator = 'inertial' or switch it off")
-        if len(problems) == 1:
-            raise ConfigError(f"invalid simulation configuration: {problems[0]}")
         if problems:
-            raise ConfigError("invalid simulation configuration:\n  - " + "\n  - ".join(problems))
+            raise ConfigError(problems)
 
     # -- derived quantities -----------------------------------------------------------------
     @property

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from scalingrheo.collect import collect_run
+from scalingrheo.importers.collect import collect_run
 from scalingrheo.flags import HUGE_VISCOSITY, point_flags, stress_flag, viscosity_flag
 from simulator.config import SimulationConfig
 from test_sweep_runners import ar1_runner

@@ -21,7 +21,7 @@ def _imported_after(statement: str) -> set[str]:
 @pytest.mark.parametrize("statement, forbidden", [
     ("import data_schema", {"scalingrheo", "simulator"}),
     ("import simulator, simulator.sweep", {"scalingrheo"}),
-    ("import scalingrheo.importers, scalingrheo.targeting, scalingrheo.collect, scalingrheo.flags", {"simulator"}),
+    ("import scalingrheo.importers, scalingrheo.targeting, scalingrheo.importers.collect, scalingrheo.flags", {"simulator"}),
 ])
 def test_no_upward_imports(statement, forbidden):
     assert not (_imported_after(statement) & forbidden)

@@ -37,7 +37,7 @@ import numpy as np
 import xarray as xr
 
 from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
-from scalingrheo.collect import collect_run, collect_runs, find_runs
+from scalingrheo.importers.collect import collect_run, collect_runs, find_runs
 
 __all__ = ["ACTIVE_SIGMA_STAR", "SIGMA_A_STAR", "build_default_flow_curves", "f_r_for_sigma_star", "plan_activity"]
 

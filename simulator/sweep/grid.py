@@ -333,9 +333,10 @@ class Sweep:
         for combo in self._combinations():
             try:
                 self._config(*combo, seed=self._seed_list()[0])
-            except (ConfigError, TypeError) as err:
-                text = str(err).replace("invalid simulation configuration:\n  - ", "").replace("\n  - ", "; ")
-                seen.setdefault(text, None)
+            except ConfigError as err:
+                seen.setdefault("; ".join(err.problems), None)
+            except TypeError as err:
+                seen.setdefault(str(err), None)
         out += [Problem("state point", text, "settings SimulationConfig accepts") for text in seen]
         return out
 
