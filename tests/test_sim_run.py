@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import xarray as xr
 
 from data_schema import RUN
 from simulator import SimulationConfig, SimulationError, make_packing, simulate
+from simulator.config import ConfigError
 from simulator import forces as fk
 from simulator.checkpoint import CheckpointError
 from simulator.integrators.inertial import InertialVerlet
@@ -190,10 +192,12 @@ def test_cli_refuses_an_unstable_time_step_in_one_line_and_writes_nothing(tmp_pa
 @pytest.mark.parametrize("options,named", [
     (["--strain", "0.001"], "the smallest strain is 0.01"),
     (["--strain", "0.015"], "nearest allowed are 0.01 and 0.02"),
-    (["--strain", "inf"], "strain = inf"),
-    (["--gamma-dot-star", "0"], "gamma_dot_star = 0"),
-    (["--gamma-dot-star", "nan"], "gamma_dot_star = nan"),
-    (["--sample-every", "nan"], "sample_every = nan"),
+    # the option types of the command line refuse these before a configuration is built (the configuration's own
+    # checks, for the same values from a TOML file or Python, are tested above)
+    (["--strain", "inf"], "--strain: inf is out of range"),
+    (["--gamma-dot-star", "0"], "--gamma-dot-star: 0 is out of range"),
+    (["--gamma-dot-star", "nan"], "--gamma-dot-star: 'nan' is not a number"),
+    (["--sample-every", "nan"], "--sample-every: 'nan' is not a number"),
 ])
 def test_cli_refuses_a_bad_strain_or_rate_in_one_line(tmp_path, capsys, options, named):
     from scalingrheo.cli import main
@@ -222,3 +226,23 @@ def test_the_integrator_registry_is_the_one_list_of_names():
         assert isinstance(integrator_for(name), cls)
     with pytest.raises(ValueError, match="integrator = 'leapfrog'"):
         SimulationConfig(phi=0.5, integrator="leapfrog")
+
+
+@pytest.mark.parametrize("settings,named", [
+    ({"strain": math.inf}, "strain = inf"),
+    ({"strain": 0.001}, "the smallest strain is 0.01"),
+    ({"sample_every": math.nan}, "sample_every = nan"),
+])
+def test_the_configuration_refuses_what_the_command_line_would(settings, named):
+    # a TOML file or a Python caller reaches SimulationConfig without the command line's option types
+    with pytest.raises(ConfigError, match=re.escape(named)) as info:
+        SimulationConfig(**{**SMALL, **settings})
+    assert len(str(info.value).splitlines()) == 1 and info.value.problems
+
+
+@pytest.mark.parametrize("gamma_dot_star", [0.0, -1.0, math.nan])
+def test_a_rate_that_is_not_positive_is_refused(gamma_dot_star):
+    from simulator.config import repulsion_for_gamma_dot_star
+
+    with pytest.raises(ConfigError, match="gamma_dot_star"):
+        repulsion_for_gamma_dot_star(gamma_dot_star)

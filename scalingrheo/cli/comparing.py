@@ -17,7 +17,6 @@ import sys
 import warnings
 from pathlib import Path
 
-from data_schema import read_dataset
 from scalingrheo.cli.fitting import _floats
 
 #: C(phi) forms compared by default.
@@ -55,6 +54,7 @@ def default_forms(flow) -> list[str]:
 def run_compare(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from data_schema import read_dataset
     from scalingrheo.comparison import compare_forms
 
     flow = read_dataset(args.data, "flow_curves")
