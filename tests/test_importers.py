@@ -897,9 +897,9 @@ def test_negative_stress_is_an_error_naming_the_cell():
 
 
 @pytest.mark.parametrize("option, message", [
-    (["--encoding", "bogus"], "encoding='bogus' is not a text encoding"),
+    (["--encoding", "bogus"], "'bogus' is not a known text encoding"),
     (["--encoding", "hex"], "encoding='hex' is not a text encoding"),
-    (["--delimiter", ";;"], "delimiter=';;': expected one character"),
+    (["--delimiter", ";;"], "';;' is not one character"),
     (["--thousands", "x"], "thousands='x'"),
     (["--geometry-factor", "-3"], "geometry_factor='-3'"),
     (["--interval", "9"], "holds 1 table(s)"),
@@ -986,3 +986,55 @@ def test_cli_directory_given_as_a_file(kind, tmp_path, capsys):
     code = main(["import", kind, str(folder), "--phi", "0.5", "-o", str(tmp_path / "x.nc")])
     err = capsys.readouterr().err
     assert code == 2 and "is a directory or a special file, not a data file" in err and "Traceback" not in err
+
+
+def test_rheocompass_one_perturbation_level_per_interval(tmp_path):
+    intervals, _ = _rheocompass_intervals()
+    volts = [0.0, 10.0, 20.0, 30.0]
+    ds = read_table(RHEOCOMPASS, phi=[0.52] * 4, perturbation=volts, perturbation_name="acoustic_voltage",
+                    perturbation_units="V")
+    expected = np.concatenate([np.full(len(rows), v) for rows, v in zip(intervals, volts)])
+    np.testing.assert_array_equal(ds["perturbation"].values, expected)
+    assert ds.attrs["perturbation_name"] == "acoustic_voltage" and ds["perturbation"].attrs["units"] == "V"
+    prov = json.loads(ds.attrs["provenance"])
+    assert [t["perturbation"] for t in prov["tables"]] == volts
+    # a chosen subset: one level per table read, in the order of interval=
+    two = read_table(RHEOCOMPASS, interval=[3, 1], phi=[0.54, 0.50], perturbation=[5.0, 0.0],
+                     perturbation_name="acoustic_voltage", perturbation_units="V")
+    assert two["perturbation"].values.tolist() == [5.0] * len(intervals[2]) + [0.0] * len(intervals[0])
+    # one number is the level of every table read
+    one = read_table(RHEOCOMPASS, phi=[0.5] * 4, perturbation=7.5, perturbation_name="acoustic_voltage", perturbation_units="V")
+    assert set(one["perturbation"].values.tolist()) == {7.5}
+    _round_trip(ds, tmp_path)
+
+
+@pytest.mark.parametrize("levels, message", [
+    ([0.0, 10.0, 20.0], "perturbation has 3 values for 4 table"),
+    ([0.0, 10.0, -20.0, 30.0], "-20.0 is not a finite number >= 0"),
+    ([0.0, 10.0, float("nan"), 30.0], "nan is not a finite number >= 0"),
+    ("0,10,20,30", "expected a number, or a list with one number per table"),
+])
+def test_per_interval_perturbation_levels_are_checked(levels, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        read_table(RHEOCOMPASS, phi=[0.52] * 4, perturbation=levels, perturbation_name="acoustic_voltage", perturbation_units="V")
+    with pytest.raises(ValueError, match="needs perturbation_name"):
+        read_table(RHEOCOMPASS, phi=[0.52] * 4, perturbation=[0.0, 1.0, 2.0, 3.0])
+
+
+def test_cli_per_interval_perturbation_values(tmp_path, capsys):
+    out = tmp_path / "acoustic.nc"
+    assert main(["import", "table", str(RHEOCOMPASS), "--phi", "0.52,0.52,0.52,0.52", "--perturbation-name",
+                 "acoustic_voltage", "--perturbation-units", "V", "--perturbation-values", "0,10,20,30", "-o", str(out)]) == 0
+    back = read_dataset(out, kind="flow_curves")
+    assert sorted(set(back["perturbation"].values.tolist())) == [0.0, 10.0, 20.0, 30.0]
+    capsys.readouterr()
+    code = main(["import", "table", str(RHEOCOMPASS), "--phi", "0.52,0.52,0.52,0.52", "--perturbation-name",
+                 "acoustic_voltage", "--perturbation-units", "V", "--perturbation-values", "0,10", "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and "perturbation has 2 values for 4 table(s)" in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if line.strip()]) == 1
+    code = main(["import", "table", str(RHEOCOMPASS), "--phi", "0.52,0.52,0.52,0.52", "--perturbation-name",
+                 "acoustic_voltage", "--perturbation-units", "V", "--perturbation-values", "0,-1,2,3", "-o", str(tmp_path / "x.nc")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--perturbation-values" in err and "Traceback" not in err
+    assert not (tmp_path / "x.nc").exists()

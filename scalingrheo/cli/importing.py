@@ -32,6 +32,12 @@ def _phi_values(text: str):
     return values[0] if len(values) == 1 else values
 
 
+def _perturbation_values(text: str):
+    """``--perturbation-values 0`` or ``--perturbation-values 0,10,20`` (one per table read)."""
+    values = [options.non_negative(v) for v in text.split(",")]
+    return values[0] if len(values) == 1 else values
+
+
 def _intervals(text: str):
     """``--interval 2``, ``--interval 1,3`` or ``--interval all``."""
     if text.strip() == "all":
@@ -78,6 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stresses and viscosities in rheometer units: real = FACTOR x reported, e.g. '(50/19)^3'")
     t.add_argument("--perturbation-name", help="named perturbation, e.g. osp_rate")
     t.add_argument("--perturbation-units", help="its unit, e.g. 1/s")
+    t.add_argument("--perturbation-values", type=_perturbation_values, metavar="P[,P...]",
+                   help="perturbation level of a table without such a column (needs --perturbation-name): one for "
+                        "the file, or one per table read, e.g. the drive voltage of each measuring interval")
     t.add_argument("--delimiter", type=options.delimiter, help="cell separator (default: sniffed); 'tab' for a tab")
     t.add_argument("--decimal", choices=(".", ","), help="decimal separator (default: guessed)")
     t.add_argument("--thousands", help="thousands separator, e.g. ',' for 1,000.5 (default: none; such numbers are refused)")
@@ -139,7 +148,7 @@ def run_table(args: argparse.Namespace) -> int:
             f, columns=columns, units=units, layout=args.layout,
             phi=args.phi, interval=args.interval, geometry_factor=args.geometry_factor,
             perturbation_name=args.perturbation_name, perturbation_units=args.perturbation_units,
-            delimiter=delimiter, decimal=args.decimal, thousands=args.thousands, skip_rows=args.skip_rows, encoding=args.encoding,
+            perturbation=args.perturbation_values, delimiter=delimiter, decimal=args.decimal, thousands=args.thousands, skip_rows=args.skip_rows, encoding=args.encoding,
             origin=args.origin, invalid=args.invalid, huge=args.huge,
         ))
     return _write(concat_flow_curves(sets), args)

@@ -21,7 +21,8 @@ lines before the tables, and decimal commas (guessed for semicolon and tab separ
 * a column named ``Action Name`` (Malvern rSpace) or ``Nr-Seg`` (HAAKE RheoWin, ``segment|point``)
   splits one table into one per action or segment;
 * one table is read by ``interval=K`` (counted from 1 in the file), several by
-  ``interval=[...]``, all by ``phi=[...]`` with one volume fraction per table.
+  ``interval=[...]``, all by ``phi=[...]`` with one volume fraction per table; ``perturbation=[...]``
+  gives each table read its own perturbation level (the drive voltage of each interval).
 
 Column names are matched case-insensitively to quantities, by name and never by unit (a
 ``Complex Viscosity`` column in mPa·s beside ``Viscosity`` in mPa·s is not a viscosity), with
@@ -666,7 +667,7 @@ def read_table(
     interval: int | Sequence[int] | str | None = None,
     perturbation_name: str | None = None,
     perturbation_units: str | None = None,
-    perturbation: float | None = None,
+    perturbation: float | Sequence[float] | None = None,
     sigma_a_star: float | None = None,
     geometry_factor: float | str | None = None,
     delimiter: str | None = None,
@@ -716,9 +717,12 @@ def read_table(
         ``columns["perturbation"]``, the name itself or "perturbation"; its values are stored
         unconverted in ``perturbation`` with the given units (or those of the header, checked
         with pint) and the name in the ``perturbation_name`` attribute.
-    perturbation, sigma_a_star : float, optional
-        One perturbation level (or dimensionless active stress) for the whole file, when it has
-        no such column.
+    perturbation : float or sequence of float, optional
+        The perturbation level of a file without such a column (needs ``perturbation_name``): one
+        value for the whole file, or a sequence with one value per table read (all tables of the
+        file, or those of ``interval``), e.g. the drive voltage of each measuring interval.
+    sigma_a_star : float, optional
+        One dimensionless active stress for the whole file, when it has no such column.
     geometry_factor : float or str, optional
         Stresses and viscosities are in "rheometer units": the real value is ``geometry_factor``
         times the reported one (a number or an expression such as ``"(50/19)**3"``). Recorded
@@ -797,17 +801,19 @@ def read_table(
             raise ValueError(f"units has unknown quantity {quantity!r}; expected some of {', '.join(QUANTITIES)}")
     tables = _read(path, encoding=encoding, delimiter=delimiter, decimal=decimal, thousands=thousands, skip_rows=skip_rows)
     chosen = _choose(path, tables, interval, phi)
-    options = dict(columns=columns, units=units, layout=layout, phi_columns=phi_columns, perturbation=perturbation,
+    levels = _levels_per_table(path, tables, chosen, perturbation)
+    options = dict(columns=columns, units=units, layout=layout, phi_columns=phi_columns,
                    perturbation_name=perturbation_name, perturbation_units=perturbation_units, factor=factor,
                    invalid=invalid, huge=huge)
-    parts = [(number, table, _read_one(table, phi=phi_k, **options)) for number, table, phi_k in chosen]
+    parts = [(number, table, _read_one(table, phi=phi_k, perturbation=level, **options))
+             for (number, table, phi_k), level in zip(chosen, levels)]
     problems = [p for _, table, _ in parts for p in table.problems]
     if problems:
         raise DataFileError(path, problems)
     data = _merge(path, parts)
     n = len(data["source"])
     if perturbation is not None:
-        data["perturbation"] = [float(perturbation)] * n
+        data["perturbation"] = [level for (_, _, part), level in zip(parts, levels) for _ in part["data"]["source"]]
     if sigma_a_star is not None:
         data["sigma_a_star"] = [float(sigma_a_star)] * n
     first_table, first = parts[0][1], parts[0][2]
@@ -820,7 +826,9 @@ def read_table(
         "thousands": first_table.fmt.thousands,
         "header_line": first_table.header_line,
         "tables": [{"interval": number, "name": table.name, "header_line": table.header_line,
-                    "rows": len(part["data"]["source"]), "phi": part["phi"]} for number, table, part in parts],
+                    "rows": len(part["data"]["source"]), "phi": part["phi"],
+                    **({"perturbation": level} if level is not None else {})}
+                   for (number, table, part), level in zip(parts, levels)],
         "layout": first["layout"],
         "columns": {q: c.header for q, c in first["found"].items()},
         "units": {q: u.name for q, u in first["unit_of"].items() if u is not None},
@@ -887,6 +895,26 @@ def _choose(path: Path, tables: list[_Table], interval, phi) -> list[tuple[int, 
         raise ValueError(f"phi has {len(phis)} values for {len(numbers)} table(s) of {path} ({listing}); give one per table")
     values = phis if phis is not None else [None if phi is None else float(phi)] * len(numbers)
     return [(k, tables[k - 1], v) for k, v in zip(numbers, values)]
+
+
+def _levels_per_table(path: Path, tables: list[_Table], chosen, perturbation) -> list[float | None]:
+    """The perturbation level of each chosen table: one value for all, one per table, or None."""
+    if perturbation is None or isinstance(perturbation, (int, float, np.integer, np.floating)):
+        return [None if perturbation is None else float(perturbation)] * len(chosen)
+    if isinstance(perturbation, str):
+        raise ValueError(f"perturbation={perturbation!r}: expected a number, or a list with one number per table")
+    try:
+        levels = [float(v) for v in perturbation]
+    except (TypeError, ValueError):
+        raise ValueError(f"perturbation={perturbation!r}: expected a number, or a list with one number per table") from None
+    if len(levels) != len(chosen):
+        listing = ", ".join(str(number) for number, _, _ in chosen)
+        raise ValueError(f"perturbation has {len(levels)} values for {len(chosen)} table(s) of {path} "
+                         f"(tables {listing} of {len(tables)}); give one per table read")
+    bad = [v for v in levels if not np.isfinite(v) or v < 0]
+    if bad:
+        raise ValueError(f"perturbation={list(perturbation)!r}: {bad[0]} is not a finite number >= 0")
+    return levels
 
 
 def _read_one(table: _Table, *, phi, columns, units, layout, phi_columns, perturbation, perturbation_name,
