@@ -45,7 +45,7 @@ of 0.15–0.3, so that the notebook runs in CI in seconds. That is far too short
 physics: the start-up transient is not over, the steady-state error bars are underestimated (the
 steady-state estimator warns about it), and a box of a few particle diameters has strong finite-size
 effects. Real flow curves need N ~ 1000 and strains of 10 or more (minutes of CPU per state point,
-see `simulator/sweep.py` and the sweep files in `docs/`). These tiny runs therefore **cannot make a
+see the package `simulator/sweep/` and docs/sweeps.md). These tiny runs therefore **cannot make a
 collapse**; for part 2 we load the flow-curve set shipped with the package instead.
 
 Set the environment variable `SCALINGRHEO_NOTEBOOK_QUICK=1` (the test does) to shrink the
@@ -501,10 +501,252 @@ summary = {
 print("NOTEBOOK_RESULT " + json.dumps(summary))"""),
 ]
 
+# ------------------------------------------------------------------------------------------------
+# 04: a RheoCompass multi-interval export under acoustic perturbation, end to end
+# ------------------------------------------------------------------------------------------------
+NB04 = [
+    ("md", """\
+# 4. Fit your rheometer data: a RheoCompass export under acoustic perturbation
+
+From the file the rheometer wrote to the phase diagram, with nothing edited by hand:
+
+1. **read** a multi-interval Anton Paar RheoCompass export: choose the measuring intervals that
+   are flow curves, and declare for each its volume fraction $\\phi$ and the drive voltage $V$ of
+   the acoustic transducer; the importer reads the units ($[Pa]$, $[mPa\\cdot s]$) from the file;
+2. **look** at the flow curves;
+3. **fit** the collapse with the additive onset: the perturbation adds a stress to the onset of
+   shear thickening, $\\sigma_0 \\to \\sigma_0 + s_a V^2$ (the acoustic energy density grows as the
+   voltage squared; docs/model.md section 4 gives the scaling form);
+4. **compare** that form with the multiplicative $g(V)$ and with a free onset per voltage;
+5. draw the **collapse**, the **Cardy plot**, and the **phase diagram** at 0 V and at the top voltage.
+
+The export `notebooks/data/acoustic_rheocompass.txt` is **synthetic**: it was written by
+`notebooks/data/make_acoustic_export.py` from known parameters (stored beside it in
+`acoustic_truth.json`) with 3.5 % noise, in the layout RheoCompass uses (UTF-16 with byte-order
+mark, tabs, a preamble, per interval a header starting with the label `Interval data:`, a line of
+tabs only and a units row). Because the truth is known, the fitted numbers are compared with it.
+With your own export, change the path and the lab-book table below."""),
+    ("code", """\
+import json
+import os
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import scalingrheo
+from data_schema.errors import DataFileError
+from scalingrheo import plotting
+from scalingrheo.cardy import cardy_analysis
+from scalingrheo.comparison import compare_forms
+from scalingrheo.importers import axis_label, read_table
+from scalingrheo.models import ScalingModel
+from scalingrheo.phase import phase_diagram, phi_J
+
+QUICK = os.environ.get("SCALINGRHEO_NOTEBOOK_QUICK", "") not in ("", "0")
+GRID = 100 if QUICK else 300
+
+# the export ships in notebooks/data/ of the repository (found from here or from the package)
+candidates = [Path("data"), Path("notebooks/data"), Path(scalingrheo.__file__).resolve().parents[1] / "notebooks" / "data"]
+DATA = next(d for d in candidates if (d / "acoustic_rheocompass.txt").exists())
+EXPORT = DATA / "acoustic_rheocompass.txt"
+truth = json.loads((DATA / "acoustic_truth.json").read_text(encoding="utf-8"))
+print(EXPORT, f"{EXPORT.stat().st_size} bytes")
+print(EXPORT.read_bytes()[:2], "<- the UTF-16 byte-order mark")
+print("".join(EXPORT.read_text(encoding="utf-16").splitlines(keepends=True)[:14]))"""),
+    ("md", """\
+## Read the export
+
+The file holds 25 measuring intervals. Read without a choice, `read_table` refuses it and lists
+the tables it found (header line and number of rows), so that you can match them with your lab
+book:"""),
+    ("code", """\
+try:
+    read_table(EXPORT)
+except DataFileError as err:
+    listing = str(err)
+print(listing[:600], "...")"""),
+    ("md", """\
+The lab book says: five samples, each first pre-sheared at constant rate (one interval), then one
+stress ramp per drive voltage, in the order 0, 10, 20, 30 V. The pre-shear intervals are not
+flow curves and are left out; every ramp gets its $\\phi$ and its voltage. The voltage is a
+*named perturbation* with its own units (`perturbation_name`, `perturbation_units`); it is
+stored as given, in volts, and the model decides what it does (here through $V^2$)."""),
+    ("code", """\
+PHIS = (0.52, 0.54, 0.55, 0.56, 0.57)      # one sample each
+VOLTAGES = (0.0, 10.0, 20.0, 30.0)         # the ramps after each pre-shear, in this order
+ETA_SOLVENT = 0.05                         # Pa s, the suspending liquid (measured apart)
+
+intervals, phi_of, volts_of = [], [], []
+for i, phi in enumerate(PHIS):
+    preshear = 1 + i * (1 + len(VOLTAGES))
+    for j, volts in enumerate(VOLTAGES):
+        intervals.append(preshear + 1 + j)
+        phi_of.append(phi)
+        volts_of.append(volts)
+print("intervals read:", intervals)
+
+flow = read_table(EXPORT, interval=intervals, phi=phi_of, perturbation=volts_of,
+                  perturbation_name="acoustic_voltage", perturbation_units="V")
+print(flow.sizes["point"], "points;", "origin:", flow.attrs.get("origin"))
+for name in ("sigma", "eta", "perturbation"):
+    print(f"{name:13s} units = {flow[name].attrs.get('units')!s:5s} "
+          f"(the file said {flow[name].attrs.get('reported_units', flow[name].attrs.get('units'))})")
+provenance = json.loads(flow.attrs["provenance"])
+print("columns:", provenance["columns"])
+print("first tables:", provenance["tables"][:2])"""),
+    ("md", """\
+`Viscosity` and `Complex Viscosity` are both in mPa·s: columns are chosen by name, never by unit,
+so the second is not taken. Every point keeps its `source` (file and line).
+
+## The flow curves
+
+Viscosity against stress, one panel per voltage. The voltage delays shear thickening to larger
+stresses: the onset moves right, more at 30 V than at 10 V."""),
+    ("code", """\
+phi_values = flow["phi"].values
+volts_values = flow["perturbation"].values
+fig, axes = plt.subplots(1, len(VOLTAGES), figsize=(14, 3.8), sharey=True, constrained_layout=True)
+for ax, volts in zip(axes, VOLTAGES):
+    for k, phi in enumerate(PHIS):
+        sel = (phi_values == phi) & (volts_values == volts)
+        ax.loglog(flow["sigma"].values[sel], 1e3 * flow["eta"].values[sel], "o-", ms=3,
+                  color=plt.cm.viridis(k / (len(PHIS) - 1)), label=rf"$\\phi$ = {phi}")
+    ax.set_title(f"{volts:g} V")
+    ax.set_xlabel(axis_label(flow, "sigma"))
+axes[0].set_ylabel("η [mPa s]")
+axes[0].legend(fontsize=8)
+plt.show()"""),
+    ("md", """\
+## Fit and compare the perturbation forms
+
+`compare_forms` fits each form to the same points and tabulates chi-square, AIC, BIC and the
+model-free collapse quality. The three forms differ only in how the voltage enters:
+
+* `stretched_exp`: a multiplicative $g(V) = \\exp[-(V/V_0)^\\alpha]$ on $x$;
+* `additive_voltage`: $\\sigma_0 \\to \\sigma_0 + s_a V^2$, one parameter $s_a$ (Pa/V²);
+* `onset_per_level`: a free shift $\\sigma_{a,i}$ at each non-zero voltage (three parameters), which
+  reads the onset off the data without assuming $V^2$.
+
+All share the Ramaswamy crossover and one $C_i$ per $\\phi$. `eta_solvent` makes the fit work in
+$\\eta_r = \\eta/\\eta_s$, so stresses ($\\sigma_0$, $s_a V^2$) come out in Pa. The sharpness `w` of
+the crossover is held at 1: these samples reach $x \\approx 0.8\\,x_c$ at most, where `w`, `delta`
+and `A` trade off against each other; measurements closer to jamming would fix it."""),
+    ("code", """\
+FORMS = ("stretched_exp", "additive_voltage", "onset_per_level")
+comparison = compare_forms(flow, FORMS, eta_solvent=ETA_SOLVENT, fixed={"w": 1.0})
+print("lowest BIC:", comparison.best)
+comparison.table[["n_parameters", "n_data", "chisqr", "bic", "delta_bic", "houdayer_hartmann", "success"]]"""),
+    ("code", """\
+label_of = {form: next(label for label in comparison.table.index if label.endswith("/" + form)) for form in FORMS}
+fit = comparison.fits[label_of["additive_voltage"]]
+result = fit.to_dataset()
+table = fit.table()[["value", "stderr"]].copy()
+generating = truth["params"]
+table["truth"] = [generating.get(name, np.nan) for name in table.index]
+table"""),
+    ("md", """\
+The free onset per voltage, divided by $V^2$, should be one constant if the additive form in
+$V^2$ is right, and that constant is $s_a$:"""),
+    ("code", """\
+per_level = comparison.fits[label_of["onset_per_level"]]
+levels = np.array(per_level.model.levels)
+sigma_a_levels = np.array([per_level.params[f"sigma_a_{i}"] for i in range(1, len(levels) + 1)])
+for v, s in zip(levels, sigma_a_levels):
+    print(f"V = {v:4g} V: sigma_a = {s:7.3f} Pa, sigma_a / V^2 = {s / v**2:.4f} Pa/V^2")
+print(f"additive fit: s_a = {fit.params['s_a']:.4f} +- {fit.stderr['s_a']:.4f} Pa/V^2; truth {generating['s_a']}")"""),
+    ("md", """\
+## The fit on the flow curves, the collapse and the Cardy plot
+
+The additive-onset fit drawn over the measured curves at 0 V and at the top voltage; then, with
+the fitted $\\phi_0$, $C_i$ and onset, every curve at every voltage falls on one
+$\\mathcal F(x) = \\eta_r(\\phi_0-\\phi)^2$. The Cardy plot is the model-free check: far from $x_c$ the
+slope is $-2$, near it $-\\delta$."""),
+    ("code", """\
+# the data and the fitted model (fit.predict gives eta in Pa s, the units of the data)
+sigma_line = np.logspace(np.log10(0.4), np.log10(600), 200)
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.0), sharey=True, constrained_layout=True)
+for ax, volts in zip(axes, (0.0, VOLTAGES[-1])):
+    for k, phi in enumerate(PHIS):
+        colour = plt.cm.viridis(k / (len(PHIS) - 1))
+        sel = (phi_values == phi) & (volts_values == volts)
+        ax.loglog(flow["sigma"].values[sel], 1e3 * flow["eta"].values[sel], "o", ms=4, color=colour,
+                  label=rf"$\\phi$ = {phi}")
+        ax.loglog(sigma_line, 1e3 * fit.predict(phi, sigma_line, volts), "-", color=colour)
+    ax.set_title(f"{volts:g} V: data (points) and the additive-onset fit (lines)")
+    ax.set_xlabel(axis_label(flow, "sigma"))
+axes[0].set_ylabel("η [mPa s]")
+axes[0].legend(fontsize=8)
+plt.show()"""),
+    ("code", """\
+cardy = cardy_analysis(result)
+print(cardy)
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+plotting.plot_collapse(result, ax=axes[0])
+axes[0].set_title("scaling collapse, all voltages")
+plotting.plot_cardy(cardy, ax=axes[1])
+axes[1].set_title("Cardy plot")
+plt.show()"""),
+    ("md", """\
+## Phase diagrams at 0 V and at the top voltage
+
+The diagrams are in the data's own units (stress in Pa). Bands: 68 % and 95 % of 200 parameter
+sets drawn from the fit's covariance; DST is coded only where it is determined. With the additive
+onset the voltage moves the shear-thickening onset to larger stresses, so at a given stress jamming
+needs a larger $\\phi$; at infinite stress the onset no longer matters and $\\phi_\\mu$ is the same at
+every voltage. Beyond the largest measured $\\phi$ (0.57) the lines rest on $C(\\phi)$ extrapolated
+linearly (the note above the figure says so)."""),
+    ("code", """\
+top = VOLTAGES[-1]
+diagram = phase_diagram(result, [0.0, top], grid=GRID, sigma_star_range=(0.1, 1e4))
+print(diagram)
+plotting.plot_phase_diagrams(diagram, suptitle="fitted to the RheoCompass export (additive onset in V^2)")
+plt.show()"""),
+    ("code", """\
+SIGMA_REF = 20.0    # Pa, inside the measured range
+true_model = ScalingModel.from_json(json.dumps(truth["model"]))
+rows = []
+for volts in (0.0, top):
+    rows.append({
+        "V": volts,
+        "phi_J(20 Pa), fit": float(phi_J(fit.model, fit.params, SIGMA_REF, volts)),
+        "phi_J(20 Pa), truth": float(phi_J(true_model, generating, SIGMA_REF, volts)),
+        "phi_mu, fit": float(phi_J(fit.model, fit.params, np.inf, volts)),
+        "phi_mu, truth": float(phi_J(true_model, generating, np.inf, volts)),
+    })
+jamming = {row["V"]: row for row in rows}
+rows"""),
+    ("code", """\
+bic = comparison.table["delta_bic"]
+values = fit.table()["value"]
+summary = {
+    "n_points": int(flow.sizes["point"]),
+    "n_intervals": len(intervals),
+    "voltages": sorted(set(float(v) for v in volts_values)),
+    "eta_units": flow["eta"].attrs.get("units"),
+    "eta_reported_units": flow["eta"].attrs.get("reported_units"),
+    "perturbation_units": flow["perturbation"].attrs.get("units"),
+    "tables_in_file": listing.count("header at line"),
+    "best": comparison.best,
+    "delta_bic": {form: float(bic[label_of[form]]) for form in FORMS},
+    "fit": {name: float(values[name]) for name in ("sigma0", "s_a", "beta", "phi0", "delta")},
+    "stderr": {name: float(fit.stderr[name]) for name in ("sigma0", "s_a")},
+    "truth": {name: float(generating[name]) for name in ("sigma0", "s_a", "beta", "phi0", "delta")},
+    "per_level_over_v2": [float(s / v**2) for s, v in zip(sigma_a_levels, levels)],
+    "cardy_far_slope": float(cardy.far.slope),
+    "phi_J_ref": {f"{v:g}": jamming[v]["phi_J(20 Pa), fit"] for v in jamming},
+    "phi_J_ref_truth": {f"{v:g}": jamming[v]["phi_J(20 Pa), truth"] for v in jamming},
+    "phi_mu": {f"{v:g}": jamming[v]["phi_mu, fit"] for v in jamming},
+    "phi_mu_truth": float(jamming[0.0]["phi_mu, truth"]),
+}
+print("NOTEBOOK_RESULT " + json.dumps(summary))"""),
+]
+
 NOTEBOOKS = {
     "01_simulate_and_collapse.ipynb": NB01,
     "02_fit_rheometer_csv.ipynb": NB02,
     "03_phase_diagrams_what_ifs.ipynb": NB03,
+    "04_fit_rheocompass_export.ipynb": NB04,
 }
 
 

@@ -8,6 +8,7 @@ with what the physics or the construction of the inputs says they must be. The n
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -105,10 +106,43 @@ def check_phase_diagrams(result: dict) -> None:
     assert all(b < a for a, b in zip(dst_from, dst_from[1:])), dst_from
 
 
+def check_fit_rheocompass_export(result: dict) -> None:
+    # the export: 25 intervals (5 pre-shears + 5 phi x 4 voltages), the 20 ramps of 16 points read
+    assert result["tables_in_file"] == 25 and result["n_intervals"] == 20 and result["n_points"] == 320
+    assert result["voltages"] == [0.0, 10.0, 20.0, 30.0]
+    assert result["eta_units"] == "Pa s" and result["eta_reported_units"] == "mPa s" and result["perturbation_units"] == "V"
+    # the data were made with sigma0 -> sigma0 + s_a V^2: that form has the lowest BIC; the
+    # multiplicative g cannot move the onset with V and loses by far (measured: 538); the free
+    # onset per level nests the additive one with two more parameters, so with noise alone it
+    # gains too little chi-square to pay 2 ln n ~ 11.5 (measured: 11.1)
+    delta_bic = result["delta_bic"]
+    assert result["best"].endswith("/additive_voltage") and delta_bic["additive_voltage"] == 0.0
+    assert delta_bic["stretched_exp"] > 50 and delta_bic["onset_per_level"] > 0
+    # generating values within three standard errors of the fit (and 10 %) -- 3.5 % noise, 320 points
+    fit, err, truth = result["fit"], result["stderr"], result["truth"]
+    for name in ("sigma0", "s_a"):
+        assert abs(fit[name] - truth[name]) < 3 * err[name] and abs(fit[name] / truth[name] - 1) < 0.1, (name, fit[name], err[name])
+    assert abs(fit["phi0"] - truth["phi0"]) < 0.005 and abs(fit["delta"] - truth["delta"]) < 0.1
+    assert abs(fit["beta"] - truth["beta"]) < 0.1
+    # the free onsets over V^2 agree with s_a (the 10 V shift is only ~2 Pa against sigma0 = 5 Pa:
+    # 20 % there; measured within 10 %)
+    assert all(abs(v / truth["s_a"] - 1) < 0.2 for v in result["per_level_over_v2"]), result["per_level_over_v2"]
+    assert abs(result["cardy_far_slope"] + 2.0) < 0.2
+    # the voltage delays thickening: at 20 Pa jamming needs a larger phi at 30 V than at 0 V
+    # (truth: 0.591 and 0.617), each close to the truth; at infinite stress the additive shift
+    # no longer matters, so phi_mu is one value at both voltages (truth 0.580)
+    phi_j, phi_j_truth = result["phi_J_ref"], result["phi_J_ref_truth"]
+    assert phi_j["30"] > phi_j["0"] + 0.01
+    assert all(abs(phi_j[v] - phi_j_truth[v]) < 0.005 for v in ("0", "30")), (phi_j, phi_j_truth)
+    assert result["phi_mu"]["30"] == pytest.approx(result["phi_mu"]["0"], abs=1e-12)
+    assert abs(result["phi_mu"]["0"] - result["phi_mu_truth"]) < 0.005
+
+
 CHECKS = {
     "01_simulate_and_collapse.ipynb": check_simulate_and_collapse,
     "02_fit_rheometer_csv.ipynb": check_fit_rheometer_csv,
     "03_phase_diagrams_what_ifs.ipynb": check_phase_diagrams,
+    "04_fit_rheocompass_export.ipynb": check_fit_rheocompass_export,
 }
 
 
@@ -132,3 +166,18 @@ def test_notebooks_are_committed_without_outputs():
         for cell in nb.cells:
             if cell.cell_type == "code":
                 assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: cell {cell.get('id')} has outputs"
+
+
+def test_the_committed_export_is_what_its_generator_writes(tmp_path, monkeypatch):
+    # notebooks/data/make_acoustic_export.py is deterministic (one seed): rerun into tmp_path and
+    # compare bytes, so the shipped export and truth cannot drift from the script that documents them
+    spec = importlib.util.spec_from_file_location("make_acoustic_export", NOTEBOOK_DIR / "data" / "make_acoustic_export.py")
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    monkeypatch.setattr(generator, "EXPORT", tmp_path / "export.txt")
+    monkeypatch.setattr(generator, "TRUTH", tmp_path / "truth.json")
+    generator.main()
+    committed = NOTEBOOK_DIR / "data"
+    assert (tmp_path / "export.txt").read_bytes() == (committed / "acoustic_rheocompass.txt").read_bytes()
+    assert (tmp_path / "truth.json").read_text(encoding="utf-8") == (committed / "acoustic_truth.json").read_text(encoding="utf-8")
+    assert (committed / "acoustic_rheocompass.txt").read_bytes()[:2] == b"\xff\xfe"  # UTF-16 LE byte-order mark
