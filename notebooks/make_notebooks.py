@@ -34,7 +34,7 @@ This notebook walks through the two halves of the project:
    $\\eta_r = \\sigma_{xy}/(\\eta_f\\dot\\gamma)$, the dimensionless stress $\\sigma^* = \\eta_r\\,
    \\dot\\gamma^*/(6\\pi)$ with $\\dot\\gamma^* = 6\\pi\\eta_f a^2\\dot\\gamma/f_r$, and the number of frictional
    contacts per particle $n_{fc}$.
-2. **Collapse** a full flow-curve set with the scaling framework (PHYSICS.md section 4):
+2. **Collapse** a full flow-curve set with the scaling framework (docs/model.md section 4):
    $x = f(\\sigma^*)\\,C(\\phi)\\,g(\\sigma_a^*)/(\\phi_0-\\phi)$ with $f = \\exp[-(\\sigma_0/\\sigma^*)^\\beta]$ and
    $g = \\exp[-(\\sigma_a^*/\\sigma_{a0})^\\alpha]$; all curves should fall on one
    $\\mathcal F(x) = \\eta_r(\\phi_0-\\phi)^2$, flat ($F_0$) at small $x$ and diverging as
@@ -184,7 +184,7 @@ NB02 = [
 A rheometer export is a table of shear stress (Pa) and viscosity (Pa s, often mPa s) per sample
 (volume fraction $\\phi$), sometimes at several levels of a perturbation: here an orthogonal
 superimposed oscillation (OSP) measured by its rate $\\dot\\Gamma = \\gamma_{OSP}\\,\\omega_{OSP}$ in 1/s,
-which fills the slot of the active stress in the scaling framework (PHYSICS.md section 4:
+which fills the slot of the active stress in the scaling framework (docs/model.md section 4:
 $g(\\dot\\Gamma) = \\exp[-(\\dot\\Gamma/\\dot\\Gamma_0)^\\alpha]$).
 
 We have no measured file to ship, so the notebook first **writes a realistic export**: flow curves
@@ -331,7 +331,7 @@ NB03 = [
     ("md", """\
 # 3. Phase diagrams and what-ifs
 
-In the $\\sigma^*$–$\\phi$ plane the scaling framework (PHYSICS.md section 4) draws four regions:
+In the $\\sigma^*$–$\\phi$ plane the scaling framework (docs/model.md section 4) draws four regions:
 
 * **isotropic jamming** for $\\phi > \\phi_0$;
 * **shear jamming** for $\\phi_J(\\sigma^*, \\sigma_a^*) < \\phi < \\phi_0$, where $\\phi_J$ solves

@@ -67,7 +67,7 @@ def check_simulate_and_collapse(result: dict) -> None:
     # than the smallest stress (f_r = 1000, third run)
     assert eta_r[0] > eta_r[2] and n_fc[0] > n_fc[2]
     # the shipped simulator set: phi0 is its frictionless jamming point (0.664 +- 0.005 with the
-    # bootstrap, PHYSICS.md's literature 0.64-0.66); its 12 active points lie on rising branches
+    # bootstrap; the literature gives 0.64-0.66); its 12 active points lie on rising branches
     # and are left out, the 37 passive ones are fitted
     assert 0.63 < result["phi0"] < 0.70
     assert result["sigma0"] > 0 and result["n_fit_points"] == 37
