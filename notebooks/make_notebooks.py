@@ -606,17 +606,27 @@ stresses: the onset moves right, more at 30 V than at 10 V."""),
     ("code", """\
 phi_values = flow["phi"].values
 volts_values = flow["perturbation"].values
-fig, axes = plt.subplots(1, len(VOLTAGES), figsize=(14, 3.8), sharey=True, constrained_layout=True)
-for ax, volts in zip(axes, VOLTAGES):
-    for k, phi in enumerate(PHIS):
-        sel = (phi_values == phi) & (volts_values == volts)
-        ax.loglog(flow["sigma"].values[sel], 1e3 * flow["eta"].values[sel], "o-", ms=3,
-                  color=plt.cm.viridis(k / (len(PHIS) - 1)), label=rf"$\\phi$ = {phi}")
-    ax.set_title(f"{volts:g} V")
-    ax.set_xlabel(axis_label(flow, "sigma"))
-axes[0].set_ylabel("η [mPa s]")
-axes[0].legend(fontsize=8)
-plt.show()"""),
+
+def draw_flow_curves(voltages, predict=None, title="{volts:g} V"):
+    # eta (mPa s) against sigma (Pa), one panel per voltage; predict(phi, sigma, V) adds model lines
+    fig, axes = plt.subplots(1, len(voltages), figsize=(0.6 + 3.6 * len(voltages), 3.8), sharey=True,
+                             constrained_layout=True)
+    sigma_line = np.logspace(np.log10(0.4), np.log10(600), 200)
+    for ax, volts in zip(axes, voltages):
+        for k, phi in enumerate(PHIS):
+            colour = plt.cm.viridis(k / (len(PHIS) - 1))
+            sel = (phi_values == phi) & (volts_values == volts)
+            ax.loglog(flow["sigma"].values[sel], 1e3 * flow["eta"].values[sel], "o" if predict else "o-", ms=4,
+                      color=colour, label=rf"$\\phi$ = {phi}")
+            if predict is not None:
+                ax.loglog(sigma_line, 1e3 * predict(phi, sigma_line, volts), "-", color=colour)
+        ax.set_title(title.format(volts=volts))
+        ax.set_xlabel(axis_label(flow, "sigma"))
+    axes[0].set_ylabel("η [mPa s]")
+    axes[0].legend(fontsize=8)
+    plt.show()
+
+draw_flow_curves(VOLTAGES)"""),
     ("md", """\
 ## Fit and compare the perturbation forms
 
@@ -664,20 +674,7 @@ $\\mathcal F(x) = \\eta_r(\\phi_0-\\phi)^2$. The Cardy plot is the model-free ch
 slope is $-2$, near it $-\\delta$."""),
     ("code", """\
 # the data and the fitted model (fit.predict gives eta in Pa s, the units of the data)
-sigma_line = np.logspace(np.log10(0.4), np.log10(600), 200)
-fig, axes = plt.subplots(1, 2, figsize=(11, 4.0), sharey=True, constrained_layout=True)
-for ax, volts in zip(axes, (0.0, VOLTAGES[-1])):
-    for k, phi in enumerate(PHIS):
-        colour = plt.cm.viridis(k / (len(PHIS) - 1))
-        sel = (phi_values == phi) & (volts_values == volts)
-        ax.loglog(flow["sigma"].values[sel], 1e3 * flow["eta"].values[sel], "o", ms=4, color=colour,
-                  label=rf"$\\phi$ = {phi}")
-        ax.loglog(sigma_line, 1e3 * fit.predict(phi, sigma_line, volts), "-", color=colour)
-    ax.set_title(f"{volts:g} V: data (points) and the additive-onset fit (lines)")
-    ax.set_xlabel(axis_label(flow, "sigma"))
-axes[0].set_ylabel("η [mPa s]")
-axes[0].legend(fontsize=8)
-plt.show()"""),
+draw_flow_curves((0.0, VOLTAGES[-1]), predict=fit.predict, title="{volts:g} V: data (points) and the additive-onset fit (lines)")"""),
     ("code", """\
 cardy = cardy_analysis(result)
 print(cardy)
