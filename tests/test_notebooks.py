@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import math
 import os
 import sys
@@ -168,6 +169,22 @@ def test_notebooks_are_committed_without_outputs():
                 assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: cell {cell.get('id')} has outputs"
 
 
+def _same_json(a, b):
+    """Equal JSON trees, numbers to 1e-12 relative (they are computed, not typed)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys()
+        for key in a:
+            _same_json(a[key], b[key])
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b)
+        for x, y in zip(a, b):
+            _same_json(x, y)
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-15)
+    else:
+        assert a == b
+
+
 def test_the_committed_export_is_what_its_generator_writes(tmp_path, monkeypatch):
     # notebooks/data/make_acoustic_export.py is deterministic (one seed): rerun into tmp_path and
     # compare bytes, so the shipped export and truth cannot drift from the script that documents them
@@ -178,6 +195,18 @@ def test_the_committed_export_is_what_its_generator_writes(tmp_path, monkeypatch
     monkeypatch.setattr(generator, "TRUTH", tmp_path / "truth.json")
     generator.main()
     committed = NOTEBOOK_DIR / "data"
-    assert (tmp_path / "export.txt").read_bytes() == (committed / "acoustic_rheocompass.txt").read_bytes()
-    assert (tmp_path / "truth.json").read_text(encoding="utf-8") == (committed / "acoustic_truth.json").read_text(encoding="utf-8")
+    made, shipped = (tmp_path / "export.txt").read_bytes(), (committed / "acoustic_rheocompass.txt").read_bytes()
+    # The same layout cell by cell; numbers agree to the 6 significant digits the file carries (a newer numpy
+    # may round exp/log differently in the last bit, which can flip the last printed digit of a few cells).
+    made_cells, shipped_cells = (re.split(r"[\t\r\n]", b.decode("utf-16")) for b in (made, shipped))
+    assert len(made_cells) == len(shipped_cells)
+    for a, b in zip(made_cells, shipped_cells):
+        try:
+            x, y = float(a.replace(",", ".")), float(b.replace(",", "."))
+        except ValueError:
+            assert a == b
+        else:
+            assert x == pytest.approx(y, rel=2e-5, abs=1e-12)
+    _same_json(json.loads((tmp_path / "truth.json").read_text(encoding="utf-8")),
+               json.loads((committed / "acoustic_truth.json").read_text(encoding="utf-8")))
     assert (committed / "acoustic_rheocompass.txt").read_bytes()[:2] == b"\xff\xfe"  # UTF-16 LE byte-order mark
