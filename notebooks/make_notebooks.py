@@ -30,7 +30,7 @@ This notebook walks through the two halves of the project:
 
 1. **Simulate** a few state points of the active, frictional, non-Brownian suspension with the
    project's own DEM (`simulator.simulate`), and turn each run into one steady-state flow-curve
-   point with `scalingrheo.collect.collect_runs`: the relative viscosity
+   point with `scalingrheo.importers.collect.collect_runs`: the relative viscosity
    $\\eta_r = \\sigma_{xy}/(\\eta_f\\dot\\gamma)$, the dimensionless stress $\\sigma^* = \\eta_r\\,
    \\dot\\gamma^*/(6\\pi)$ with $\\dot\\gamma^* = 6\\pi\\eta_f a^2\\dot\\gamma/f_r$, and the number of frictional
    contacts per particle $n_{fc}$.
@@ -65,7 +65,7 @@ from data_schema import write_dataset
 from simulator import SimulationConfig, simulate
 from scalingrheo import plotting
 from scalingrheo.collapse import fit_collapse
-from scalingrheo.collect import collect_runs
+from scalingrheo.importers.collect import collect_runs
 from scalingrheo.data import load_flow_curves
 from scalingrheo.steady import ShortRunWarning
 
