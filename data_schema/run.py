@@ -1,6 +1,6 @@
 """The run dataset: one simulation's time series and its parameters.
 
-Code units (PHYSICS.md): lengths in the small radius ``a``, viscosity in ``eta_f``, and the
+Code units (docs/model.md): lengths in the small radius ``a``, viscosity in ``eta_f``, and the
 shear rate ``shear_rate``; forces in ``eta_f * shear_rate * a**2`` ("code_force") and stresses in
 ``eta_f * shear_rate`` ("code_stress") when ``shear_rate = eta_f = a = 1``. The dimensionless
 quantities (``eta_r``, ``sigma_star``, ``n_fc``) do not depend on that choice.

@@ -2,7 +2,7 @@
 
 Real data hold points that are present but meaningless: a jammed simulation whose mean viscosity
 is negative or 1e15, a blown-up run with NaN, a rheometer row with a zero stress. They stay in
-a flow-curve set with ``valid = False`` and a ``flag`` (PHYSICS.md: fits leave jammed points out),
+a flow-curve set with ``valid = False`` and a ``flag`` (docs/model.md: fits leave jammed points out),
 so that nothing is silently dropped. The importers (:mod:`scalingrheo.importers`) and
 :func:`scalingrheo.importers.collect.collect_runs` judge points with the functions here, so a point gets
 the same verdict and the same text whichever way it entered the project.

@@ -2,7 +2,7 @@
 
 On each branch of the rheology (frictionless at low sigma*, frictional at sigma* = inf) the
 relative viscosity of a dense non-Brownian suspension diverges at a jamming volume fraction,
-eta_r = A (phi_J - phi)^-2 (PHYSICS.md section 3; Boyer, Guazzelli & Pouliquen 2011; Mari et al.
+eta_r = A (phi_J - phi)^-2 (docs/model.md section 3; Boyer, Guazzelli & Pouliquen 2011; Mari et al.
 2014). Fitting it to eta_r(phi) at fixed sigma* gives phi_J^0 (frictionless) and phi_J^mu
 (frictional), the two end points of the Wyart-Cates interpolation.
 

@@ -106,7 +106,7 @@ class Selection:
     monotone_branch : bool
         On each curve of fixed (phi, stress, replica) scanned in the perturbation, keep the points
         where the viscosity stays constant or falls with the perturbation, i.e. up to the
-        minimum, as the paper does (PHYSICS.md section 4); points after the minimum whose
+        minimum, as the paper does (docs/model.md section 4); points after the minimum whose
         viscosity exceeds the minimum by more than ``tolerance`` (relative), and all points after
         the first such one, are left out ("rising branch").
     tolerance : float

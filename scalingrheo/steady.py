@@ -1,7 +1,7 @@
 """Steady-state averages of run time series, with error bars that respect correlation in time.
 
 A sheared suspension starts from a packing that is not in steady state; the first strain units
-of a run are a transient to be thrown away (PHYSICS.md §3). What remains is a correlated time
+of a run are a transient to be thrown away (docs/model.md section 3). What remains is a correlated time
 series whose mean is the steady-state value. This module
 
 * finds the transient with the Marginal Standard Error Rule on batches of 5 samples (MSER-5,

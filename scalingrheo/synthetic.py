@@ -19,9 +19,9 @@ from data_schema import FLOW_CURVES
 from scalingrheo.models import ScalingModel
 
 #: Frictional jamming point at sigma* = inf, sigma_a* = 0 chosen for :func:`paper_truth` (the
-#: literature value for this bidisperse mixture at mu_p = 1 is 0.58-0.59, PHYSICS.md section 4).
+#: literature value for this bidisperse mixture at mu_p = 1 is 0.58-0.59, docs/model.md section 4).
 PAPER_PHI_MU = 0.58
-#: Isotropic jamming point of :func:`paper_truth` (PHYSICS.md: phi_J^0 ~ 0.64-0.66).
+#: Isotropic jamming point of :func:`paper_truth` (docs/model.md: phi_J^0 ~ 0.64-0.66).
 PAPER_PHI0 = 0.64
 #: Paper's C(phi) = 7.51 phi - 2.85, in the paper's own normalization of x.
 PAPER_C1, PAPER_C0 = 7.51, -2.85
@@ -55,7 +55,7 @@ def paper_truth(anisotropy: str = "linear", phis: Sequence[float] | None = None,
     -----
     From the paper: sigma0 = 0.25, beta = 1 (f in sigma*), sigma_a0 = 125, alpha = 3.2,
     delta = 1.48 and C = 7.51 phi - 2.85 in the paper's normalization of x. The paper prints
-    neither phi0 nor x_c, so they are chosen here: phi0 = 0.64 (PHYSICS.md, phi_J^0 ~ 0.64-0.66)
+    neither phi0 nor x_c, so they are chosen here: phi0 = 0.64 (docs/model.md, phi_J^0 ~ 0.64-0.66)
     and x_c such that the frictional jamming point at sigma* = inf is phi_mu = 0.58
     (literature 0.58-0.59), i.e. x_c = C_paper(0.58)/(0.64 - 0.58) = :data:`PAPER_X_C` ~ 25.1.
     Then every phi in 0.50 ... 0.565 is below jamming at every stress (x <= 0.74 at phi = 0.565).

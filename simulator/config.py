@@ -1,4 +1,4 @@
-"""The state point and numerical settings of one simulation, in code units (PHYSICS.md).
+"""The state point and numerical settings of one simulation, in code units (docs/model.md).
 
 Code units: small radius a = 1, solvent viscosity eta_f = 1, shear rate shear_rate = 1 by default.
 The physical knobs are the repulsion f_r and the active force f_a; their dimensionless forms are
@@ -18,7 +18,7 @@ from simulator.integrators import INTEGRATORS
 
 
 OVERLAP_TARGET = 0.001
-"""Typical contact overlap aimed at by the default k_n: force_scale / k_n, in a (PHYSICS.md 2.3)."""
+"""Typical contact overlap aimed at by the default k_n: force_scale / k_n, in a (docs/model.md section 2, item 3)."""
 
 REFERENCE_STOKES_NUMBER = 0.01
 """St at which an overdamped run takes its default k_n (the inertial default; 4.16e7)."""
@@ -33,7 +33,7 @@ ETA_R_GUESS_PHI_FRICTIONAL = 0.585
 ETA_R_GUESS_PHI_FRICTIONLESS = 0.64
 ETA_R_GUESS_MAX = 2000.0
 """The default k_n sizes the hydrodynamic force with eta_r ~ (1 - phi/phi_m)^-2, capped at 2000, with
-phi_m near the frictional (mu_p > 0) or frictionless jamming point of this mixture (PHYSICS.md 3):
+phi_m near the frictional (mu_p > 0) or frictionless jamming point of this mixture (docs/model.md section 3):
 the rate-controlled stress is not known beforehand, so the guess is that of the thickened state."""
 
 DT_LUBRICATION = 0.25
@@ -115,7 +115,7 @@ class SimulationConfig:
     gap_clamp : float
         h_eff = max(h, gap_clamp * a') (0.001).
     lubrication_rotation : bool
-        Add the leading-order Jeffrey–Onishi rotational ("pump") lubrication (PHYSICS.md 2.2 allows
+        Add the leading-order Jeffrey–Onishi rotational ("pump") lubrication (docs/model.md section 2, item 2 allows
         it as an option; off by default, not in the paper). Per pair with h < lubrication_cutoff a',
         a pure couple T_i = −zeta_r (I − nn)(ω_i − ω_j), T_j = −T_i, with
         zeta_r = (24/5) π eta_f â³ ln(ā / h_eff) (code_force · a · code_time; â = a_i a_j/(a_i + a_j),

@@ -1,6 +1,6 @@
-"""Numba kernels for the forces and torques of PHYSICS.md section 2, in code units.
+"""Numba kernels for the forces and torques of docs/model.md section 2, in code units.
 
-Pair geometry (PHYSICS.md 2): r_ij = r_j − r_i (nearest Lees–Edwards image), n = r_ij/|r_ij|,
+Pair geometry (docs/model.md section 2): r_ij = r_j − r_i (nearest Lees–Edwards image), n = r_ij/|r_ij|,
 h = |r_ij| − a_i − a_j, a' = min(a_i, a_j), ā = (a_i + a_j)/2, â = a_i a_j/(a_i + a_j), and the
 surface velocity of j relative to i, Δv = u_j − u_i − (a_i ω_i + a_j ω_j) × n (with the
 Lees–Edwards velocity jump of j's image).
@@ -9,7 +9,7 @@ Every pair is visited once (:func:`pair_block`); its force on i, F_i, goes to i 
 so pair forces are exactly antisymmetric. :func:`pair_forces` adds them to the particles at once;
 the inertial integrator may instead store them per pair and let each particle gather its own, so
 that threads never write to the same particle (:mod:`simulator.integrators.pair_sums`). A tangential pair
-force F_i^t acts at the surfaces, giving T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (PHYSICS.md writes T_j = a_j n × F_j with n the
+force F_i^t acts at the surfaces, giving T_i = a_i n × F_i^t and T_j = a_j n × F_i^t. (Written T_j = a_j n × F_j with n the
 unit vector seen from j, n_ji = −n; both are the same torque. With one n for the pair the two torques
 have the same sign: the couple spins both spheres so as to reduce the slip.)
 
@@ -79,7 +79,7 @@ def _pair_lengths(a_i, a_j, h, clamp):
 
 @njit(cache=True)
 def resistance_coefficients(a_i, a_j, h, eta_f, clamp):
-    """Squeeze and shear lubrication coefficients of a pair (PHYSICS.md 2.2), symmetric in i ↔ j.
+    """Squeeze and shear lubrication coefficients of a pair (docs/model.md section 2, item 2), symmetric in i ↔ j.
 
     Returns
     -------

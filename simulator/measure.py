@@ -1,4 +1,4 @@
-"""What a run records (PHYSICS.md section 3): stresses by force type, contacts, overlaps.
+"""What a run records (docs/model.md section 3): stresses by force type, contacts, overlaps.
 
 Stress: σ = −(1/V) Σ_pairs r_ij ⊗ F_(j←i) = (1/V) Σ_pairs r_ij ⊗ F_i over contact, lubrication and
 repulsion, plus the solvent η_f shear_rate in σ_xy. Drag and activity are one-body forces and are

@@ -48,7 +48,7 @@ def test_analytic_H_slope_matches_finite_difference(log_xi, F0, A, delta, w):
 
 
 def test_H_limits_far_and_near():
-    """H -> F0 xi^-2 for xi >> xi0 and H -> A xi^-delta for xi << xi0 (PHYSICS.md)."""
+    """H -> F0 xi^-2 for xi >> xi0 and H -> A xi^-delta for xi << xi0 (docs/model.md)."""
     model, params = cardy_test_model("ramaswamy")
     F0, A, delta = params["F0"], params["A"], params["delta"]
     far, near = np.array([1e5, 1e6]), np.array([1e-6, 1e-5])

@@ -82,7 +82,7 @@ def _cross_matrix(n):
 
 
 def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt):
-    """R assembled from PHYSICS.md 2 directly, in NumPy: drag + Σ Bᵀ C B, unknowns (u_0, ω_0, u_1, ...)."""
+    """R assembled from docs/model.md section 2 directly, in NumPy: drag + Σ Bᵀ C B, unknowns (u_0, ω_0, u_1, ...)."""
     n = len(radius)
     L, shift, eta = params[fk.P_L], params[fk.P_SHIFT], params[fk.P_ETA]
     R = np.zeros((6 * n, 6 * n))

@@ -11,7 +11,7 @@ What it does, for each N:
 
 1. builds a packing with ``simulator.make_packing`` (phi = 0.56, seed 0);
 2. writes it as a LAMMPS data file (atom_style sphere, triclinic box) and an input script for the
-   matched scene (PHYSICS.md section 5): ``pair_style hybrid/overlay gran/hooke/history ...
+   matched scene (docs/benchmarks/lammps.md): ``pair_style hybrid/overlay gran/hooke/history ...
    lubricate/poly ...``, ``fix nve/sphere``, ``fix deform ... xy erate remap v``;
 3. runs ``lmp`` for ``--strain`` of strain with our inertial time step, and times it;
 4. runs ``simulator.simulate`` on the same packing and settings (inertial, then overdamped);
@@ -26,7 +26,7 @@ its force keeps growing as exp(-h/lambda) in overlap where ours is capped at f_r
 map cleanly at finite sigma* either).
 
 Units. LAMMPS's lubricate/poly uses the tilt rate d(xy)/dt = shear_rate L_y as the background
-spin (PHYSICS.md 5), so lengths are rescaled by s = 1/L to make L_y = 1. With eta_f = 1 and
+spin (docs/benchmarks/lammps.md), so lengths are rescaled by s = 1/L to make L_y = 1. With eta_f = 1 and
 shear_rate = 1 kept, stresses and times do not change; forces scale as s^2, stiffnesses as s and
 the density as 1/s^2 (St = rho shear_rate a^2/eta_f unchanged), so every step limit is unchanged.
 

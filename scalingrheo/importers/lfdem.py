@@ -14,7 +14,7 @@ written as :math:`\sigma_{LF} = 6\pi a^2 \sigma / F_{R0}`, as the issue states, 
 :math:`F_{R0} = f_r` the schema's :math:`\sigma^* = \sigma a^2/f_r = \sigma_{LF}/(6\pi)`, the
 default ``stress_scale``. Its rate is :math:`\dot\gamma^* = 6\pi\eta_0 a^2\dot\gamma/F_{R0}`,
 so :math:`\sigma_{LF} = \eta_r \dot\gamma^*`, i.e. :math:`\sigma^* = \eta_r\dot\gamma^*/(6\pi)`
-as in PHYSICS.md section 3. The ``viscosity`` column is the relative viscosity :math:`\eta/\eta_0`.
+as in docs/model.md section 3. The ``viscosity`` column is the relative viscosity :math:`\eta/\eta_0`.
 Older LF-DEM versions used other output factors; give ``stress_scale`` for those.
 
 The stress of a row is the ``shear stress`` column (the imposed stress of a stress-controlled run);
