@@ -18,6 +18,7 @@ import io
 import os
 import textwrap
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,6 @@ MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*", "h", "p")
 REGION_COLOURS = ("#f4f4f4", "#9a9a9a", "#009E73", "#D55E00", "#d2d2d2")
 PHI_CMAP = "viridis"
 
-_X_LABEL = r"$x = f(\sigma^*)\,C(\phi)\,g(\sigma_a^*)\,/\,(\phi_0-\phi)$"
 _F_LABEL = r"$\mathcal{F} = \eta_r\,(\phi_0-\phi)^2$"
 
 
@@ -134,6 +134,89 @@ def _perturbation(ds: xr.Dataset) -> tuple[str | None, np.ndarray | None]:
     return None, None
 
 
+# mathtext for the schema's symbols (axis_label writes them in plain Unicode)
+_MATH = {"σ*": r"$\sigma^*$", "σ": r"$\sigma$", "η_r": r"$\eta_r$", "η": r"$\eta$", "σ_a*": r"$\sigma_a^*$"}
+
+
+@dataclass(frozen=True)
+class _Names:
+    """What the axes of one data set are called: the stress, viscosity and perturbation in the
+    data's own names and units, from :func:`scalingrheo.importers.axis_label`.
+
+    ``stress``, ``viscosity`` and ``perturbation`` are axis labels (``"$\\sigma$ [Pa]"``,
+    ``"acoustic_voltage [V]"``); ``stress_symbol`` and ``level_symbol`` are the bare symbols
+    for formulas and legends, ``stress_units`` and ``level_units`` their units ("" when
+    dimensionless).
+    """
+
+    stress: str
+    stress_symbol: str
+    stress_units: str
+    viscosity: str
+    perturbation: str | None
+    level_symbol: str
+    level_units: str
+
+    @property
+    def stress_math(self) -> str:
+        """The stress symbol inside mathtext."""
+        return self.stress_symbol.strip("$")
+
+    @property
+    def level_math(self) -> str:
+        """The perturbation's symbol inside mathtext (a name such as acoustic_voltage upright)."""
+        if self.level_symbol.startswith("$"):
+            return self.level_symbol.strip("$")
+        return r"\mathrm{" + self.level_symbol.replace("_", r"\_") + "}"
+
+    def level(self, value: float) -> str:
+        """Legend text of one perturbation level, e.g. ``"acoustic_voltage = 2 V"``."""
+        return f"{self.level_symbol} = {value:g} {self.level_units}".strip()
+
+
+def _split_label(text: str) -> tuple[str, str]:
+    symbol, _, units = text.partition(" [")
+    return _MATH.get(symbol, symbol), units[:-1] if units else ""
+
+
+def _names(source, data: xr.Dataset | None = None) -> _Names:
+    """The axis names of ``source`` (a collapse result or flow-curve set, or a (model, params) pair).
+
+    A collapse result keeps the units of its variables but not the perturbation's name nor a
+    geometry factor: those are read from ``data``, the flow-curve set it was fitted to, when given.
+    """
+    from scalingrheo.importers.units import axis_label
+
+    sets = [ds for ds in (data, source) if isinstance(ds, xr.Dataset)]
+
+    def label(name):
+        ds = next((d for d in sets if name in d.variables), None)
+        if ds is None:
+            return None, None
+        text = axis_label(ds, name)
+        factor = ds[name].attrs.get("geometry_factor", ds.attrs.get("geometry_factor"))
+        return text, (float(factor) if factor is not None and name in ("sigma", "eta") else None)
+
+    s_name = next((n for n in ("sigma_star", "sigma") if any(n in d for d in sets)), "sigma_star")
+    v_name = next((n for n in ("eta_r", "eta") if any(n in d for d in sets)), "eta_r")
+    p_name = next((n for n in ("sigma_a_star", "perturbation") if any(n in d for d in sets)), None)
+    stress, s_factor = label(s_name)
+    stress = stress or "σ*"
+    s_symbol, s_units = _split_label(stress)
+    stress = _split_label(stress)[0] + (f" [{s_units}]" if s_units else "")
+    if s_factor is not None:
+        stress += f" (geometry factor {s_factor:.4g} applied)"
+    viscosity, v_factor = label(v_name)
+    v_symbol, v_units = _split_label(viscosity or "η_r")
+    viscosity = v_symbol + (f" [{v_units}]" if v_units else "")
+    if v_factor is not None:
+        viscosity += f" (geometry factor {v_factor:.4g} applied)"
+    if p_name is None:
+        return _Names(stress, s_symbol, s_units, viscosity, None, "P", "")
+    p_symbol, p_units = _split_label(label(p_name)[0])
+    return _Names(stress, s_symbol, s_units, viscosity, p_symbol + (f" [{p_units}]" if p_units else ""), p_symbol, p_units)
+
+
 def _value_text(name: str, value: float, err: float | None, symbol: str) -> str:
     if err is not None and np.isfinite(err) and err > 0:
         return f"{symbol} = {value:.3g} ± {err:.2g}"
@@ -153,24 +236,32 @@ def _marker_map(levels) -> dict[float, str]:
     return {level: MARKERS[i % len(MARKERS)] for i, level in enumerate(levels)}
 
 
-def _level_handles(name: str | None, markers: dict[float, str]) -> list:
+def _level_handles(names: _Names, markers: dict[float, str]) -> list:
     """Legend entries for perturbation levels: grey markers, since colour is phi."""
     from matplotlib.lines import Line2D
 
     return [Line2D([], [], ls="", marker=m, color="0.55", markeredgecolor="k", markeredgewidth=0.4,
-                   label=_level_label(name, lv)) for lv, m in markers.items()]
+                   label=names.level(lv)) for lv, m in markers.items()]
 
 
-def _level_label(name: str | None, level: float) -> str:
-    symbol = r"$\sigma_a^*$" if name == "sigma_a_star" else (name or "")
-    return f"{symbol} = {level:g}"
+def _x_label(model: ScalingModel, names: _Names) -> str:
+    """x = f C g/(phi0 - phi) written for the model's perturbation form and the data's symbols."""
+    s, p = names.stress_math, names.level_math
+    piece = model.pieces["perturbation"]
+    if piece.additive:
+        f = rf"f({s};\,\sigma_0+\sigma_a({p}))"
+        g = ""
+    else:
+        f = rf"f({s})"
+        g = "" if model.perturbation is None else rf"\,g({p})"
+    return rf"$x = {f}\,C(\phi){g}\,/\,(\phi_0-\phi)$"
 
 
 # --------------------------------------------------------------------------------------------
 # the collapse
 # --------------------------------------------------------------------------------------------
 def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show_excluded: bool = True, model_curve: bool = True,
-                  x_min_fraction: float = 1e-4):
+                  x_min_fraction: float = 1e-4, data: xr.Dataset | None = None):
     """F = eta_r (phi0 - phi)^2 against x on log-log axes.
 
     Points are coloured by phi (colour bar), their marker says the perturbation level; points the
@@ -187,6 +278,9 @@ def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show
     x_min_fraction : float
         Left end of the x axis as a fraction of x_c (points further left sit on the F0 plateau
         and are counted on the figure instead).
+    data : xarray.Dataset, optional
+        The flow-curve set that was fitted: the perturbation is then named as in the data
+        (``acoustic_voltage = 2 V``), not by its variable name.
 
     Returns
     -------
@@ -235,14 +329,15 @@ def plot_collapse(result: xr.Dataset, ax=None, *, x_c: float | None = None, show
     if off:
         ax.text(0.98, 0.02, f"{off} point(s) with x < {x_lo:.2g} (F = F0 plateau) not shown", transform=ax.transAxes,
                 ha="right", va="bottom", fontsize="x-small", color="0.3")
-    ax.set_xlabel(_X_LABEL)
+    names = _names(result, data)
+    ax.set_xlabel(_x_label(model, names))
     ax.set_ylabel(_F_LABEL)
     ax.set_title(f"scaling collapse ($\\phi_0$ = {params['phi0']:.4g})")
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     ax.figure.colorbar(sm, ax=ax, label=r"$\phi$")
     handles, _ = ax.get_legend_handles_labels()
     if level is not None:
-        handles = _level_handles(pname, markers) + handles
+        handles = _level_handles(names, markers) + handles
     ax.legend(handles=handles, fontsize="small", loc="upper left")
     return ax
 
@@ -428,73 +523,194 @@ def _stress_span(source, default=(1e-3, 1e3)) -> tuple[float, float]:
     return default
 
 
-def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = None):
-    """f(sigma*) = exp[-(sigma0/sigma*)^beta] with the fitted values (and errors) in the legend.
+def _levels(source) -> np.ndarray | None:
+    """The distinct finite perturbation levels of a dataset (None without a perturbation axis)."""
+    level = _perturbation(source)[1] if isinstance(source, xr.Dataset) else None
+    if level is None:
+        return None
+    level = np.unique(level[np.isfinite(level)])
+    return level if level.size else None
 
-    The stresses of the data are marked along the curve. With the onset-shift perturbation the
-    curve is drawn for each perturbation level of the data.
+
+def _form_text(model: ScalingModel, params: Mapping[str, float], err: Mapping[str, float], most: int = 3) -> str:
+    """The perturbation form's formula (from its piece) and its fitted parameters."""
+    piece = model.pieces["perturbation"]
+    names = piece.parameter_names
+    values = ", ".join(_value_text(n, params[n], err.get(n), n) for n in names[:most])
+    more = f", ... ({len(names)} parameters)" if len(names) > most else ""
+    return f"{piece.formula}" + (f": {values}{more}" if names else "")
+
+
+def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = None, data: xr.Dataset | None = None):
+    """f(sigma) = exp[-(sigma0_total/sigma)^beta] with the fitted values (and errors) in the legend.
+
+    The stresses of the data are marked along the curve. With an additive perturbation form
+    (the onset moves to sigma0 + sigma_a(P)) the curve is drawn for up to eight perturbation
+    levels of the data, and the form's formula is given.
+
+    Parameters
+    ----------
+    source : xarray.Dataset or (ScalingModel, params)
+        A collapse result, or a model and its parameters (x_c = 1 gauge).
+    ax : matplotlib Axes, optional
+    sigma_range : (float, float), optional
+        Stress range (default the data's, or sigma0 / 100 to 1000 sigma0).
+    data : xarray.Dataset, optional
+        The flow-curve set that was fitted, for the perturbation's name and a geometry factor.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
     """
     ax = _axes(ax)
     model, params = _model_pair(source)
     err = _stderr(source)
+    names = _names(source, data)
+    additive = model.pieces["perturbation"].additive
     lo, hi = sigma_range if sigma_range is not None else _stress_span(source, (params["sigma0"] * 1e-2, params["sigma0"] * 1e3))
     sigma = np.logspace(np.log10(lo), np.log10(hi), 300)
     label = (_value_text("sigma0", params["sigma0"], err.get("sigma0"), r"$\sigma_0$") + ", "
              + _value_text("beta", params["beta"], err.get("beta"), r"$\beta$"))
-    if model.perturbation == "onset_shift" and isinstance(source, xr.Dataset) and _perturbation(source)[1] is not None:
-        pname, level = _perturbation(source)
-        for i, lv in enumerate(np.unique(level)[:8]):
+    levels = _levels(source)
+    if additive and levels is not None:
+        if levels.size > 8:   # eight curves spread over the levels, the lowest and the highest among them
+            levels = levels[np.unique(np.linspace(0, levels.size - 1, 8).round().astype(int))]
+        for i, lv in enumerate(levels):
             ax.plot(sigma, np.exp(model.log_f(params, sigma, lv)), lw=1.5, ls=("-", "--", ":", "-.")[i % 4],
-                    label=f"{_level_label(pname, lv)}")
-        label += ", " + _value_text("k_onset", params["k_onset"], err.get("k_onset"), r"$k$") + r" ($\sigma_0 + k\sigma_a$)"
-        ax.plot([], [], " ", label=label)
+                    label=names.level(lv))
+        ax.plot([], [], " ", label=f"{label}\n{_form_text(model, params, err)}")
     else:
         ax.plot(sigma, np.exp(model.log_f(params, sigma)), color="#0072B2", lw=1.8, label=label)
     if isinstance(source, xr.Dataset):
         name = "sigma_star" if "sigma_star" in source else "sigma"
         s = np.unique(np.asarray(source[name].values, dtype=float))
         s = s[np.isfinite(s) & (s > 0)]
-        ax.plot(s, np.exp(model.log_f(params, s)) if model.perturbation != "onset_shift" else np.full(s.shape, 0.0),
+        ax.plot(s, np.exp(model.log_f(params, s)) if not additive else np.full(s.shape, 0.0),
                 "|", color="k", ms=8, label="stresses in the data")
-    in_pa = isinstance(source, xr.Dataset) and "sigma" in source
     ax.set_xscale("log")
     ax.set_ylim(-0.03, 1.05)
-    ax.set_xlabel(r"$\sigma$ (Pa)" if in_pa else r"$\sigma^*$")
-    ax.set_ylabel(r"$f(\sigma)$" if in_pa else r"$f(\sigma^*)$")
+    ax.set_xlabel(names.stress)
+    ax.set_ylabel(f"$f({names.stress_math})$")
     ax.set_title("fraction of frictional contacts")
     ax.legend(fontsize="small", loc="lower right")  # f rises from 0 to 1: the lower right is empty
     return ax
 
 
-def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | None = None):
-    """g(sigma_a*) = exp[-(sigma_a*/sigma_a0)^alpha] with the fitted values in the legend.
+def _onset_points(ax, source, names: _Names, **style) -> int:
+    """The free onsets sigma0 + sigma_a_i of a per-level fit as points with error bars; returns how many.
 
-    A model without a perturbation axis (g = 1) or with the onset shift (g = 1, sigma0 shifted)
-    draws g = 1 and says so.
+    The error bar is the standard error of the sum (with the fitted correlation of sigma0 and
+    sigma_a_i); an onset whose error is not finite is not determined by the data and is drawn as
+    an open marker without a bar.
+    """
+    model, params = _model_pair(source)
+    piece = model.pieces["perturbation"]
+    err = _stderr(source)
+    corr = source["correlation"] if isinstance(source, xr.Dataset) and "correlation" in source else None
+    level = np.concatenate([[0.0], np.asarray(model.levels, dtype=float)])
+    value = np.array([params["sigma0"]] + [params[n] + params["sigma0"] for n in piece.parameter_names])
+    se0 = err.get("sigma0", np.nan)
+    var = [se0**2]
+    for n in piece.parameter_names:
+        rho = float(corr.sel(parameter="sigma0", parameter_b=n)) if corr is not None else 0.0
+        rho = rho if np.isfinite(rho) else 0.0
+        var.append(se0**2 + err.get(n, np.nan) ** 2 + 2 * rho * se0 * err.get(n, np.nan))
+    stderr = np.sqrt(np.asarray(var, dtype=float))
+    known = np.isfinite(stderr)
+    ax.errorbar(level[known], value[known], yerr=stderr[known], fmt="o", ms=5, capsize=3, color="#D55E00", zorder=4,
+                label=r"free onset per level ($\sigma_0 + \sigma_{a,i}$ ± standard error)", **style)
+    if (~known).any():
+        ax.plot(level[~known], value[~known], "o", ms=5, mfc="none", color="#D55E00", zorder=4,
+                label="free onset, error not determined by the data")
+    return level.size
+
+
+def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | None = None, data: xr.Dataset | None = None,
+                      per_level=None):
+    """What the perturbation does, for every perturbation form of the model.
+
+    * the multiplicative form (``stretched_exp``): g(P) = exp[-(P/sigma_a0)^alpha], with the
+      levels of the data marked on it;
+    * the additive forms (``onset_shift``, ``additive_power``, ``additive_voltage``,
+      ``additive_user``): the onset stress sigma0 + sigma_a(P) against P;
+    * the free onset per level (``onset_per_level``): sigma0 + sigma_a_i at each level, points
+      with error bars;
+    * no perturbation axis: g = 1, and the figure says so.
+
+    The form's formula is taken from its model piece. The perturbation axis is labelled with the
+    data's own name and units, the onset with the stress's.
+
+    Parameters
+    ----------
+    source : xarray.Dataset or (ScalingModel, params)
+        A collapse result, or a model and its parameters (x_c = 1 gauge).
+    ax : matplotlib Axes, optional
+    sigma_a_range : (float, float), optional
+        Range of the perturbation axis (default 0 to 1.3 times the largest level).
+    data : xarray.Dataset, optional
+        The flow-curve set that was fitted, for the perturbation's name and a geometry factor.
+    per_level : xarray.Dataset or (ScalingModel, params), optional
+        A fit of the same data with ``onset_per_level``: its free onsets are drawn as points over
+        the fitted curve of ``source`` (both with an additive form).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValueError
+        If ``per_level`` is not an ``onset_per_level`` fit, or ``source`` has no additive form to
+        draw it against.
     """
     ax = _axes(ax)
     model, params = _model_pair(source)
     err = _stderr(source)
+    names = _names(source, data)
+    piece = model.pieces["perturbation"]
+    if per_level is not None:
+        if _model_pair(per_level)[0].perturbation != "onset_per_level":
+            raise ValueError("per_level must be a fit with perturbation='onset_per_level'")
+        if not piece.additive:
+            raise ValueError(f"the free onsets per level can only be drawn over an additive onset form, not {piece.formula!r}")
     if sigma_a_range is None:
-        level = _perturbation(source)[1] if isinstance(source, xr.Dataset) else None
-        top = float(np.nanmax(level)) * 1.3 if level is not None and np.nanmax(level) > 0 else 3 * params.get("sigma_a0", 100.0)
+        tops = [np.max(lv) for lv in (_levels(source), model.levels or None,
+                                      _model_pair(per_level)[0].levels if per_level is not None else None) if lv is not None]
+        top = float(max(tops)) * 1.3 if tops and max(tops) > 0 else 3 * params.get("sigma_a0", 100.0)
         sigma_a_range = (0.0, top)
-    sa = np.linspace(sigma_a_range[0], sigma_a_range[1], 300)
-    if model.perturbation == "stretched_exp":
-        label = (_value_text("sigma_a0", params["sigma_a0"], err.get("sigma_a0"), r"$\sigma_{a0}$") + ", "
-                 + _value_text("alpha", params["alpha"], err.get("alpha"), r"$\alpha$"))
-        ax.plot(sa, np.exp(model.log_g(params, sa)), color="#0072B2", lw=1.8, label=label)
-        if isinstance(source, xr.Dataset) and _perturbation(source)[1] is not None:
-            levels = np.unique(_perturbation(source)[1])
-            ax.plot(levels, np.exp(model.log_g(params, levels)), "o", color="k", ms=4, label="levels in the data")
+    level_axis = names.perturbation or names.level_symbol
+    P = np.linspace(sigma_a_range[0], sigma_a_range[1], 300)
+    if piece.additive:
+        if model.perturbation == "onset_per_level":
+            _onset_points(ax, source, names)
+            ax.plot([], [], " ", label=piece.formula)
+        else:
+            ax.plot(P, params["sigma0"] + piece.shift(params, P), color="#0072B2", lw=1.8,
+                    label=(_value_text("sigma0", params["sigma0"], err.get("sigma0"), r"$\sigma_0$") + "; "
+                           + _form_text(model, params, err)))
+        if per_level is not None:
+            _onset_points(ax, per_level, names)
+        rest = names.stress[len(names.stress_symbol):]
+        ax.set_ylabel(rf"onset ${names.stress_math}_{{total}} = \sigma_0 + \sigma_a({names.level_math})$" + rest)
+        ax.set_ylim(bottom=0.0)
+        ax.set_title("onset stress moved by the perturbation")
+        loc = "upper left"
     else:
-        why = "no perturbation axis" if model.perturbation is None else r"onset shift: $\sigma_0 \to \sigma_0 + k\,\sigma_a$"
-        ax.plot(sa, np.ones_like(sa), color="#0072B2", lw=1.8, label=f"g = 1 ({why})")
-    ax.set_ylim(-0.03, 1.05)
-    ax.set_xlabel(r"$\sigma_a^*$")
-    ax.set_ylabel(r"$g(\sigma_a^*)$")
-    ax.set_title("suppression of frictional contacts by the perturbation")
-    ax.legend(fontsize="small", loc="lower left")
+        if model.perturbation == "stretched_exp":
+            label = (_value_text("sigma_a0", params["sigma_a0"], err.get("sigma_a0"), r"$\sigma_{a0}$") + ", "
+                     + _value_text("alpha", params["alpha"], err.get("alpha"), r"$\alpha$"))
+            ax.plot(P, np.exp(model.log_g(params, P)), color="#0072B2", lw=1.8, label=f"{piece.formula}: {label}")
+            levels = _levels(source)
+            if levels is not None:
+                ax.plot(levels, np.exp(model.log_g(params, levels)), "o", color="k", ms=4, label="levels in the data")
+        else:
+            ax.plot(P, np.ones_like(P), color="#0072B2", lw=1.8, label=f"{piece.formula} (no perturbation axis)")
+        ax.set_ylim(-0.03, 1.05)
+        ax.set_ylabel(f"$g({names.level_math})$")
+        ax.set_title("suppression of frictional contacts by the perturbation")
+        loc = "lower left"
+    ax.set_xlabel(level_axis)
+    ax.legend(fontsize="small", loc=loc)
     return ax
 
 
@@ -502,7 +718,7 @@ def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | N
 # flow curves
 # --------------------------------------------------------------------------------------------
 def plot_flow_curves(data: xr.Dataset, ax=None, *, model: ScalingModel | None = None, params: Mapping[str, float] | None = None,
-                     sigma_a_star: float | None = None, min_stresses: int = 3):
+                     sigma_a_star: float | None = None, min_stresses: int = 3, flow: xr.Dataset | None = None):
     """eta_r against sigma* for each phi (log-log), with the model overlaid.
 
     Parameters
@@ -516,6 +732,9 @@ def plot_flow_curves(data: xr.Dataset, ax=None, *, model: ScalingModel | None = 
         Show only this perturbation level (default: all, told apart by marker).
     min_stresses : int
         Draw the model only for (phi, perturbation) curves with at least this many stresses.
+    flow : xarray.Dataset, optional
+        For a collapse result: the flow-curve set that was fitted, for the perturbation's name
+        and a geometry factor (a flow-curve set ``data`` names them itself).
 
     Returns
     -------
@@ -559,13 +778,14 @@ def plot_flow_curves(data: xr.Dataset, ax=None, *, model: ScalingModel | None = 
         ax.plot([], [], color="k", lw=1.0, label="model")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel(r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$ (Pa)")
-    ax.set_ylabel(r"$\eta_r$" if v_name == "eta_r" else r"$\eta$ (Pa s)")
+    names = _names(data, flow)
+    ax.set_xlabel(names.stress)
+    ax.set_ylabel(names.viscosity)
     ax.set_title("flow curves")
     ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
     handles, _ = ax.get_legend_handles_labels()
     if pname:
-        handles = _level_handles(pname, markers) + handles
+        handles = _level_handles(names, markers) + handles
     ax.legend(handles=handles, fontsize="small", loc="upper left")
     return ax
 
@@ -594,7 +814,7 @@ def _scans(data: xr.Dataset, phi, sigma, level, ok, min_levels: int) -> list[tup
     return out
 
 
-def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3):
+def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3, data: xr.Dataset | None = None):
     """eta_r against the perturbation at fixed stress (the paper's Fig. 1b), with the model.
 
     Every scan (the result's ``scan`` labels: one phi, replica and stress, or gamma_dot_star for
@@ -608,6 +828,8 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
         A collapse_result with ``sigma_a_star`` (or ``perturbation``).
     ax : matplotlib Axes, optional
     min_levels : int
+    data : xarray.Dataset, optional
+        The flow-curve set that was fitted, for the perturbation's name and a geometry factor.
 
     Returns
     -------
@@ -653,9 +875,11 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
             ax.plot(grid, curve, color=colour, lw=1.0, ls=styles.get(s_, "-"), zorder=2)
     from matplotlib.lines import Line2D
 
-    symbol = r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$"
+    names = _names(result, data)
+    symbol = f"{names.stress_symbol}"
+    unit = f" {names.stress_units}" if names.stress_units else ""
     if model.perturbation is not None:
-        handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}")
+        handles = [Line2D([], [], color="k", lw=1.0, ls=styles.get(s_, "-"), label=f"model, {symbol} = {s_:g}{unit}")
                    for s_ in stresses[:4]]
     else:  # the fit has no g: no model curve along the scans
         handles = [Line2D([], [], ls="", marker="o", color="0.4", label="fitted"),
@@ -663,10 +887,10 @@ def plot_perturbation_scans(result: xr.Dataset, ax=None, *, min_levels: int = 3)
     if (ok & ~selected).any():
         handles.append(Line2D([], [], ls="", marker="x", color="0.4", label="left out of the fit"))
     ax.set_yscale("log")
-    ax.set_xlabel(r"$\sigma_a^*$" if pname == "sigma_a_star" else f"perturbation ({result[pname].attrs.get('units', '')})")
-    ax.set_ylabel(r"$\eta_r$" if v_name == "eta_r" else r"$\eta$ (Pa s)")
+    ax.set_xlabel(names.perturbation)
+    ax.set_ylabel(names.viscosity)
     low, high = min(stresses), max(stresses)
-    at_stress = f"{symbol} = {low:g}" if low == high else f"{symbol} = {low:g}–{high:g}"
+    at_stress = f"{symbol} = {low:g}{unit}" if low == high else f"{symbol} = {low:g}–{high:g}{unit}"
     ax.set_title(f"perturbation scans at fixed stress ({at_stress} unperturbed)", fontsize="medium")
     ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
     ax.legend(handles=handles, fontsize="small")
@@ -846,7 +1070,9 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
     norm = _phi_norm(phi[ok] if ok.any() else phi)
     cmap = plt.get_cmap(PHI_CMAP)
     ax = _axes(ax, figsize=(5.6, 4.2))
-    symbol = r"$\sigma^*$" if s_name == "sigma_star" else r"$\sigma$"
+    names = _names(data)
+    symbol = names.stress_symbol
+    unit = f" {names.stress_units}" if names.stress_units else ""
 
     def draw(xs, at, colour, ls="-"):
         order = np.argsort(xs[at])
@@ -858,7 +1084,7 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
         on = ok & np.isclose(level, sigma_a_star) & (sigma > 0)
         shown = on & np.isfinite(sigma)
         if not shown.any():
-            raise ValueError(f"no finite-stress point with n_fc at {_level_label(pname, sigma_a_star)}")
+            raise ValueError(f"no finite-stress point with n_fc at {names.level(sigma_a_star)}")
         for p_ in np.unique(phi[shown]):
             draw(sigma, shown & (phi == p_), cmap(norm(p_)))
         off = int((on & ~np.isfinite(sigma)).sum())
@@ -866,8 +1092,8 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
             ax.text(0.98, 0.02, f"{off} point(s) at {symbol} = inf not shown", transform=ax.transAxes, ha="right",
                     va="bottom", fontsize="x-small", color="0.3")
         ax.set_xscale("log")
-        ax.set_xlabel(symbol if s_name == "sigma_star" else r"$\sigma$ (Pa)")
-        title = "frictional contacts" + (f" at {_level_label(pname, sigma_a_star)}" if pname else "")
+        ax.set_xlabel(names.stress)
+        title = "frictional contacts" + (f" at {names.level(sigma_a_star)}" if pname else "")
     else:
         scans = _scans(data, phi, sigma, level, ok, min_levels)
         if not scans:
@@ -879,10 +1105,10 @@ def plot_contacts(data: xr.Dataset, ax=None, *, against: str = "stress", sigma_a
         if len(stresses) > 1:
             from matplotlib.lines import Line2D
 
-            ax.legend(handles=[Line2D([], [], color="k", ls=styles.get(s_, "-"), label=f"{symbol} = {s_:g}")
+            ax.legend(handles=[Line2D([], [], color="k", ls=styles.get(s_, "-"), label=f"{symbol} = {s_:g}{unit}")
                                for s_ in stresses[:4]], fontsize="small")
-        ax.set_xlabel(r"$\sigma_a^*$" if pname == "sigma_a_star" else f"perturbation ({data[pname].attrs.get('units', '')})")
-        title = "frictional contacts along the scans" + (f" at {symbol} = {stresses[0]:g}" if len(stresses) == 1 else "")
+        ax.set_xlabel(names.perturbation)
+        title = "frictional contacts along the scans" + (f" at {symbol} = {stresses[0]:g}{unit}" if len(stresses) == 1 else "")
     ax.set_ylabel(r"$n_{fc}$ (frictional contacts per particle)")
     ax.set_title(title)
     ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=r"$\phi$")
