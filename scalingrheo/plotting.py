@@ -156,6 +156,8 @@ class _Names:
     perturbation: str | None
     level_symbol: str
     level_units: str
+    #: "(geometry factor 18.22 applied)" for stresses in rheometer units, else "".
+    factor_note: str = ""
 
     @property
     def stress_math(self) -> str:
@@ -189,32 +191,26 @@ def _names(source, data: xr.Dataset | None = None) -> _Names:
 
     sets = [ds for ds in (data, source) if isinstance(ds, xr.Dataset)]
 
-    def label(name):
+    def variable(candidates, default):
+        name = next((n for n in candidates if any(n in d for d in sets)), None)
         ds = next((d for d in sets if name in d.variables), None)
-        if ds is None:
-            return None, None
-        text = axis_label(ds, name)
-        factor = ds[name].attrs.get("geometry_factor", ds.attrs.get("geometry_factor"))
-        return text, (float(factor) if factor is not None and name in ("sigma", "eta") else None)
+        symbol, units = _split_label(axis_label(ds, name) if ds is not None else default)
+        factor = ds[name].attrs.get("geometry_factor", ds.attrs.get("geometry_factor")) if ds is not None else None
+        note = f"(geometry factor {float(factor):.4g} applied)" if factor is not None and name in ("sigma", "eta") else ""
+        return symbol, units, note
 
-    s_name = next((n for n in ("sigma_star", "sigma") if any(n in d for d in sets)), "sigma_star")
-    v_name = next((n for n in ("eta_r", "eta") if any(n in d for d in sets)), "eta_r")
-    p_name = next((n for n in ("sigma_a_star", "perturbation") if any(n in d for d in sets)), None)
-    stress, s_factor = label(s_name)
-    stress = stress or "σ*"
-    s_symbol, s_units = _split_label(stress)
-    stress = _split_label(stress)[0] + (f" [{s_units}]" if s_units else "")
-    if s_factor is not None:
-        stress += f" (geometry factor {s_factor:.4g} applied)"
-    viscosity, v_factor = label(v_name)
-    v_symbol, v_units = _split_label(viscosity or "η_r")
-    viscosity = v_symbol + (f" [{v_units}]" if v_units else "")
-    if v_factor is not None:
-        viscosity += f" (geometry factor {v_factor:.4g} applied)"
-    if p_name is None:
-        return _Names(stress, s_symbol, s_units, viscosity, None, "P", "")
-    p_symbol, p_units = _split_label(label(p_name)[0])
-    return _Names(stress, s_symbol, s_units, viscosity, p_symbol + (f" [{p_units}]" if p_units else ""), p_symbol, p_units)
+    def text(symbol, units, note=""):
+        return " ".join(t for t in (symbol, f"[{units}]" if units else "", note) if t)
+
+    s_symbol, s_units, s_note = variable(("sigma_star", "sigma"), "σ*")
+    v_symbol, v_units, v_note = variable(("eta_r", "eta"), "η_r")
+    if not any(n in d for d in sets for n in ("sigma_a_star", "perturbation")):
+        p_symbol, p_units, perturbation = "P", "", None
+    else:
+        p_symbol, p_units, _ = variable(("sigma_a_star", "perturbation"), "P")
+        perturbation = text(p_symbol, p_units)
+    return _Names(text(s_symbol, s_units, s_note), s_symbol, s_units, text(v_symbol, v_units, v_note), perturbation,
+                  p_symbol, p_units, s_note)
 
 
 def _value_text(name: str, value: float, err: float | None, symbol: str) -> str:
@@ -592,7 +588,8 @@ def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = Non
     ax.set_xlabel(names.stress)
     ax.set_ylabel(f"$f({names.stress_math})$")
     ax.set_title("fraction of frictional contacts")
-    ax.legend(fontsize="small", loc="lower right")  # f rises from 0 to 1: the lower right is empty
+    # f rises from 0 to 1: the lower right is empty, and the upper left where the onset moves right
+    ax.legend(fontsize="small", loc="upper left" if additive and levels is not None else "lower right")
     return ax
 
 
@@ -690,8 +687,9 @@ def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | N
                            + _form_text(model, params, err)))
         if per_level is not None:
             _onset_points(ax, per_level, names)
-        rest = names.stress[len(names.stress_symbol):]
-        ax.set_ylabel(rf"onset ${names.stress_math}_{{total}} = \sigma_0 + \sigma_a({names.level_math})$" + rest)
+        units = f" [{names.stress_units}]" if names.stress_units else ""
+        note = f"\n{names.factor_note}" if names.factor_note else ""
+        ax.set_ylabel(rf"onset ${names.stress_math}_{{total}} = \sigma_0 + \sigma_a$" + units + note)
         ax.set_ylim(bottom=0.0)
         ax.set_title("onset stress moved by the perturbation")
         loc = "upper left"
@@ -913,7 +911,8 @@ def _present_codes(diagram) -> set[int]:
     return set(np.unique(diagram.regions.values).tolist()) | {0, 1, 2, 3}
 
 
-def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, legend: bool = True, annotate: bool = True):
+def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, legend: bool = True, annotate: bool = True,
+                       data: xr.Dataset | None = None):
     """One sigma*-phi phase diagram: regions, phi_J and the DST boundaries, phi0 and phi_mu.
 
     phi on the x axis, sigma* on a log y axis (as the paper's Fig. 4). phi0 and x_c are written
@@ -929,6 +928,8 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     sigma_a_star : float, optional
         Which perturbation level to draw (default the first).
     legend, annotate : bool
+    data : xarray.Dataset, optional
+        The flow-curve set that was fitted, for the perturbation's name and a geometry factor.
 
     Returns
     -------
@@ -943,6 +944,7 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     if not np.isclose(levels[i], sa):
         raise ValueError(f"the diagram has sigma_a_star = {levels.tolist()}, not {sa:g}")
     regions = diagram.regions.isel({diagram.perturbation_name: i})
+    names = _names(diagram.regions.coords.to_dataset(), data)
     phi = regions["phi"].values
     sigma = diagram.stress
     cmap = ListedColormap(REGION_COLOURS)
@@ -961,7 +963,7 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     roots_dst = lines["phi_dst_roots"].values if "phi_dst_roots" in lines else lines["phi_dst"].values[:, None]
     for r in range(roots_J.shape[1]):
         if np.isfinite(roots_J[:, r]).any():
-            ax.plot(roots_J[:, r], sigma, color="k", lw=1.8, label=r"$\phi_J(\sigma^*, \sigma_a^*)$" if r == 0 else None)
+            ax.plot(roots_J[:, r], sigma, color="k", lw=1.8, label=rf"$\phi_J({names.stress_math}, {names.level_math})$" if r == 0 else None)
     for r in range(roots_dst.shape[1]):
         if np.isfinite(roots_dst[:, r]).any():
             ax.plot(roots_dst[:, r], sigma, color="k", lw=1.4, ls="--", label="DST boundary (full $\\mathcal{F}$)" if r == 0 else None)
@@ -973,12 +975,8 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     ax.set_xlim(phi.min(), phi.max())
     ax.set_ylim(sigma.min(), sigma.max())
     ax.set_xlabel(r"$\phi$")
-    ax.set_ylabel(r"$\sigma^*$" if diagram.stress_name == "sigma_star" else r"$\sigma$ (Pa)")
-    if diagram.perturbation_name == "sigma_a_star":
-        ax.set_title(f"$\\sigma_a^*$ = {sa:g}")
-    else:
-        units = diagram.regions[diagram.perturbation_name].attrs.get("units", "")
-        ax.set_title(f"perturbation = {sa:g} {units}".strip())
+    ax.set_ylabel(names.stress)
+    ax.set_title(names.level(sa))
     if annotate:
         text = (f"$\\phi_0$ = {diagram.phi0:.4g}, $x_c$ = {diagram.x_c:.4g}\n$\\phi_\\mu$ = {diagram.phi_mu:.4g}")
         if diagram.assumed:
@@ -996,8 +994,12 @@ def plot_phase_diagram(diagram, ax=None, *, sigma_a_star: float | None = None, l
     return ax
 
 
-def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, suptitle: str | None = None):
-    """All sigma_a* levels of a diagram side by side, sharing axes and one legend.
+def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, suptitle: str | None = None,
+                        data: xr.Dataset | None = None):
+    """All perturbation levels of a diagram side by side, sharing axes and one legend.
+
+    ``data``, the flow-curve set that was fitted, names the perturbation and a geometry factor
+    (see :func:`plot_phase_diagram`).
 
     Returns
     -------
@@ -1007,7 +1009,7 @@ def plot_phase_diagrams(diagram, *, figsize: tuple[float, float] | None = None, 
     n = len(diagram.sigma_a_star)
     fig, axes = plt.subplots(1, n, figsize=figsize or (max(4.6 * n + 0.4, 8.0), 5.2 if n > 1 else 6.4), sharey=True, layout="constrained", squeeze=False)
     for ax, sa in zip(axes[0], diagram.sigma_a_star):
-        plot_phase_diagram(diagram, ax=ax, sigma_a_star=sa, legend=False)
+        plot_phase_diagram(diagram, ax=ax, sigma_a_star=sa, legend=False, data=data)
     for ax in axes[0][1:]:
         ax.set_ylabel("")
     handles, _ = axes[0][0].get_legend_handles_labels()

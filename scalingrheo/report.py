@@ -197,7 +197,7 @@ FIGURE_CAPTIONS = {
     "cardy": "Cardy plot H = x^2 F against |1/x - 1/x_c|, local slopes and delta(x_c)",
     "anisotropy": "Anisotropy factor C(phi), one value per phi",
     "onset_f": "Onset function f(sigma*) of frictional contacts",
-    "perturbation_g": "Perturbation factor g(sigma_a*)",
+    "perturbation_g": "The perturbation: the factor g(P), or the onset stress sigma0 + sigma_a(P) of an additive form",
     "phase_diagrams": "sigma*-phi phase diagrams",
 }
 
@@ -212,13 +212,13 @@ def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dp
     has_pert = perturbation_name(flow) is not None and np.any(np.asarray(flow[perturbation_name(flow)].values) > 0)
     levels = np.asarray(flow[perturbation_name(flow)].values, dtype=float) if perturbation_name(flow) else None
     passive = 0.0 if levels is not None and np.any(levels == 0) else None
-    ax = plotting.plot_flow_curves(result, sigma_a_star=passive)
+    ax = plotting.plot_flow_curves(result, sigma_a_star=passive, flow=flow)
     if passive is not None:
-        ax.set_title(r"flow curves at $\sigma_a^*$ = 0")
+        ax.set_title("flow curves without the perturbation")
     save(ax.figure, "flow_curves")
     if has_pert:
         try:
-            save(plotting.plot_perturbation_scans(result).figure, "activity_scans")
+            save(plotting.plot_perturbation_scans(result, data=flow).figure, "activity_scans")
         except ValueError as err:
             notes.append(f"no activity-scan figure: {err}")
     if "n_fc" in flow and np.any(np.isfinite(np.asarray(flow["n_fc"].values, dtype=float))):
@@ -234,14 +234,13 @@ def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dp
         save(plotting.plot_force_chains(run).figure, "force_chains")
     else:
         notes.append("no run dataset with a configuration snapshot was given (--run RUN.nc): no force-chain picture")
-    save(plotting.plot_collapse(result).figure, "collapse")
+    save(plotting.plot_collapse(result, data=flow).figure, "collapse")
     save(cardy_figure(cardy), "cardy")
     save(plotting.plot_anisotropy(result).figure, "anisotropy")
-    save(plotting.plot_onset(result).figure, "onset_f")
-    model_has_g = "sigma_a0" in [str(n) for n in result["parameter"].values]
-    if model_has_g:
-        save(plotting.plot_perturbation(result).figure, "perturbation_g")
-    save(plotting.plot_phase_diagrams(diagram, suptitle="phase diagrams from the collapse fit"), "phase_diagrams")
+    save(plotting.plot_onset(result, data=flow).figure, "onset_f")
+    if has_pert and json.loads(result.attrs["model"]).get("perturbation"):   # g(P), or the onset sigma0 + sigma_a(P)
+        save(plotting.plot_perturbation(result, data=flow).figure, "perturbation_g")
+    save(plotting.plot_phase_diagrams(diagram, suptitle="phase diagrams from the collapse fit", data=flow), "phase_diagrams")
     return figures
 
 

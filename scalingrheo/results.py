@@ -95,8 +95,12 @@ def write_fit_files(fit, path: str | os.PathLike, data_label: str, *, x_c: float
     return result, quality, written
 
 
-def fit_figures(result: xr.Dataset, directory: str | os.PathLike, *, dpi: int = 150) -> list[Path]:
-    """The figures of a collapse result: collapse, C, f, g, flow curves and (with a perturbation) its scans."""
+def fit_figures(result: xr.Dataset, directory: str | os.PathLike, *, dpi: int = 150, data: xr.Dataset | None = None) -> list[Path]:
+    """The figures of a collapse result: collapse, C, f, g (or the onset), flow curves and (with a perturbation) its scans.
+
+    ``data``, the flow-curve set that was fitted, gives the figures the perturbation's own name
+    and a geometry factor (the result keeps only the units).
+    """
     from scalingrheo import plotting
 
     directory = Path(directory)
@@ -106,10 +110,11 @@ def fit_figures(result: xr.Dataset, directory: str | os.PathLike, *, dpi: int = 
                "flow_curves": plotting.plot_flow_curves}
     if "sigma_a_star" in result or "perturbation" in result:
         drawers["perturbation_scans"] = plotting.plot_perturbation_scans
+    labelled = {"anisotropy": {}, "flow_curves": {"flow": data}}     # the others take data=
     paths = []
     for name, draw in drawers.items():
         try:
-            ax = draw(result)
+            ax = draw(result, **labelled.get(name, {"data": data}))
         except ValueError as err:  # e.g. a perturbation axis without a scan at fixed stress
             print(f"no {name} figure: {err}")
             continue

@@ -216,3 +216,128 @@ def test_plot_collapse_fit_draws_the_fit_dataset(active_result):
 
     ax = plotting.plot_collapse_fit(Fit())
     assert ax.get_xscale() == "log" and "scaling collapse" in ax.get_title()
+
+
+# --------------------------------------------------------------------------------------------
+# labels from the data, and the onset figure of the additive forms
+# --------------------------------------------------------------------------------------------
+VOLT_PHIS = (0.50, 0.52, 0.54, 0.56)
+VOLTS = (0.0, 1.0, 2.0, 3.0)
+
+
+def _volts_params(phis=VOLT_PHIS):
+    # C/(phi0 - phi) = 0.8: x <= 0.8 < x_c, so no point is jammed
+    return {"sigma0": 2.0, "beta": 1.0, "s_a": 0.5, "phi0": 0.64, **{f"C_{i}": 0.8 * (0.64 - p) for i, p in enumerate(phis)},
+            "F0": 0.5, "A": 0.25, "delta": 1.48, "w": 1.0}
+
+
+def _in_volts(result):
+    """A collapse result in Pa with the perturbation in volts (as a fit of an acoustic export stores it)."""
+    out = result.rename({"sigma_a_star": "perturbation"})
+    out["perturbation"].attrs["units"] = "V"
+    return out
+
+
+@pytest.fixture
+def volts_result():
+    """Additive onset sigma0 + s_a V^2 in Pa: flow curves at four voltages for each phi."""
+    model = ScalingModel("ramaswamy", "per_phi", "additive_voltage", phis=VOLT_PHIS)
+    sigma = np.logspace(-1, 3, 7)
+    grid = [(p, s, v) for p in VOLT_PHIS for v in VOLTS for s in sigma]
+    phi, s, v = (np.array(c) for c in zip(*grid))
+    return _in_volts(exact_result(model, _volts_params(), phi, s, v, stress_name="sigma"))
+
+
+@pytest.fixture
+def volts_export(tmp_path, volts_result):
+    """The flow-curve set the fit came from, read from an export with a geometry factor declared."""
+    from scalingrheo.importers import read_table
+
+    path = tmp_path / "acoustic.csv"
+    rows = zip(volts_result["phi"].values, volts_result["sigma"].values, volts_result["eta"].values * 1e3,
+               volts_result["perturbation"].values)
+    path.write_text("phi,Shear Stress [Pa],Viscosity [mPa s],acoustic_voltage [V]\n"
+                    + "".join(f"{p:.2f},{s:.6g},{e:.6g},{v:g}\n" for p, s, e, v in rows))
+    return read_table(path, perturbation_name="acoustic_voltage", perturbation_units="V", geometry_factor="(50/19)**3")
+
+
+def test_labels_speak_the_datas_units_and_perturbation(volts_result, volts_export, tmp_path):
+    factor = f"geometry factor {(50 / 19) ** 3:.4g} applied"
+    ax = plotting.plot_flow_curves(volts_result, flow=volts_export)
+    assert ax.get_xlabel() == rf"$\sigma$ [Pa] ({factor})" and ax.get_ylabel() == rf"$\eta$ [Pa s] ({factor})"
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "acoustic_voltage = 2 V" in legend and not any("sigma_a" in t for t in legend)
+    _saved(ax.figure, tmp_path, "flow_curves_volts")
+    ax = plotting.plot_perturbation_scans(volts_result, data=volts_export, min_levels=4)
+    assert ax.get_xlabel() == "acoustic_voltage [V]" and ax.get_ylabel().startswith(r"$\eta$ [Pa s]")
+    assert "Pa" in ax.get_title()
+    ax = plotting.plot_onset(volts_result, data=volts_export)
+    assert ax.get_xlabel().startswith(r"$\sigma$ [Pa]") and ax.get_ylabel() == r"$f(\sigma)$"
+    ax = plotting.plot_collapse(volts_result, data=volts_export)
+    assert r"\mathrm{acoustic\_voltage}" in ax.get_xlabel() and r"\sigma_0+\sigma_a" in ax.get_xlabel()
+    assert "acoustic_voltage = 3 V" in [t.get_text() for t in ax.get_legend().get_texts()]
+    # without the flow-curve set the result's own units still label the axes (the name is generic)
+    ax = plotting.plot_perturbation(volts_result)
+    assert ax.get_xlabel() == "perturbation [V]" and ax.get_ylabel().endswith("[Pa]")
+    assert "Pa" in ax.get_ylabel() and "geometry" not in ax.get_ylabel()
+
+
+def test_dimensionless_labels_keep_sigma_star(active_result):
+    ax = plotting.plot_flow_curves(active_result)
+    assert ax.get_xlabel() == r"$\sigma^*$" and ax.get_ylabel() == r"$\eta_r$"
+    ax = plotting.plot_perturbation(active_result)
+    assert ax.get_xlabel() == r"$\sigma_a^*$" and ax.get_ylabel() == r"$g(\sigma_a^*)$"
+    assert ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=(0.5,)).pieces["perturbation"].formula in ax.lines[0].get_label()
+    ax = plotting.plot_collapse(active_result)
+    assert ax.get_xlabel() == r"$x = f(\sigma^*)\,C(\phi)\,g(\sigma_a^*)\,/\,(\phi_0-\phi)$"
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert r"$\sigma_a^*$ = 100" in legend
+
+
+def test_onset_figure_draws_the_additive_curve(volts_result, volts_export, tmp_path):
+    ax = plotting.plot_perturbation(volts_result, data=volts_export)
+    assert ax.get_xlabel() == "acoustic_voltage [V]"
+    assert ax.get_ylabel() == ("onset $\\sigma_{total} = \\sigma_0 + \\sigma_a$ [Pa]\n"
+                               f"(geometry factor {(50 / 19) ** 3:.4g} applied)")
+    line = ax.lines[0]
+    V = line.get_xdata()
+    assert V.min() == 0.0 and V.max() == pytest.approx(1.3 * 3.0)
+    # the curve is the model's onset sigma0 + s_a V^2 (exact arithmetic up to rounding)
+    np.testing.assert_allclose(line.get_ydata(), 2.0 + 0.5 * V**2, rtol=1e-12)
+    formula = ScalingModel("ramaswamy", "linear", "additive_voltage").pieces["perturbation"].formula
+    assert formula in line.get_label() and "s_a = 0.5" in line.get_label()
+    # f is drawn at each voltage, shifted to sigma0 + s_a V^2: f = exp(-1) at the onset stress
+    ax_f = plotting.plot_onset(volts_result, data=volts_export)
+    curves = [ln for ln in ax_f.lines if ln.get_label().startswith("acoustic_voltage = ")]
+    assert [ln.get_label() for ln in curves] == [f"acoustic_voltage = {v:g} V" for v in VOLTS]
+    for v, ln in zip(VOLTS, curves):
+        onset = 2.0 + 0.5 * v**2
+        f_at = np.interp(np.log(onset), np.log(ln.get_xdata()), ln.get_ydata())
+        assert f_at == pytest.approx(np.exp(-1.0), abs=5e-3)       # 300 log-spaced points: interpolation error
+    _saved(ax.figure, tmp_path, "onset_volts")
+    _saved(ax_f.figure, tmp_path, "f_volts")
+
+
+def test_onset_figure_of_the_free_onsets_per_level(volts_result, volts_export, tmp_path):
+    """Per-level onsets as points with error bars, over the fitted curve of the additive form."""
+    levels = VOLTS[1:]
+    model = ScalingModel("ramaswamy", "per_phi", "onset_per_level", phis=VOLT_PHIS, levels=levels)
+    params = {**_volts_params(), **{f"sigma_a_{i + 1}": 0.5 * v**2 for i, v in enumerate(levels)}}
+    params.pop("s_a")
+    per_level = _in_volts(exact_result(model, params, volts_result["phi"].values, volts_result["sigma"].values,
+                                       volts_result["perturbation"].values, stress_name="sigma", stderr_fraction=0.05))
+    ax = plotting.plot_perturbation(per_level, data=volts_export)
+    bars = ax.containers[0]
+    x, y = bars.lines[0].get_data()
+    np.testing.assert_allclose(x, VOLTS)
+    np.testing.assert_allclose(y, 2.0 + 0.5 * np.array(VOLTS) ** 2, rtol=1e-12)
+    # error bar: the standard error of sigma0 + sigma_a_i, uncorrelated here (identity correlation)
+    segments = bars.lines[2][0].get_segments()
+    half = np.array([(s[1][1] - s[0][1]) / 2 for s in segments])
+    se = 0.05 * np.array([2.0] + [0.5 * v**2 for v in levels])
+    np.testing.assert_allclose(half, np.r_[se[0], np.sqrt(se[0] ** 2 + se[1:] ** 2)], rtol=1e-9)
+    ax = plotting.plot_perturbation(volts_result, data=volts_export, per_level=per_level)
+    assert len(ax.containers) == 1 and ax.lines[0].get_label().startswith(r"$\sigma_0$")
+    _saved(ax.figure, tmp_path, "onset_both")
+    with pytest.raises(ValueError, match="onset_per_level"):
+        plotting.plot_perturbation(volts_result, per_level=volts_result)
