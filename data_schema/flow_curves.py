@@ -5,6 +5,7 @@ or ``sigma`` in Pa), optionally a perturbation level (``sigma_a_star``, or a nam
 ``perturbation`` with its own units), a viscosity (``eta_r``, or ``eta`` in Pa s) and provenance.
 Meaningless-but-real values (jammed runs with negative or 1e15 viscosities) stay in the set with
 ``valid = False`` and a ``flag`` saying why; fits leave them out by default.
+:func:`axis_label` labels a variable from the set's attributes (units, ``perturbation_name``).
 """
 
 from __future__ import annotations
@@ -109,3 +110,45 @@ def perturbation_name(ds: xr.Dataset) -> str | None:
         if name in ds:
             return name
     return None
+
+
+# Symbols of the schema variables, for axis labels.
+_SYMBOLS = {
+    "sigma": "σ", "sigma_star": "σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
+    "shear_rate": "γ̇", "phi": "φ", "phi_err": "δφ", "sigma_a_star": "σ_a*", "n_fc": "n_fc",
+}
+
+
+def axis_label(ds, name: str) -> str:
+    """The axis label of a variable of a flow-curve set, from the set's own attributes.
+
+    Stresses and viscosities carry the units they are stored in (``"σ [Pa]"``, ``"η [Pa s]"``;
+    dimensionless ``sigma_star`` and ``eta_r`` have none); the perturbation is labelled with its
+    own name and units (``"acoustic_voltage [V]"``), not as an active stress.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A flow-curve set (as the importers return it).
+    name : str
+        A variable of ``ds``: ``sigma``, ``sigma_star``, ``eta``, ``eta_r``, ``perturbation``, ...
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    KeyError
+        If ``ds`` has no variable ``name``.
+    """
+    if name not in ds.variables:
+        raise KeyError(f"the set has no variable {name!r}; it has {', '.join(map(str, ds.variables))}")
+    if name == "perturbation":
+        symbol = str(ds.attrs.get("perturbation_name") or "perturbation")
+    else:
+        symbol = _SYMBOLS.get(name, name)
+    units = ds[name].attrs.get("units")
+    if units in (None, "", "1", "dimensionless"):
+        return symbol
+    return f"{symbol} [{units}]"

@@ -7,6 +7,12 @@ viridis and regions with the Okabe-Ito palette, both readable with the common co
 deficiencies; markers (not colours alone) tell perturbation levels apart.
 :func:`save_figure` writes a PNG atomically.
 
+Axes are labelled from the data (:func:`data_schema.flow_curves.axis_label`): stresses and
+viscosities in the data's units (sigma [Pa], eta [Pa s], or sigma* and eta_r when dimensionless,
+with a declared geometry factor noted), the perturbation by its own name and units
+(acoustic_voltage [V]). A collapse result keeps the units but not the perturbation's name nor the
+geometry factor: the figures take the fitted flow-curve set as ``data=`` for those.
+
 Plotting reads only the result objects it is given (their attributes and methods) and imports
 none of the modules that make them; the results' ``plot(ax=None)`` and ``_repr_png_`` methods
 import this module when called.
@@ -25,6 +31,7 @@ import numpy as np
 import xarray as xr
 
 from data_schema import atomic_write_bytes
+from data_schema.flow_curves import axis_label
 from scalingrheo.anisotropy import anisotropy_function
 from scalingrheo.models import ScalingModel, model_from_result
 
@@ -141,7 +148,7 @@ _MATH = {"σ*": r"$\sigma^*$", "σ": r"$\sigma$", "η_r": r"$\eta_r$", "η": r"$
 @dataclass(frozen=True)
 class _Names:
     """What the axes of one data set are called: the stress, viscosity and perturbation in the
-    data's own names and units, from :func:`scalingrheo.importers.axis_label`.
+    data's own names and units, from :func:`data_schema.flow_curves.axis_label`.
 
     ``stress``, ``viscosity`` and ``perturbation`` are axis labels (``"$\\sigma$ [Pa]"``,
     ``"acoustic_voltage [V]"``); ``stress_symbol`` and ``level_symbol`` are the bare symbols
@@ -187,8 +194,6 @@ def _names(source, data: xr.Dataset | None = None) -> _Names:
     A collapse result keeps the units of its variables but not the perturbation's name nor a
     geometry factor: those are read from ``data``, the flow-curve set it was fitted to, when given.
     """
-    from scalingrheo.importers.units import axis_label
-
     sets = [ds for ds in (data, source) if isinstance(ds, xr.Dataset)]
 
     def variable(candidates, default):

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from data_schema.flow_curves import axis_label  # its home is the schema whose attributes it reads
+
 __all__ = [
     "DIMENSIONLESS", "KNOWN_UNITS", "SCHEMA_UNITS", "AmbiguousUnitError", "Unit", "UnknownUnitError",
     "axis_label", "convert", "is_angular_speed", "known_units_text", "parse_factor", "parse_unit",
@@ -304,45 +306,3 @@ def to_schema_units(values, unit: str | Unit) -> tuple[np.ndarray, Unit]:
         raise ValueError(f"{u.name} is not a stress, viscosity, rate or dimensionless unit")
     target = Unit(SCHEMA_UNITS[u.dimension], u.dimension, 1.0)
     return convert(values, u, target), target
-
-
-# Symbols of the schema variables, for axis labels.
-_SYMBOLS = {
-    "sigma": "σ", "sigma_star": "σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
-    "shear_rate": "γ̇", "phi": "φ", "phi_err": "δφ", "sigma_a_star": "σ_a*", "n_fc": "n_fc",
-}
-
-
-def axis_label(ds, name: str) -> str:
-    """The axis label of a variable of a flow-curve set, from the set's own attributes.
-
-    Stresses and viscosities carry the units they are stored in (``"σ [Pa]"``, ``"η [Pa s]"``;
-    dimensionless ``sigma_star`` and ``eta_r`` have none); the perturbation is labelled with its
-    own name and units (``"acoustic_voltage [V]"``), not as an active stress.
-
-    Parameters
-    ----------
-    ds : xarray.Dataset
-        A flow-curve set (as the importers return it).
-    name : str
-        A variable of ``ds``: ``sigma``, ``sigma_star``, ``eta``, ``eta_r``, ``perturbation``, ...
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    KeyError
-        If ``ds`` has no variable ``name``.
-    """
-    if name not in ds.variables:
-        raise KeyError(f"the set has no variable {name!r}; it has {', '.join(map(str, ds.variables))}")
-    if name == "perturbation":
-        symbol = str(ds.attrs.get("perturbation_name") or "perturbation")
-    else:
-        symbol = _SYMBOLS.get(name, name)
-    units = ds[name].attrs.get("units")
-    if units in (None, "", "1", "dimensionless"):
-        return symbol
-    return f"{symbol} [{units}]"
