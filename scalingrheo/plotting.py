@@ -533,13 +533,19 @@ def _levels(source) -> np.ndarray | None:
     return level if level.size else None
 
 
-def _form_text(model: ScalingModel, params: Mapping[str, float], err: Mapping[str, float], most: int = 3) -> str:
-    """The perturbation form's formula (from its piece) and its fitted parameters."""
+def _form_text(model: ScalingModel, params: Mapping[str, float], err: Mapping[str, float], most: int = 3,
+               width: int = 48) -> str:
+    """The perturbation form's formula (from its piece) and its fitted parameters, wrapped for a legend."""
     piece = model.pieces["perturbation"]
     names = piece.parameter_names
+    formula = piece.formula
+    if model.perturbation == "additive_user":   # the user's function is known by its label
+        formula += f" '{piece.transform.label}'"
+    if model.perturbation == "onset_per_level":  # one value per level: drawn on the onset figure, counted here
+        return textwrap.fill(f"{formula} ({len(names)} free onsets)", width)
     values = ", ".join(_value_text(n, params[n], err.get(n), n) for n in names[:most])
     more = f", ... ({len(names)} parameters)" if len(names) > most else ""
-    return f"{piece.formula}" + (f": {values}{more}" if names else "")
+    return textwrap.fill(formula + (f": {values}{more}" if names else ""), width)
 
 
 def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = None, data: xr.Dataset | None = None):

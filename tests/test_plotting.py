@@ -341,3 +341,36 @@ def test_onset_figure_of_the_free_onsets_per_level(volts_result, volts_export, t
     _saved(ax.figure, tmp_path, "onset_both")
     with pytest.raises(ValueError, match="onset_per_level"):
         plotting.plot_perturbation(volts_result, per_level=volts_result)
+
+
+@pytest.mark.parametrize("form, extra, shift", [
+    ("onset_shift", {"k_onset": 0.7}, lambda P: 0.7 * P),
+    ("additive_power", {"s_a": 0.5, "p_a": 1.5}, lambda P: 0.5 * P**1.5),
+    ("additive_voltage", {"s_a": 0.5}, lambda P: 0.5 * P**2),
+])
+def test_onset_figure_of_each_additive_form(form, extra, shift):
+    model = ScalingModel("wyart_cates", "linear", form)
+    params = {"sigma0": 2.0, "beta": 1.0, **extra, "phi0": 0.64, "c1": 0.3, "c0": -0.1, "F0": 1.0}
+    ax = plotting.plot_perturbation((model, params), sigma_a_range=(0.0, 4.0))
+    P = ax.lines[0].get_xdata()
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), 2.0 + shift(P), rtol=1e-12)
+    assert model.pieces["perturbation"].formula in ax.lines[0].get_label()
+    assert ax.get_xlabel() == "P" and ax.get_ylabel().startswith(r"onset $\sigma^*_{total}")   # no data: sigma*, P
+
+
+def test_free_onset_without_an_error_is_drawn_as_not_determined(volts_result):
+    levels = VOLTS[1:]
+    model = ScalingModel("ramaswamy", "per_phi", "onset_per_level", phis=VOLT_PHIS, levels=levels)
+    params = {**_volts_params(), **{f"sigma_a_{i + 1}": 0.5 * v**2 for i, v in enumerate(levels)}}
+    params.pop("s_a")
+    per_level = _in_volts(exact_result(model, params, volts_result["phi"].values, volts_result["sigma"].values,
+                                       volts_result["perturbation"].values, stress_name="sigma"))
+    stderr = per_level["stderr"].values.copy()
+    stderr[list(per_level["parameter"].values).index("sigma_a_3")] = np.nan     # the data do not fix the top onset
+    per_level["stderr"] = ("parameter", stderr)
+    ax = plotting.plot_perturbation(per_level)
+    x, _ = ax.containers[0].lines[0].get_data()
+    np.testing.assert_allclose(x, VOLTS[:3])                                    # error bars only where determined
+    open_ = next(ln for ln in ax.lines if "not determined" in ln.get_label())
+    np.testing.assert_allclose(open_.get_xdata(), [3.0])
+    assert open_.get_markerfacecolor() == "none"
