@@ -330,7 +330,7 @@ def test_dimensional_data_keep_their_names_and_units(tmp_path):
     assert d.regions["sigma"].attrs["units"] == "Pa"
     assert d.stress.min() == pytest.approx(0.02) and d.stress.max() == pytest.approx(2000.0)
     ax = d.plot()
-    assert ax.get_ylabel() == r"$\sigma$ (Pa)"
+    assert ax.get_ylabel() == r"$\sigma$ [Pa]"          # the units as every figure writes them (axis_label)
     import matplotlib.pyplot as plt
 
     plt.close(ax.figure)
