@@ -293,9 +293,15 @@ def test_table_meaningless_viscosities_flagged_on_request(tmp_path):
 
 
 def test_huge_threshold_is_configurable():
-    with pytest.warns(FlaggedPointsWarning, match="1 of 4"):
-        ds = read_table(DATA / "jammed_table.csv", invalid="flag", huge=1e16)
-    assert list(ds["valid"].values) == [True, False, True, True]
+    with pytest.warns(FlaggedPointsWarning, match="3 of 4"):
+        ds = read_table(DATA / "jammed_table.csv", invalid="flag", huge=110.0)
+    assert list(ds["valid"].values) == [True, False, False, False]
+
+
+def test_huge_threshold_above_what_the_schema_allows_is_refused():
+    # 1e15 can never be a valid point (the flow-curve schema refuses valid viscosities above 1e12)
+    with pytest.raises(ValueError, match=r"huge=1e\+16: expected a viscosity threshold in \(0, 1e\+12\]"):
+        read_table(DATA / "jammed_table.csv", invalid="flag", huge=1e16)
 
 
 def test_invalid_option_is_checked():

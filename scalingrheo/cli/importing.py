@@ -56,7 +56,7 @@ def _common(p: argparse.ArgumentParser, invalid_default: str) -> None:
     p.add_argument("--origin", help="instrument or simulator name (default: detected)")
     p.add_argument("--invalid", choices=("error", "flag"), default=invalid_default,
                    help=f"meaningless viscosities: raise, or keep with valid=False (default {invalid_default})")
-    p.add_argument("--huge", type=options.positive, default=HUGE_VISCOSITY,
+    p.add_argument("--huge", type=options.number(low=0.0, high=1e12, low_open=True, what="a viscosity in (0, 1e12]"), default=HUGE_VISCOSITY,
                    help=f"viscosity above which a point is meaningless (default {HUGE_VISCOSITY:g})")
 
 

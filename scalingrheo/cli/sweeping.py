@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("-o", "--out", required=True, help="flow-curve set to write (.nc)")
     c.add_argument("--merge-replicas", action="store_true", help="average replicas of a state point (off: one point per run)")
     c.add_argument("--discard", default="auto", type=options.discard_rule, help="'auto' (MSER-5), 'none', or a strain below which samples are dropped")
-    c.add_argument("--eta-r-max", type=options.positive, default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
+    c.add_argument("--eta-r-max", type=options.number(low=0.0, high=1e12, low_open=True, what="a viscosity in (0, 1e12]"), default=None, help="flag runs with a larger mean eta_r as jammed (default 1e8)")
     c.add_argument("--require-complete", action="store_true",
                    help="exit 1 without writing if a sweep has points without a finished run or runs changed since "
                         "they were written (default: leave them out with a warning line)")

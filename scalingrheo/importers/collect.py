@@ -35,6 +35,7 @@ import xarray as xr
 
 from data_schema import FLOW_CURVES, RUN, read_dataset
 from data_schema.io import file_sha256
+from data_schema.flow_curves import MAX_VALID_VISCOSITY
 from scalingrheo.flags import HUGE_VISCOSITY, point_flags
 from scalingrheo.steady import ShortRunWarning, SteadyState, steady_state_of_run
 
@@ -353,6 +354,9 @@ def collect_runs(
     """
     from tqdm.auto import tqdm
 
+    if not 0 < eta_r_max <= MAX_VALID_VISCOSITY:
+        raise ValueError(f"eta_r_max = {eta_r_max:g}: expected a threshold in (0, {MAX_VALID_VISCOSITY:g}] (above "
+                         f"{MAX_VALID_VISCOSITY:g} no point is a valid flow-curve point)")
     inputs = _inputs(inputs)
     found, sweeps = [], []
     for item in inputs:

@@ -253,7 +253,7 @@ def read_lammps_logs(
                          discard, discard_strain, min_blocks, invalid, huge)
 
     runs = read_runs(paths, read_one, what="logs", columns=columns, quantities=QUANTITIES,
-                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid)
+                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid, huge=huge)
     if origin is None:
         origin = f"LAMMPS ({', '.join(runs.versions)})" if runs.versions else "LAMMPS"
     provenance = runs.provenance(

@@ -236,7 +236,7 @@ def read_lfdem(
         return _read_one(path, columns or {}, phi_value, active, stress_scale, discard, discard_strain, min_blocks, invalid, huge)
 
     runs = read_runs(paths, read_one, what="data files", columns=columns, quantities=tuple(DEFAULT_COLUMNS),
-                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid)
+                     phi=phi, sigma_a_star=sigma_a_star, invalid=invalid, huge=huge)
     if origin is None:
         origin = f"LF_DEM {', '.join(runs.versions)}" if runs.versions else "LF_DEM"
     provenance = runs.provenance(

@@ -21,7 +21,8 @@ import numpy as np
 import xarray as xr
 
 from data_schema.errors import DataFileError
-from data_schema.flow_curves import FLOW_CURVES
+from data_schema.flow_curves import FLOW_CURVES, MAX_VALID_VISCOSITY
+from scalingrheo.flags import HUGE_VISCOSITY
 
 __all__ = [
     "INVALID_CHOICES", "DataFilesError", "FlaggedPointsWarning", "TruncatedLineWarning", "build_flow_curves",
@@ -92,10 +93,17 @@ class FlaggedPointsWarning(UserWarning):
     """Some imported points were kept with ``valid = False``; the message counts them by reason."""
 
 
-def check_invalid_option(invalid: str) -> str:
-    """Return ``invalid`` if it is "error" or "flag", else raise ValueError."""
+def check_invalid_option(invalid: str, huge: float = HUGE_VISCOSITY) -> str:
+    """Return ``invalid`` if it is "error" or "flag" and ``huge`` a threshold the schema allows, else raise ValueError.
+
+    ``huge`` may not exceed the flow-curve schema's largest valid viscosity
+    (:data:`data_schema.flow_curves.MAX_VALID_VISCOSITY`): a point above it could never be kept as valid.
+    """
     if invalid not in INVALID_CHOICES:
         raise ValueError(f"invalid={invalid!r}; expected one of {INVALID_CHOICES}")
+    if not 0 < huge <= MAX_VALID_VISCOSITY:
+        raise ValueError(f"huge={huge:g}: expected a viscosity threshold in (0, {MAX_VALID_VISCOSITY:g}] (above "
+                         f"{MAX_VALID_VISCOSITY:g} no point is a valid flow-curve point)")
     return invalid
 
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from data_schema.errors import DataFileError, Problem
-from scalingrheo.flags import point_flags
+from scalingrheo.flags import HUGE_VISCOSITY, point_flags
 from scalingrheo.importers.points import check_invalid_option, check_readable, per_file, read_each
 from scalingrheo.steady import ShortRunWarning, SteadyState, steady_state
 
@@ -72,6 +72,7 @@ def read_runs(
     phi,
     sigma_a_star,
     invalid: str,
+    huge: float = HUGE_VISCOSITY,
 ) -> ImportedRuns:
     """Read simulator files, one point each, and join the points into columns.
 
@@ -92,6 +93,8 @@ def read_runs(
         One value for all files, one per file, or a mapping from path or file name to value.
     invalid : {"flag", "error"}
         Checked here; the readers act on it.
+    huge : float
+        The readers' viscosity threshold, checked here against the schema's largest valid viscosity.
 
     Returns
     -------
@@ -112,7 +115,7 @@ def read_runs(
     DataFileError, DataFilesError
         For one or several bad files.
     """
-    check_invalid_option(invalid)
+    check_invalid_option(invalid, huge)
     paths = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
     if not paths:
         raise ValueError(f"no {what} given")

@@ -773,7 +773,7 @@ def read_table(
         For options that contradict each other or the file, an unknown encoding, a delimiter
         that is not one character.
     """
-    check_invalid_option(invalid)
+    check_invalid_option(invalid, huge)
     if layout not in ("auto", "long", "wide"):
         raise ValueError(f"layout={layout!r}; expected 'auto', 'long' or 'wide'")
     if perturbation is not None and sigma_a_star is not None:
