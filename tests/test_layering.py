@@ -98,7 +98,7 @@ def test_the_cycle_finder_finds_a_cycle():
     assert find_cycle({"a": {"b"}, "b": set()}) == []
 
 
-@pytest.mark.parametrize("package", ["scalingrheo", "data_schema"])
+@pytest.mark.parametrize("package", ["scalingrheo", "simulator", "data_schema"])
 def test_no_import_cycle_among_modules(package):
     graph = import_graph(package)
     assert "scalingrheo.plotting" in graph or package != "scalingrheo"
