@@ -46,6 +46,7 @@ import pandas as pd
 import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
+from scalingrheo.identifiability import Identifiability, Problem, assess, at_bound, spread_starts
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
@@ -60,10 +61,6 @@ MIN_POINTS_PER_CURVE = 3
 #: Residual put in place of a non-finite one (last guard; never reached for finite parameters).
 RESIDUAL_GUARD = 1e10
 
-#: Run a Wyart-Cates stage before the requested crossover. Off: on data close to x_c with
-#: delta != 2 the Wyart-Cates optimum lies far from the true one (eta_r up to 1e7 in the tests),
-#: while the data-derived guesses plus the delta starts converge on every case tested.
-WC_STAGE = False
 #: Exponent of F = F0 (1 - x)^-delta used for the grid search of the initial C.
 GUESS_DELTA = 1.5
 #: Evaluations allowed in one least-squares pass.
@@ -73,11 +70,17 @@ RETRIES = 4
 #: Starting values of delta for the final stage when delta is neither given nor fixed.
 DELTA_STARTS = (1.2, 1.6, 2.5)
 
+WORKFLOWS = ("staged", "joint")
+
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 
 
 class FewPointsWarning(UserWarning):
     """A volume fraction has too few selected points to pin its own parameters (C_i)."""
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data do not determine part of the fit (a bound, a singular covariance, other minima, no convergence)."""
 
 
 class CollapseFitError(ValueError):
@@ -628,13 +631,21 @@ class CollapseFit:
     bootstrap_samples: np.ndarray | None = field(default=None, repr=False)
     mcmc_samples: np.ndarray | None = field(default=None, repr=False)
     mcmc_info: dict | None = None
+    identifiability: Identifiability | None = field(default=None, repr=False)
+    workflow: str = "staged"
 
     @property
     def parameter_names(self) -> list[str]:
         return list(self.params)
 
     def table(self) -> pd.DataFrame:
-        """Parameters as a table: value, stderr, bootstrap, mcmc, relative error, vary, bounds."""
+        """Parameters as a table.
+
+        Columns: value, stderr (covariance), bootstrap, mcmc (when run), relative error, and from the
+        identifiability analysis ``interval_95_lower``/``interval_95_upper`` (NaN on a side the data
+        do not bound), ``interval_method`` (profile or covariance) and ``verdict`` (one of
+        :data:`scalingrheo.identifiability.VERDICTS`); then vary and the bounds.
+        """
         names = self.parameter_names
         df = pd.DataFrame({"value": [self.params[n] for n in names], "stderr": [self.stderr[n] for n in names]}, index=names)
         df["bootstrap"] = [self.stderr_bootstrap[n] for n in names] if self.stderr_bootstrap else np.nan
@@ -642,11 +653,24 @@ class CollapseFit:
             df["mcmc"] = [self.stderr_mcmc[n] for n in names]
         with np.errstate(divide="ignore", invalid="ignore"):
             df["relative error"] = df["stderr"] / df["value"].abs()
+        ident = self.identifiability
+        if ident is not None:
+            side = lambda n, k: np.nan if ident.interval_95[n][k] is None else ident.interval_95[n][k]  # noqa: E731
+            df["interval_95_lower"] = [side(n, 0) for n in names]
+            df["interval_95_upper"] = [side(n, 1) for n in names]
+            df["interval_method"] = [ident.method[n] for n in names]
+            df["verdict"] = [ident.verdicts[n] for n in names]
         df["vary"] = [self.vary[n] for n in names]
         df["lower"] = [self.bounds[n][0] for n in names]
         df["upper"] = [self.bounds[n][1] for n in names]
         df.index.name = "parameter"
         return df
+
+    def verdict(self, name: str) -> str:
+        """The identifiability verdict of one parameter ("fixed" when held, "not assessed" without identify)."""
+        if not self.vary[name]:
+            return "fixed"
+        return self.identifiability.verdicts[name] if self.identifiability is not None else "not assessed"
 
     def predict(self, phi, sigma, sigma_a=None) -> np.ndarray:
         """Predicted viscosity, in the units of the fitted data.
@@ -782,6 +806,125 @@ def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
     return stress, eta, eta_err, sa, phi_err
 
 
+def _retry(ev, d, res, loss, scale_covar, stages):
+    """Up to RETRIES more passes, alternating unit and Jacobian scaling, while the fit has not converged."""
+    for attempt in range(RETRIES):
+        if res.success:
+            break
+        # a stall in a narrow valley (points within ~1e-4 of x_c): Jacobian scaling adapts the
+        # trust region to the steepest directions; alternating with unit scaling lets the others move
+        scale = 1.0 if attempt % 2 == 0 else "jac"
+        retry = _least_squares(ev, d, res.params, loss, scale_covar, x_scale=scale)
+        if retry.chisqr > res.chisqr:
+            break
+        res = retry
+        stages.append(f"retried (x_scale {scale})")
+    return res
+
+
+def _best_of_delta_starts(ev, d, values, all_bounds, fixed, known, loss, scale_covar, stages, label):
+    """One pass per delta start (DELTA_STARTS) with a loose tolerance; the best one, polished."""
+    names = ev.names
+    starts = [values]
+    if "delta" in names and "delta" not in known and "delta" not in fixed:
+        # the exponent is the one strongly non-linear direction (several local minima when the data
+        # stay far from x_c): start on both sides of the Wyart-Cates value 2 and keep the best
+        starts = [dict(values, delta=d0) for d0 in DELTA_STARTS]
+    res = None
+    for start in starts:
+        trial = _least_squares(ev, d, _make_params(names, start, all_bounds, fixed), loss, scale_covar,
+                               tol=1e-5 if len(starts) > 1 else 1e-8)
+        if res is None or trial.chisqr < res.chisqr:
+            res = trial
+    tried = ", ".join(f"{start['delta']:g}" for start in starts)
+    stages.append(f"{label} (delta started at {tried})" if len(starts) > 1 else label)
+    if len(starts) > 1 or not res.success:
+        res = _least_squares(ev, d, res.params, loss, scale_covar)
+        stages.append("polished")
+    return res
+
+
+def _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar):
+    """Every parameter free at once from the data-derived guesses (``workflow="joint"``)."""
+    stages = []
+    res = _best_of_delta_starts(ev, d, dict(guess), all_bounds, fixed, known, loss, scale_covar, stages,
+                                ev.model.crossover)
+    return _retry(ev, d, res, loss, scale_covar, stages), stages
+
+
+def _low_stress_phi0_F0(d: _Design, phis: np.ndarray, known: Mapping[str, float]) -> dict[str, float]:
+    """phi0 and F0 from the frictionless divergence: ln eta = ln F0 - 2 ln(phi0 - phi) at the lowest stresses.
+
+    Per curve the points at its lowest stress (without perturbation when there is one) are used;
+    nothing is returned with fewer than two curves or when phi0 (or F0) is given.
+    """
+    from scipy.optimize import least_squares
+
+    rows = []
+    for i in range(phis.size):
+        c = np.flatnonzero((d.index == i) & np.isfinite(d.log_sigma) & ((d.sigma_a == 0) if d.sigma_a is not None else True))
+        if c.size:
+            rows.append(c[d.log_sigma[c] <= d.log_sigma[c].min() + 1e-9])
+    if len(rows) < 2 or ("phi0" in known and "F0" in known):
+        return {}
+    rows = np.concatenate(rows)
+    phi, y, s = d.phi[rows], d.y[rows], d.s[rows]
+    lo = phis.max() + GAP_MIN
+    phi0_in, F0_in = known.get("phi0"), known.get("F0")
+
+    def split(v):
+        phi0 = phi0_in if phi0_in is not None else lo + np.exp(v[0])
+        return phi0, (F0_in if F0_in is not None else np.exp(v[-1]))
+
+    def resid(v):
+        phi0, F0 = split(v)
+        return (y - np.log(F0) + 2.0 * np.log(phi0 - phi)) / s
+
+    phi0_g = phi0_in if phi0_in is not None else phis.max() + 0.05
+    F0_g = F0_in if F0_in is not None else float(np.median(np.exp(y) * (phi0_g - phi) ** 2))
+    v0 = ([] if phi0_in is not None else [np.log(phi0_g - lo)]) + ([] if F0_in is not None else [np.log(F0_g)])
+    fit = least_squares(resid, np.array(v0), method="lm" if len(v0) <= len(rows) else "trf")
+    phi0, F0 = split(fit.x)
+    if not (np.isfinite(phi0) and phi0 <= 1.0 and np.isfinite(F0) and F0 > 0):
+        return {}
+    return {"phi0": float(phi0), "F0": float(F0)}
+
+
+def _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar):
+    """The staged workflow (``workflow="staged"``): the parameters in the order the data fix them.
+
+    (1) phi0 and F0 from the low-stress (frictionless) divergence; (2) sigma0, beta, C and the
+    perturbation with phi0, F0 and the crossover held; (3) C and the crossover with sigma0 and
+    beta held; (4) a joint polish of everything. Parameters given by the user (``initial``,
+    ``fixed``) keep their values as starts or holds throughout.
+    """
+    names = ev.names
+    stages = []
+    values = dict(guess)
+    low = _low_stress_phi0_F0(d, phis, known)
+    if low:
+        values.update({k: v for k, v in low.items() if k not in known})
+        if "A" not in known and "F0" in names:
+            values["A"] = values["F0"]
+        stages.append(f"phi0 {values['phi0']:.4g} and F0 from the lowest stresses")
+        values.update(_initial_guess(d, model, phis, {**known, "phi0": values["phi0"], "F0": values.get("F0", guess.get("F0", 1.0))}))
+        values.update({k: v for k, v in low.items() if k not in known})
+        values.update(known)
+    crossover = [n for n in ("F0", "A", "delta", "w") if n in names]
+    hold = {n: values[n] for n in ["phi0", *crossover] if n not in fixed}
+    res = _least_squares(ev, d, _make_params(names, values, all_bounds, {**fixed, **hold}), loss, scale_covar)
+    values.update({n: float(res.params[n].value) for n in names})
+    stages.append("onset, C and perturbation with phi0 and the crossover held")
+    hold = {n: values[n] for n in ("sigma0", "beta", "phi0") if n in names and n not in fixed}
+    res = _best_of_delta_starts(ev, d, values, all_bounds, {**fixed, **hold}, known, loss, scale_covar, stages,
+                                "C and crossover with the onset and phi0 held")
+    values.update({n: float(res.params[n].value) for n in names})
+    res = _least_squares(ev, d, _make_params(names, values, all_bounds, fixed), loss, scale_covar)
+    stages.append("joint polish")
+    return _retry(ev, d, res, loss, scale_covar, stages), stages
+
+
+
 @_one_blas_thread
 def fit_collapse(
     flow: xr.Dataset,
@@ -802,6 +945,10 @@ def fit_collapse(
     progress: bool = False,
     x_c_report: float | None = None,
     eta_solvent: float | None = None,
+    workflow: str = "staged",
+    identify: bool = True,
+    starts: int = 4,
+    profile_all: int = 0,
 ) -> CollapseFit:
     """Fit the scaling collapse to a flow-curve set.
 
@@ -883,6 +1030,8 @@ def fit_collapse(
     The stages are listed at the end of ``uncertainty``.
     """
     FLOW_CURVES.validate(flow)
+    if workflow not in WORKFLOWS:
+        raise CollapseFitError(f"workflow must be one of {WORKFLOWS}, got {workflow!r}")
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
     selection = selection or Selection()
@@ -945,55 +1094,52 @@ def fit_collapse(
         raise CollapseFitError(f"{rows.size} points for {n_varys} free parameters; fix parameters or add data")
     scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
 
-    stages = []
-    values = dict(guess)
-    if model.crossover != "wyart_cates" and WC_STAGE:
-        wc_model = dataclasses.replace(model, crossover="wyart_cates")
-        wc_names = wc_model.parameter_names
-        wc_fixed = {k: v for k, v in fixed.items() if k in wc_names}
-        wc_bounds = {**_default_bounds(wc_model, phis), **{k: v for k, v in all_bounds.items() if k in wc_names}}
-        res = _least_squares(_Evaluator(wc_model, wc_names), d, _make_params(wc_names, values, wc_bounds, wc_fixed),
-                             loss, scale_covar)
-        stages.append("wyart_cates")
-        values.update({n: res.params[n].value for n in wc_names if n not in fixed})
-        if "A" not in known:
-            values["A"] = values["F0"]     # Ramaswamy with A = F0 at delta = 2 is Wyart-Cates
-        values.update(known)
     ev = _Evaluator(model, names)
-    starts = [values]
-    if "delta" in names and "delta" not in known:
-        # the exponent is the one strongly non-linear direction (several local minima when the data
-        # stay far from x_c): start on both sides of the Wyart-Cates value 2 and keep the best
-        starts = [dict(values, delta=d0) for d0 in DELTA_STARTS]
-    res = None
-    for start in starts:
-        # the starts only choose a basin: a loose tolerance, then the best one is polished
-        trial = _least_squares(ev, d, _make_params(names, start, all_bounds, fixed), loss, scale_covar,
-                               tol=1e-5 if len(starts) > 1 else 1e-8)
-        if res is None or trial.chisqr < res.chisqr:
-            res = trial
-    tried = ", ".join(f"{start['delta']:g}" for start in starts)
-    stages.append(f"{model.crossover} (delta started at {tried})" if len(starts) > 1 else model.crossover)
-    if len(starts) > 1 or not res.success:
-        res = _least_squares(ev, d, res.params, loss, scale_covar)
-        stages.append("polished")
-    for attempt in range(RETRIES):
-        if res.success:
-            break
-        # a stall in a narrow valley (points within ~1e-4 of x_c): Jacobian scaling adapts the
-        # trust region to the steepest directions; alternating with unit scaling lets the others move
-        scale = 1.0 if attempt % 2 == 0 else "jac"
-        retry = _least_squares(ev, d, res.params, loss, scale_covar, x_scale=scale)
-        if retry.chisqr > res.chisqr:
-            break
-        res = retry
-        stages.append(f"retried (x_scale {scale})")
+    joint_res, joint_stages = _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar)
+    if workflow == "staged":
+        res, stages = _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar)
+        if joint_res.chisqr < res.chisqr:
+            # the all-free fit from the same guesses reached a lower minimum: report that one
+            res, stages = joint_res, stages + ["all-free fit lower: " + " -> ".join(joint_stages)]
+    else:
+        res, stages = joint_res, joint_stages
     uses_dphi = error_model.dphi not in (None, 0) or (error_model.dphi is None and perr_rows is not None and np.any(np.nan_to_num(perr_rows) > 0))
     if uses_dphi:
         d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, perr_rows, res.params["phi0"].value))
         res = _least_squares(ev, d, res.params, loss, scale_covar)
         stages.append("reweighted")
 
+    scale = float(res.redchi) if scale_covar and np.isfinite(res.redchi) and res.redchi > 0 else 1.0
+    scale_note = (f"chi-square rises scaled by the reduced chi-square {scale:.4g} (the error scale is estimated "
+                  "from the residuals: ErrorModel.scale_covar or no error bars)" if scale_covar else
+                  "chi-square rises not scaled (the error bars are taken as absolute: ErrorModel(scale_covar=False))")
+    vector = lambda values: np.array([float(values[n]) for n in names])  # noqa: E731
+    problem = Problem(ev, d, vector({n: all_bounds[n][0] if n not in fixed else min(all_bounds[n][0], fixed[n]) for n in names}),
+                      vector({n: all_bounds[n][1] if n not in fixed else max(all_bounds[n][1], fixed[n]) for n in names}),
+                      np.array([n not in fixed for n in names]), loss)
+    ident = None
+    if identify:
+        theta0 = vector({n: res.params[n].value for n in names})
+        more = [("data-derived guess", vector(guess)), ("all-free fit", vector({n: joint_res.params[n].value for n in names}))]
+        if initial:
+            more.append(("data-derived guess without the given initial values",
+                         vector({**_initial_guess(d, model, phis, fixed), **fixed})))
+        more += spread_starts(problem, theta0, int(starts), seed)
+        profile_names = [n for n in names if n not in model.anisotropy_names or n_varys <= profile_all]
+        theta1, chi1, ident = assess(problem, theta0, float(res.chisqr), scale, scale_note, more, profile_names)
+        if chi1 < res.chisqr:
+            res = _least_squares(ev, d, _make_params(names, dict(zip(names, theta1)), all_bounds, fixed), loss, scale_covar)
+            stages.append("moved to a lower minimum found by the multistart or a profile")
+        messages = list(ident.warnings)
+    else:
+        messages = []
+        if res.covar is None and n_varys:
+            messages.append("the covariance is singular: no covariance error bars (identify=True says which parameters the data fix).")
+        on_bound = [n for n in names if n not in fixed and at_bound(float(res.params[n].value), *all_bounds[n])]
+        if on_bound:
+            messages.append(f"parameter(s) at a bound: {', '.join(on_bound)}; their value is set by the bound, not by the data.")
+    for message in messages:
+        warnings.warn(message[0].upper() + message[1:], IdentifiabilityWarning, stacklevel=3)
     best = {n: float(res.params[n].value) for n in names}
     stderr = {n: (float(res.params[n].stderr) if res.params[n].vary and res.params[n].stderr is not None else np.nan) for n in names}
     corr_arr = np.full((len(names), len(names)), np.nan)
@@ -1038,7 +1184,8 @@ def fit_collapse(
         n_data=int(res.ndata), n_varys=int(res.nvarys), success=bool(res.success), message=str(res.message),
         uncertainty="; ".join(uncertainty) + f"; stages: {' -> '.join(stages)}", error_model=error_model, loss=loss,
         flow=flow, eta_solvent=eta_solvent, x_c_report=x_c_report, nfev=int(res.nfev),
-        bootstrap_samples=boot_samples, mcmc_samples=mcmc_samples, mcmc_info=mcmc_info,
+        bootstrap_samples=boot_samples, mcmc_samples=mcmc_samples, mcmc_info=mcmc_info, identifiability=ident,
+        workflow=workflow,
     )
 
 

@@ -1,0 +1,630 @@
+"""What the data determine in a collapse fit: profiles, intervals, verdicts, other minima, sloppy modes.
+
+The collapse model has directions that flow curves often do not fix (the onset stress against
+beta, the crossover width w, the near-x_c amplitude A, delta when the data stop short of x_c; see
+docs/model.md). A covariance error bar at one optimum then looks certain while another set of
+parameters fits as well. This module says what the data do fix:
+
+* :func:`profile_parameters` -- the profile chi-square of each parameter (chi-square minimised over
+  all the others on a grid of the profiled one, warm-started from the neighbouring grid point,
+  scipy ``least_squares`` with the analytic Jacobian), the 68 % and 95 % intervals where the
+  profile rises by 1 and 3.84 (times the reduced chi-square when the fit's error scale is estimated
+  from the residuals), and a verdict per parameter (:data:`VERDICTS`);
+* :func:`multistart` -- fits from spread starting points, every distinct minimum within a stated
+  chi-square margin of the best;
+* :func:`sloppy_modes` -- eigenvectors of the Fisher information J^T J in log-parameters (linear
+  for parameters that may be zero or negative): the stiffest combinations are what the data fix,
+  the sloppiest what they leave free.
+
+Everything works on the fit's evaluator (``log_eta``, ``log_eta_grad``, ``residual``, ``names``)
+and design; it does not depend on the model's form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+
+#: The verdicts a parameter can get.
+VERDICTS = ("determined", "lower_bound_only", "upper_bound_only", "not_determined", "at_bound", "fixed")
+#: chi-square rises that define the 68 % and 95 % intervals of one parameter (chi-square, 1 dof).
+DELTA_CHI2 = {"68": 1.0, "95": 3.841458820694124}
+#: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
+PROFILE_STEPS = (1.0, 2.0, 3.5, 6.0, 10.0)
+#: How far a profile walks at most: a factor of this in log coordinates (positive parameters).
+LOG_SPAN = np.log(100.0)
+#: How far a profile walks at most in phi0 (linear coordinate).
+PHI0_SPAN = 0.05
+#: Evaluations allowed per profile point (warm-started: typically 5-30 are used).
+PROFILE_MAX_NFEV = 40
+#: Relative tolerances of a profile point (a chi-square change of 1e-4 of its value is far below the 1 that matters).
+PROFILE_TOL = 1e-4
+#: Other minima within the margin whose own profiles are merged into the intervals (at most).
+MAX_BRANCHES = 2
+#: A parameter is "at its bound" within this fraction of the bound's scale.
+BOUND_TOL = 1e-6
+
+
+@dataclass
+class Problem:
+    """A weighted least-squares problem: evaluator, design, bounds and which parameters vary.
+
+    Parameters
+    ----------
+    ev : object
+        The fit's evaluator (``names``, ``residual(theta, d)``, ``log_eta_grad(theta, d)``).
+    d : object
+        The fit's design (``s``: the standard error of each point's ln eta).
+    lower, upper : numpy.ndarray
+        Bounds per parameter (in ``ev.names`` order).
+    vary : numpy.ndarray of bool
+        Parameters the fit may move.
+    loss : str
+        scipy least_squares loss (chi-square below is 2 x its cost: the plain chi-square for "linear").
+    """
+
+    ev: object
+    d: object
+    lower: np.ndarray
+    upper: np.ndarray
+    vary: np.ndarray
+    loss: str = "linear"
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.ev.names)
+
+    def chisqr(self, theta: np.ndarray) -> float:
+        return float(np.sum(self.ev.residual(theta, self.d) ** 2))
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """d residual/d theta for all parameters (npoints x nparam)."""
+        return -self.ev.log_eta_grad(theta, self.d) / self.d.s[:, None]
+
+    def solve(self, theta: np.ndarray, free: np.ndarray, max_nfev: int = 1000, tol: float = 1e-8):
+        """Minimise over the parameters ``free`` (bool mask) from ``theta``; returns (theta, chi2, ok)."""
+        theta = np.array(theta, dtype=float)
+        idx = np.flatnonzero(free)
+        if idx.size == 0:
+            return theta, self.chisqr(theta), True
+        lo, hi = self.lower[idx], self.upper[idx]
+        span = np.where(np.isfinite(hi - lo), hi - lo, np.maximum(np.abs(theta[idx]), 1.0))
+        x0 = np.clip(theta[idx], np.where(np.isfinite(lo), lo + 1e-9 * span, -np.inf),
+                     np.where(np.isfinite(hi), hi - 1e-9 * span, np.inf))
+
+        def fun(x):
+            t = theta.copy()
+            t[idx] = x
+            return self.ev.residual(t, self.d)
+
+        def jac(x):
+            t = theta.copy()
+            t[idx] = x
+            return -self.ev.log_eta_grad(t, self.d)[:, idx] / self.d.s[:, None]
+
+        with np.errstate(all="ignore"):
+            res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", loss=self.loss, x_scale="jac",
+                                max_nfev=max_nfev, ftol=tol, xtol=tol, gtol=tol)
+        out = theta.copy()
+        out[idx] = res.x
+        return out, float(2.0 * res.cost), bool(res.status > 0)
+
+
+def _positive(problem: Problem, theta: np.ndarray) -> np.ndarray:
+    """Parameters profiled and reported in log coordinates: lower bound >= 0 and a positive value."""
+    return (problem.lower >= 0) & (theta > 0)
+
+
+def at_bound(value: float, lo: float, hi: float) -> bool:
+    """True when ``value`` sits on a finite bound (within :data:`BOUND_TOL` of the bound's scale)."""
+    for b in (lo, hi):
+        if np.isfinite(b) and abs(value - b) <= BOUND_TOL * max(abs(b), abs(hi - lo) if np.isfinite(hi - lo) else 1.0, 1e-12):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------------
+# profiles
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Profile:
+    """The profile chi-square of one parameter.
+
+    Attributes
+    ----------
+    name : str
+    values, chisqr : numpy.ndarray
+        Grid of the profiled parameter (sorted) and the chi-square minimised over the others there.
+    interval_68, interval_95 : tuple
+        (lower, upper) where the profile rises by 1 and 3.84 (times ``scale``); None on a side where
+        it does not rise that far within the grid (the data do not bound the parameter there).
+    verdict : str
+        One of :data:`VERDICTS`.
+    thetas : numpy.ndarray
+        The full parameter vector at each grid point (for warm starts and draws).
+    """
+
+    name: str
+    best: float
+    values: np.ndarray
+    chisqr: np.ndarray
+    thetas: np.ndarray
+    interval_68: tuple
+    interval_95: tuple
+    verdict: str
+    reached: tuple = (None, None)      # how far the grid walked on each side
+    hit_bound: tuple = (False, False)  # the walk stopped at a finite bound
+    rise0: float = 0.0                 # chi-square of the start above the reference (0 for the best fit)
+    scale: float = 1.0                 # factor on the levels
+
+
+def _crossing(xs, dchi, threshold):
+    """First grid value (walking outwards) where the rise reaches ``threshold``; None if never.
+
+    Interpolated linearly in sqrt(rise), which is exact for a parabolic profile. A start already
+    above the threshold (a side branch) gives no crossing: that branch adds nothing at this level.
+    """
+    if not dchi[0] < threshold:
+        return None
+    root = lambda v: np.sqrt(max(v, 0.0))  # noqa: E731
+    prev_x, prev_d = xs[0], root(dchi[0])
+    target = np.sqrt(threshold)
+    for x, dc in zip(xs[1:], dchi[1:]):
+        if not np.isfinite(dc):
+            continue
+        r = root(dc)
+        if r >= target:
+            return x if r == prev_d else prev_x + (target - prev_d) / (r - prev_d) * (x - prev_x)
+        prev_x, prev_d = x, max(r, prev_d)
+    return None
+
+
+def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, step: float, scale: float,
+                log_coord: bool, steps=PROFILE_STEPS) -> Profile:
+    """Profile parameter ``j`` on both sides of ``theta`` (see :func:`profile_parameters`).
+
+    ``chi2_best`` is the reference of the rises: the global best, which is below the chi-square at
+    ``theta`` when ``theta`` is another minimum (a side branch).
+    """
+    lo, hi = problem.lower[j], problem.upper[j]
+    best = theta[j]
+    free = problem.vary.copy()
+    free[j] = False
+    to = (lambda u: np.exp(u)) if log_coord else (lambda u: u)  # noqa: E731
+    u0 = np.log(best) if log_coord else best
+    cap = LOG_SPAN if log_coord else (PHI0_SPAN if problem.names[j] == "phi0" else 50.0 * step)
+    stop = 1.2 * DELTA_CHI2["95"] * scale
+    sides = {}
+    for sign in (-1.0, 1.0):
+        bound = lo if sign < 0 else hi
+        ub = (np.log(bound) if bound > 0 else -np.inf) if log_coord else bound
+        offsets = [g * step for g in steps if g * step < cap] + [cap]
+        xs, dchi, thetas = [best], [problem.chisqr(theta) - chi2_best], [theta.copy()]
+        start, hit = theta.copy(), False
+        for off in offsets:
+            u = u0 + sign * off
+            if np.isfinite(ub) and sign * (u - ub) >= 0:
+                u, hit = ub, True
+            v = float(to(u))
+            if hit and at_bound(best, lo, hi) and abs(v - best) <= BOUND_TOL * max(abs(v), 1e-12):
+                break
+            t = start.copy()
+            t[j] = v
+            t, c, _ = problem.solve(t, free, max_nfev=PROFILE_MAX_NFEV, tol=PROFILE_TOL)
+            xs.append(v)
+            dchi.append(c - chi2_best)
+            thetas.append(t)
+            start = t
+            if c - chi2_best > stop or hit:
+                break
+        sides[sign] = (np.array(xs), np.array(dchi), thetas, hit)
+    ints = {}
+    for level, thr in DELTA_CHI2.items():
+        ends = []
+        for sign in (-1.0, 1.0):
+            xs, dc, _, _ = sides[sign]
+            ends.append(_crossing(xs, dc, thr * scale))
+        ints[level] = tuple(ends)
+    verdict = _verdict(best, lo, hi, ints["95"])
+    xl, dl, tl, hl = sides[-1.0]
+    xr, dr, tr, hr = sides[1.0]
+    values = np.concatenate([xl[:0:-1], xr])
+    chis = np.concatenate([dl[:0:-1], dr]) + chi2_best
+    thetas = np.array(tl[:0:-1] + tr)
+    return Profile(problem.names[j], float(best), values, chis, thetas, ints["68"], ints["95"], verdict,
+                   (float(xl[-1]), float(xr[-1])), (hl, hr), float(dl[0]), float(scale))
+
+
+def _verdict(best: float, lo: float, hi: float, interval_95: tuple) -> str:
+    """The verdict from a 95 % interval: at_bound, determined, one side only, or not determined."""
+    if at_bound(best, lo, hi):
+        return "at_bound"
+    lo95, hi95 = interval_95
+    if lo95 is not None and hi95 is not None:
+        return "determined"
+    if lo95 is not None:
+        return "lower_bound_only"
+    if hi95 is not None:
+        return "upper_bound_only"
+    return "not_determined"
+
+
+def merge_branches(main: Profile, branches: list[Profile], lo: float, hi: float) -> Profile:
+    """Join the profile of the best fit with those started from other minima within the margin.
+
+    A warm-started profile follows one valley; another minimum within the margin is a second
+    valley. The interval is the hull of every branch's interval that reaches the level (a side
+    open in one branch is open in the hull); the verdict follows from the hull.
+    """
+    ints = {}
+    for level, key in (("interval_68", "68"), ("interval_95", "95")):
+        # a branch whose own minimum is already above the level adds nothing to it
+        use = [main] + [br for br in branches if br.rise0 < DELTA_CHI2[key] * br.scale]
+        lows = [getattr(br, level)[0] for br in use]
+        highs = [getattr(br, level)[1] for br in use]
+        ints[level] = (None if any(v is None for v in lows) else min(lows),
+                       None if any(v is None for v in highs) else max(highs))
+    values = np.concatenate([main.values] + [b.values for b in branches])
+    chis = np.concatenate([main.chisqr] + [b.chisqr for b in branches])
+    thetas = np.concatenate([main.thetas] + [b.thetas for b in branches])
+    order = np.argsort(values, kind="stable")
+    return Profile(main.name, main.best, values[order], chis[order], thetas[order], ints["interval_68"],
+                   ints["interval_95"], _verdict(main.best, lo, hi, ints["interval_95"]),
+                   (min([main.reached[0]] + [b.reached[0] for b in branches]), max([main.reached[1]] + [b.reached[1] for b in branches])),
+                   main.hit_bound, main.rise0, main.scale)
+
+
+def covariance(problem: Problem, theta: np.ndarray, scale: float, log_coord: np.ndarray):
+    """Covariance of the varied parameters in the profile coordinates (log where ``log_coord``).
+
+    Returns (cov, condition number); cov has NaN rows where J^T J is singular.
+    """
+    idx = np.flatnonzero(problem.vary)
+    J = problem.jacobian(theta)[:, idx]
+    J = J * np.where(log_coord[idx], theta[idx], 1.0)[None, :]
+    H = J.T @ J
+    w, V = np.linalg.eigh(H)
+    cond = float(w.max() / w.min()) if w.min() > 0 else np.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_w = np.where(w > w.max() * 1e-12, 1.0 / w, 0.0)
+    cov = (V * inv_w) @ V.T * scale
+    # directions with a vanishing eigenvalue: the parameters in them have no finite error
+    null = V[:, w <= w.max() * 1e-12]
+    bad = np.any(np.abs(null) > 1e-3, axis=1) if null.size else np.zeros(idx.size, bool)
+    cov[bad, :] = np.nan
+    cov[:, bad] = np.nan
+    return idx, cov, cond
+
+
+def profile_parameters(problem: Problem, theta: np.ndarray, chi2_best: float, scale: float,
+                       which: list[str] | None = None, steps=PROFILE_STEPS) -> dict[str, Profile]:
+    """Profile chi-square, 68 %/95 % intervals and verdict of each varied parameter in ``which``.
+
+    Parameters
+    ----------
+    problem : Problem
+    theta : numpy.ndarray
+        The best fit (all parameters, in ``problem.names`` order).
+    chi2_best : float
+        Its chi-square.
+    scale : float
+        Factor on the chi-square rises (the reduced chi-square when the error scale is estimated
+        from the residuals, 1 when the error bars are taken as right).
+    which : list of str, optional
+        Parameters to profile (default: all varied ones).
+
+    Returns
+    -------
+    dict
+        name -> :class:`Profile`.
+
+    Notes
+    -----
+    Positive parameters are profiled in ln(value), the others linearly. The grid steps are
+    :data:`PROFILE_STEPS` times the covariance error in that coordinate (0.1 in ln, 0.005 in phi0
+    where the covariance gives none) out to a factor of 100 (ln) or 0.05 (phi0) or a bound; a
+    side stops once the rise passes 1.2 x 3.84 x ``scale``. A side that never rises that far is
+    open: the interval is None there.
+    """
+    names = problem.names
+    log_coord = _positive(problem, theta)
+    idx, cov, _ = covariance(problem, theta, scale, log_coord)
+    err = np.full(len(names), np.nan)
+    err[idx] = np.sqrt(np.abs(np.diag(cov)))
+    out = {}
+    for j, n in enumerate(names):
+        if not problem.vary[j] or (which is not None and n not in which):
+            continue
+        default = 0.1 if log_coord[j] else (0.005 if n == "phi0" else max(0.1 * abs(theta[j]), 1e-3))
+        step = err[j] if np.isfinite(err[j]) and err[j] > 0 else default
+        step = float(min(step, LOG_SPAN / 4 if log_coord[j] else (PHI0_SPAN / 4 if n == "phi0" else step)))
+        out[n] = profile_one(problem, theta, chi2_best, j, step, scale, bool(log_coord[j]), steps)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# multistart
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Minimum:
+    """One local minimum found by :func:`multistart`."""
+
+    theta: np.ndarray
+    chisqr: float
+    start: str
+    n_starts: int = 1
+
+
+def _distinct(a: np.ndarray, b: np.ndarray, log_coord: np.ndarray, vary: np.ndarray) -> bool:
+    """Two minima differ when a varied parameter differs by more than 1 % (relative, or 1e-3 absolute)."""
+    diff = np.where(log_coord, np.abs(np.log(np.maximum(a, 1e-300)) - np.log(np.maximum(b, 1e-300))),
+                    np.abs(a - b) / np.maximum(np.maximum(np.abs(a), np.abs(b)), 0.1))
+    return bool(np.any(diff[vary] > 1e-2))
+
+
+def multistart(problem: Problem, starts: list[tuple[str, np.ndarray]], margin: float) -> list[Minimum]:
+    """Fit from every start; the distinct minima, best first, within ``margin`` of the best chi-square.
+
+    Parameters
+    ----------
+    problem : Problem
+    starts : list of (label, theta)
+    margin : float
+        Chi-square margin above the best within which a minimum is kept (the caller states it:
+        3.84 x the chi-square scale by default).
+    """
+    found: list[Minimum] = []
+    for label, t0 in starts:
+        t, c, ok = problem.solve(t0, problem.vary, max_nfev=400, tol=1e-8)
+        if not np.isfinite(c):
+            continue
+        log_coord = _positive(problem, t)
+        for m in found:
+            if not _distinct(m.theta, t, log_coord, problem.vary):
+                m.n_starts += 1
+                if c < m.chisqr:
+                    m.theta, m.chisqr = t, c
+                break
+        else:
+            found.append(Minimum(t, c, label))
+    found.sort(key=lambda m: m.chisqr)
+    if not found:
+        return []
+    return [m for m in found if m.chisqr <= found[0].chisqr + margin]
+
+
+def spread_starts(problem: Problem, theta: np.ndarray, n: int, seed: int) -> list[tuple[str, np.ndarray]]:
+    """Starts around ``theta``: the shared physical parameters moved in log by up to a factor of 3.
+
+    The moved parameters are the non-anisotropy ones (onset, perturbation, crossover; phi0 by up to
+    0.01 towards the data), deterministic for a given ``seed``.
+    """
+    rng = np.random.default_rng(seed)
+    names = problem.names
+    out = []
+    movable = [j for j, nm in enumerate(names) if problem.vary[j] and not nm.startswith(("C_", "c0", "c1", "c2"))]
+    for k in range(n):
+        t = theta.copy()
+        for j in movable:
+            if names[j] == "phi0":
+                t[j] = max(problem.lower[j] + 1e-4, theta[j] + rng.uniform(-0.01, 0.01))
+            elif theta[j] > 0 and problem.lower[j] >= 0:
+                t[j] = theta[j] * np.exp(rng.uniform(-np.log(3.0), np.log(3.0)))
+            t[j] = float(np.clip(t[j], problem.lower[j], problem.upper[j]))
+        out.append((f"spread {k}", t))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# sloppy modes
+# --------------------------------------------------------------------------------------------
+def sloppy_modes(problem: Problem, theta: np.ndarray, n: int = 3) -> pd.DataFrame:
+    """Stiffest and sloppiest eigen-directions of the Fisher information in log-parameters.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per mode (``kind`` "stiff"/"sloppy", ``eigenvalue`` of J^T J in the coordinates
+        ln(value) for positive parameters and value otherwise, ``combination``: the components
+        above 0.2 in size, e.g. "+0.71 ln(sigma0) -0.70 beta").
+    """
+    log_coord = _positive(problem, theta)
+    idx = np.flatnonzero(problem.vary)
+    J = problem.jacobian(theta)[:, idx] * np.where(log_coord[idx], theta[idx], 1.0)[None, :]
+    w, V = np.linalg.eigh(J.T @ J)
+    names = problem.names
+    label = [f"ln({names[j]})" if log_coord[j] else names[j] for j in idx]
+    rows = []
+    stiff = list(range(len(w) - 1, max(len(w) - 1 - n, -1), -1))
+    sloppy = [k for k in range(min(n, len(w))) if k not in stiff]
+    for kind, ks in (("stiff", stiff), ("sloppy", sloppy)):
+        for k in ks:
+            v = V[:, k] * np.sign(V[np.argmax(np.abs(V[:, k])), k])
+            big = np.argsort(-np.abs(v))
+            comb = " ".join(f"{v[i]:+.2f} {label[i]}" for i in big if abs(v[i]) >= 0.2)
+            rows.append({"kind": kind, "eigenvalue": float(w[k]), "combination": comb})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# the summary of one fit
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Identifiability:
+    """What the data determine in a fit: profiles, verdicts, other minima, sloppy modes, warnings.
+
+    Attributes
+    ----------
+    verdicts : dict
+        name -> one of :data:`VERDICTS` (``fixed`` for held parameters).
+    interval_68, interval_95 : dict
+        name -> (lower, upper), None on an open side; from the profile, or from the covariance
+        (Wald) for parameters not profiled (``method`` says which).
+    method : dict
+        name -> "profile", "covariance" or "fixed".
+    profiles : dict
+        name -> :class:`Profile`.
+    minima : list of dict
+        Distinct minima within ``margin`` of the best (chi-square, start, parameter values).
+    margin : float
+        The chi-square margin used for ``minima``.
+    scale : float
+        The factor on the chi-square rises (reduced chi-square, or 1).
+    scale_note : str
+        Plain sentence on the error model behind ``scale``.
+    sloppy : pandas.DataFrame
+        :func:`sloppy_modes`.
+    condition : float
+        Condition number of J^T J in the profile coordinates (inf: singular).
+    warnings : list of str
+        Plain sentences, also issued with :func:`warnings.warn`.
+    """
+
+    verdicts: dict
+    interval_68: dict
+    interval_95: dict
+    method: dict
+    profiles: dict = field(repr=False)
+    minima: list
+    margin: float
+    scale: float
+    scale_note: str
+    sloppy: pd.DataFrame
+    condition: float
+    warnings: list
+
+    def to_json(self) -> dict:
+        return {"verdicts": self.verdicts, "interval_68": self.interval_68, "interval_95": self.interval_95,
+                "method": self.method, "minima": self.minima, "margin": self.margin, "scale": self.scale,
+                "scale_note": self.scale_note, "sloppy": self.sloppy.to_dict(orient="records"),
+                "condition": self.condition, "warnings": self.warnings}
+
+
+def wald_interval(value: float, err: float, z: float, lo: float, hi: float, log_coord: bool):
+    """Interval value +- z err (in ln for positive parameters), clipped to the bounds; None if err is not finite."""
+    if not np.isfinite(err):
+        return (None, None)
+    if log_coord:
+        a, b = value * np.exp(-z * err), value * np.exp(z * err)
+    else:
+        a, b = value - z * err, value + z * err
+    return (float(max(a, lo)), float(min(b, hi)))
+
+
+def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale_note: str,
+           starts: list[tuple[str, np.ndarray]], profile_names: list[str] | None = None,
+           margin: float | None = None) -> tuple[np.ndarray, float, Identifiability]:
+    """Multistart, profiles, verdicts and sloppy modes of a fit; returns the (possibly better) optimum.
+
+    Parameters
+    ----------
+    problem : Problem
+    theta, chi2 : numpy.ndarray, float
+        The optimum found by the fit and its chi-square.
+    scale : float
+        Factor on the chi-square rises and on the margin (reduced chi-square or 1).
+    scale_note : str
+        Which error model gives ``scale``, as a sentence for the result.
+    starts : list of (label, theta)
+        Further starting points for the multistart (the optimum itself is always one).
+    profile_names : list of str, optional
+        Parameters to profile (default all varied); the others get covariance (Wald) intervals.
+    margin : float, optional
+        Chi-square margin of the minima kept (default 3.84 x ``scale``).
+
+    Returns
+    -------
+    (theta, chi2, Identifiability)
+        When a start or a profile reaches a lower chi-square than the fit (by more than 1e-3 x
+        ``scale``), the optimum moves there, the profiles are redone once from it and a warning says so.
+    """
+    margin = DELTA_CHI2["95"] * scale if margin is None else margin
+    notes = []
+    minima = multistart(problem, [("fit", theta)] + list(starts), margin)
+    if minima and minima[0].chisqr < chi2 - 1e-3 * scale:
+        notes.append(f"a start ({minima[0].start}) reached a lower chi-square than the fit "
+                     f"({minima[0].chisqr:.6g} against {chi2:.6g}); the lower minimum is reported.")
+        theta, chi2 = minima[0].theta, minima[0].chisqr
+    profiles = profile_parameters(problem, theta, chi2, scale, profile_names)
+    for _ in range(2):
+        lowest = min(((p.chisqr.min(), p) for p in profiles.values()), key=lambda t: t[0], default=(np.inf, None))
+        if not lowest[0] < chi2 - 1e-3 * scale:
+            break
+        p = lowest[1]
+        t0 = p.thetas[int(np.argmin(p.chisqr))]
+        t, c, _ = problem.solve(t0, problem.vary)
+        if not c < chi2:
+            break
+        notes.append(f"the profile of {p.name} found a lower chi-square ({c:.6g} against {chi2:.6g}); "
+                     "the fit moved there and the profiles were redone.")
+        theta, chi2 = t, c
+        profiles = profile_parameters(problem, theta, chi2, scale, profile_names)
+        minima = [m for m in multistart(problem, [("fit", theta)] + [(m.start, m.theta) for m in minima], margin)]
+    names = problem.names
+    for m in minima[1:1 + MAX_BRANCHES]:
+        side = profile_parameters(problem, m.theta, chi2, scale, list(profiles))
+        for n, pr in side.items():
+            j = names.index(n)
+            profiles[n] = merge_branches(profiles[n], [pr], problem.lower[j], problem.upper[j])
+    log_coord = _positive(problem, theta)
+    idx, cov, cond = covariance(problem, theta, scale, log_coord)
+    err = np.full(len(names), np.nan)
+    err[idx] = np.sqrt(np.abs(np.diag(cov)))
+    branch_err = []
+    for m in minima[1:1 + MAX_BRANCHES]:
+        _, cov_m, _ = covariance(problem, m.theta, scale, _positive(problem, m.theta))
+        e = np.full(len(names), np.nan)
+        e[idx] = np.sqrt(np.abs(np.diag(cov_m)))
+        branch_err.append(e)
+    verdicts, i68, i95, method = {}, {}, {}, {}
+    for j, n in enumerate(names):
+        if not problem.vary[j]:
+            verdicts[n], i68[n], i95[n], method[n] = "fixed", (None, None), (None, None), "fixed"
+        elif n in profiles:
+            pr = profiles[n]
+            verdicts[n], i68[n], i95[n], method[n] = pr.verdict, pr.interval_68, pr.interval_95, "profile"
+        else:
+            # not profiled (the per-phi C): the covariance interval at each minimum within the margin, hulled
+            lo, hi = problem.lower[j], problem.upper[j]
+            for level, z, store in (("68", 1.0, i68), ("95", 1.959963984540054, i95)):
+                ends = [wald_interval(theta[j], err[j], z, lo, hi, bool(log_coord[j]))]
+                for m, e in zip(minima[1:1 + MAX_BRANCHES], branch_err):
+                    if m.chisqr - chi2 < DELTA_CHI2[level] * scale:
+                        ends.append(wald_interval(m.theta[j], e[j], z, lo, hi, bool(log_coord[j])))
+                store[n] = (None if any(a is None for a, _ in ends) else min(a for a, _ in ends),
+                            None if any(b is None for _, b in ends) else max(b for _, b in ends))
+            method[n] = "covariance"
+            if at_bound(theta[j], lo, hi):
+                verdicts[n] = "at_bound"
+            elif i95[n][0] is None or (log_coord[j] and err[j] > 1.0):
+                verdicts[n] = "not_determined"
+            else:
+                verdicts[n] = "determined"
+    if not np.isfinite(cond) or cond > 1e14 or np.any(~np.isfinite(err[idx])):
+        singular = [names[j] for j in idx if not np.isfinite(err[j])]
+        notes.append("the covariance is singular (condition number "
+                     f"{cond:.3g}); no finite covariance error for {', '.join(singular) or 'some combinations'}.")
+    bounded = [n for n, v in verdicts.items() if v == "at_bound"]
+    if bounded:
+        notes.append(f"parameter(s) at a bound: {', '.join(bounded)}; their value is set by the bound, not by the data.")
+    loose = [n for n, v in verdicts.items() if v == "not_determined"]
+    if loose:
+        notes.append(f"not determined by these data: {', '.join(loose)} (the chi-square does not rise by 3.84 "
+                     "on either side within the profiled range).")
+    half = [f"{n} ({v.replace('_', ' ')})" for n, v in verdicts.items() if v in ("lower_bound_only", "upper_bound_only")]
+    if half:
+        notes.append(f"bounded on one side only: {', '.join(half)}.")
+    others = minima[1:]
+    if others:
+        m = others[0]
+        diff = [names[j] for j in idx if abs(m.theta[j] - theta[j]) > 0.05 * max(abs(theta[j]), 1e-12)]
+        notes.append(f"{len(others)} other minimum/minima within chi-square {margin:.3g} of the best "
+                     f"(the nearest at +{m.chisqr - chi2:.3g}, differing in {', '.join(diff[:6]) or 'small amounts'}).")
+    minima_out = [{"chisqr": float(m.chisqr), "delta_chisqr": float(m.chisqr - chi2), "start": m.start,
+                   "n_starts": m.n_starts, "params": {n: float(v) for n, v in zip(names, m.theta)}} for m in minima]
+    ident = Identifiability(verdicts, i68, i95, method, profiles, minima_out, float(margin), float(scale), scale_note,
+                            sloppy_modes(problem, theta), cond, notes)
+    return theta, chi2, ident
