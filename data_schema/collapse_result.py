@@ -18,6 +18,12 @@ _variables = (
     Variable("stderr", PAR, "float64", None, "standard error from the covariance (NaN if fixed or not estimated)", allow_nan=True, valid_min=0),
     Variable("stderr_bootstrap", PAR, "float64", None, "standard error from the bootstrap over phi curves", required=False, allow_nan=True, valid_min=0),
     Variable("stderr_mcmc", PAR, "float64", None, "posterior standard deviation (MCMC)", required=False, allow_nan=True, valid_min=0),
+    Variable("interval_68_lower", PAR, "float64", None, "lower end of the 68 % interval (profile or covariance; NaN: not bounded below by the data or not assessed)", required=False, allow_nan=True, allow_inf=True),
+    Variable("interval_68_upper", PAR, "float64", None, "upper end of the 68 % interval (NaN: not bounded above by the data or not assessed)", required=False, allow_nan=True, allow_inf=True),
+    Variable("interval_95_lower", PAR, "float64", None, "lower end of the 95 % interval (profile or covariance; NaN: not bounded below by the data or not assessed)", required=False, allow_nan=True, allow_inf=True),
+    Variable("interval_95_upper", PAR, "float64", None, "upper end of the 95 % interval (NaN: not bounded above by the data or not assessed)", required=False, allow_nan=True, allow_inf=True),
+    Variable("verdict", PAR, "str", None, "determined, lower_bound_only, upper_bound_only, not_determined, at_bound or fixed", required=False),
+    Variable("interval_method", PAR, "str", None, "how the interval was found: profile, covariance or fixed", required=False),
     Variable("vary", PAR, "bool", None, "parameter was fitted (not held fixed)"),
     Variable("lower", PAR, "float64", None, "lower bound", allow_inf=True),
     Variable("upper", PAR, "float64", None, "upper bound", allow_inf=True),
@@ -50,6 +56,9 @@ _attributes = (
     Attribute("bic", "float", description="Bayesian information criterion"),
     Attribute("success", "bool", description="optimizer reported success"),
     Attribute("x_c", "float", description="critical scaling variable in the paper's normalization"),
+    Attribute("identifiability", "str", required=False,
+              description="JSON: verdicts, intervals, other minima within the chi-square margin, sloppy modes, warnings"),
+    Attribute("warnings", "str", required=False, description="JSON list of plain-sentence warnings about the fit"),
 )
 
 
