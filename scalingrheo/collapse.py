@@ -681,6 +681,63 @@ class CollapseFit:
         df.index.name = "parameter"
         return df
 
+    def ensemble(self, n: int = 200, *, seed: int = 0, source: str = "auto") -> pd.DataFrame:
+        """``n`` parameter sets that the data allow, for propagating the fit's uncertainty (phase diagrams).
+
+        Parameters
+        ----------
+        n : int
+            Number of parameter sets.
+        seed : int
+            Seed of the draws.
+        source : {"auto", "mcmc", "bootstrap", "profile"}
+            "mcmc": draws from the chain (only a converged chain is used by "auto"); "bootstrap":
+            draws from the replicates that did not run away; "profile": draws from the minima within
+            the chi-square margin, their covariance, and uniform over the profile ranges of the
+            parameters that are not determined
+            (:func:`scalingrheo.identifiability.profile_draws`). "auto": the first available of a
+            converged MCMC chain, a bootstrap with at least 20 replicates used, the profiles.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per parameter set, one column per parameter (x_c = 1 gauge); ``attrs["source"]``
+            says where they came from.
+        """
+        from scalingrheo.identifiability import profile_draws
+
+        names = self.parameter_names
+        rng = np.random.default_rng(seed)
+        if source == "auto":
+            if self.mcmc_samples is not None and self.mcmc_info and self.mcmc_info.get("converged_50_tau"):
+                source = "mcmc"
+            elif self.bootstrap_samples is not None and len(self.bootstrap_samples) >= 20:
+                source = "bootstrap"
+            else:
+                source = "profile"
+        if source == "mcmc":
+            if self.mcmc_samples is None:
+                raise CollapseFitError("no MCMC chain: fit with mcmc=... first")
+            chain = self.mcmc_samples[rng.integers(0, len(self.mcmc_samples), size=n)]
+            var = self.mcmc_info["parameters"]
+            out = pd.DataFrame([self.params] * n, columns=names)
+            for j, v in enumerate(var):
+                out[v] = chain[:, j]
+        elif source == "bootstrap":
+            if self.bootstrap_samples is None or not len(self.bootstrap_samples):
+                raise CollapseFitError("no bootstrap replicates: fit with bootstrap=... first")
+            pick = self.bootstrap_samples[rng.integers(0, len(self.bootstrap_samples), size=n)]
+            out = pd.DataFrame(pick, columns=names)
+            out = out.fillna({k: self.params[k] for k in names})   # C of curves a replicate did not draw
+        elif source == "profile":
+            if self.identifiability is None:
+                raise CollapseFitError("no identifiability analysis: fit with identify=True")
+            out = profile_draws(self.identifiability, self.params, self.bounds, n, seed)
+        else:
+            raise CollapseFitError(f"source must be auto, mcmc, bootstrap or profile, got {source!r}")
+        out.attrs["source"] = source
+        return out
+
     def verdict(self, name: str) -> str:
         """The identifiability verdict of one parameter ("fixed" when held, "not assessed" without identify)."""
         if not self.vary[name]:

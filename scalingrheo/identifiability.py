@@ -495,6 +495,9 @@ class Identifiability:
     sloppy: pd.DataFrame
     condition: float
     warnings: list
+    log_coordinates: dict = field(default_factory=dict)
+    covariance_z: np.ndarray | None = field(default=None, repr=False)
+    varied: list = field(default_factory=list)
 
     def to_json(self) -> dict:
         return {"verdicts": self.verdicts, "interval_68": self.interval_68, "interval_95": self.interval_95,
@@ -626,5 +629,49 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
     minima_out = [{"chisqr": float(m.chisqr), "delta_chisqr": float(m.chisqr - chi2), "start": m.start,
                    "n_starts": m.n_starts, "params": {n: float(v) for n, v in zip(names, m.theta)}} for m in minima]
     ident = Identifiability(verdicts, i68, i95, method, profiles, minima_out, float(margin), float(scale), scale_note,
-                            sloppy_modes(problem, theta), cond, notes)
+                            sloppy_modes(problem, theta), cond, notes, {n: bool(v) for n, v in zip(names, log_coord)},
+                            cov, [names[j] for j in idx])
     return theta, chi2, ident
+
+
+def profile_draws(ident: Identifiability, params: dict, bounds: dict, n: int, seed: int = 0) -> pd.DataFrame:
+    """Parameter sets drawn from what the profiles and the covariance say (no refits).
+
+    Each draw picks one of the minima within the margin (weight exp(-delta chi2/(2 scale))), then
+    draws the varied parameters from the covariance there, in ln(value) for positive parameters;
+    a parameter whose verdict is not ``determined`` is instead drawn uniformly (in its coordinate)
+    over the range where its profile stays within the 95 % level (its profile range where open).
+    Draws outside the bounds are redrawn. Fixed parameters keep their values.
+    """
+    rng = np.random.default_rng(seed)
+    names = list(params)
+    varied = ident.varied
+    cov = np.nan_to_num(ident.covariance_z, nan=0.0) if ident.covariance_z is not None else np.zeros((len(varied),) * 2)
+    minima = ident.minima or [{"delta_chisqr": 0.0, "params": params}]
+    weights = np.exp(-0.5 * np.array([m["delta_chisqr"] for m in minima]) / max(ident.scale, 1e-12))
+    weights /= weights.sum()
+    logc = np.array([ident.log_coordinates.get(v, False) for v in varied])
+    ranges = {}
+    for v in varied:
+        if ident.verdicts.get(v) in ("determined", "fixed"):
+            continue
+        pr = ident.profiles.get(v)
+        if pr is not None:
+            inside = pr.values[pr.chisqr - pr.chisqr.min() <= DELTA_CHI2["95"] * ident.scale]
+            ranges[v] = (inside.min(), inside.max()) if inside.size else (pr.values.min(), pr.values.max())
+    rows = []
+    while len(rows) < n:
+        m = minima[rng.choice(len(minima), p=weights)]
+        centre = np.array([m["params"][v] for v in varied])
+        z0 = np.where(logc, np.log(np.where(logc, np.maximum(centre, 1e-300), 1.0)), centre)
+        z = rng.multivariate_normal(z0, cov, method="eigh")
+        draw = dict(m["params"])
+        draw.update({v: float(np.exp(zz) if lc else zz) for v, zz, lc in zip(varied, z, logc)})
+        for v, (a, b) in ranges.items():
+            if ident.log_coordinates.get(v) and a > 0:
+                draw[v] = float(np.exp(rng.uniform(np.log(a), np.log(b))))
+            else:
+                draw[v] = float(rng.uniform(a, b))
+        if all(bounds[k][0] <= draw[k] <= bounds[k][1] for k in varied):
+            rows.append({k: draw.get(k, params[k]) for k in names})
+    return pd.DataFrame(rows, columns=names)
