@@ -28,6 +28,9 @@ from scipy import special, stats
 
 from scalingrheo.models import ScalingModel, log_cardy_H, model_from_result
 
+#: The near-x_c power law measures delta only if some point has xi x_c <= this (x >= x_c/2).
+NEAR_XI_MAX = 1.0
+
 __all__ = [
     "CardyAnalysis",
     "PowerLawFit",
@@ -259,8 +262,9 @@ class CardyAnalysis:
         The collapse model, if known, for the model curve.
     """
 
-    def __init__(self, *, x_c, x, F, phi, sigma_a_star, far, near, slopes, delta_vs_x_c, model, params):
+    def __init__(self, *, x_c, x, F, phi, sigma_a_star, far, near, slopes, delta_vs_x_c, model, params, delta_verdict=None):
         self._x_c = float(x_c)
+        self._delta_verdict = delta_verdict
         self._x = np.asarray(x, dtype=float)
         self._F = np.asarray(F, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -294,12 +298,31 @@ class CardyAnalysis:
         return self._x > self._x_c
 
     @property
+    def delta_note(self) -> str | None:
+        """Why delta is not determined (None when it is).
+
+        Not determined when no fitted point comes within a factor of 2 of x_c (the "near" power law
+        then measures the far branch, slope -2 exactly for F = F0), when the near fit has no
+        spread (zero or non-finite error), or when the collapse fit's verdict for delta is not
+        ``determined``.
+        """
+        if not self._near.xi_range[0] * self._x_c <= NEAR_XI_MAX:
+            return (f"no point comes close to x_c (the nearest has xi x_c = {self._near.xi_range[0] * self._x_c:.3g} > "
+                    f"{NEAR_XI_MAX:g}, x below x_c/2): the data do not reach the divergence")
+        if not (np.isfinite(self._near.slope_stderr) and self._near.slope_stderr > 1e-9 * max(abs(self._near.slope), 1.0)):
+            return "the near-x_c power law has no scatter (an exact power law of the model, not of data)"
+        if self._delta_verdict not in (None, "determined", "fixed"):
+            return f"the collapse fit's verdict for delta is {self._delta_verdict}"
+        return None
+
+    @property
     def delta(self) -> float:
-        return -self._near.slope
+        """-near.slope, or NaN where :attr:`delta_note` says delta is not determined."""
+        return float("nan") if self.delta_note else -self._near.slope
 
     @property
     def delta_stderr(self) -> float:
-        return self._near.slope_stderr
+        return float("nan") if self.delta_note else self._near.slope_stderr
 
     def summary(self) -> dict:
         """Machine-readable summary: exponents, errors, ranges and delta(x_c)."""
@@ -309,6 +332,7 @@ class CardyAnalysis:
                     "xi_high": fit.xi_range[1], "n_points": fit.n_points, "rms_residual": fit.rms_residual,
                     "automatic_range": fit.automatic}
         out = {"x_c": self._x_c, "delta": self.delta, "delta_stderr": self.delta_stderr,
+               "delta_determined": self.delta_note is None, "delta_note": self.delta_note or "",
                "far_exponent": -self._far.slope, "far_exponent_stderr": self._far.slope_stderr,
                "far": fit_dict(self._far), "near": fit_dict(self._near),
                "n_points": int(np.isfinite(self._xi).sum()), "n_above_x_c": int(self.above_x_c.sum()),
@@ -473,5 +497,8 @@ def cardy_analysis(
     model, params = model_from_result(result)
     x_c = float(result.attrs.get("x_c", 1.0)) if x_c is None else float(x_c)
     sigma_a = result["sigma_a_star"].values[keep] if "sigma_a_star" in result else None
-    return cardy_from_points(result["x"].values[keep], result["F"].values[keep], x_c=x_c,
-                             phi=result["phi"].values[keep], sigma_a_star=sigma_a, model=model, params=params, **kwargs)
+    cardy = cardy_from_points(result["x"].values[keep], result["F"].values[keep], x_c=x_c,
+                              phi=result["phi"].values[keep], sigma_a_star=sigma_a, model=model, params=params, **kwargs)
+    if "verdict" in result and "delta" in list(result["parameter"].values):
+        cardy._delta_verdict = str(result["verdict"].sel(parameter="delta").values)
+    return cardy

@@ -890,6 +890,35 @@ def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
     return stress, eta, eta_err, sa, phi_err
 
 
+#: A curve "thickens" when ln eta rises with stress by more than this many error bars (or 5 %).
+THICKENING_SIGMAS = 3.0
+
+
+def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed: Mapping[str, float]) -> None:
+    """Refuse data from which the onset cannot be fitted: one stress only, or no curve that thickens.
+
+    Held onset parameters (``sigma0`` and ``beta`` both fixed) lift the refusal.
+    """
+    if "sigma0" in fixed and "beta" in fixed:
+        return
+    finite = np.isfinite(d.log_sigma)
+    if np.unique(np.round(d.log_sigma[finite], 9)).size < 2:
+        raise CollapseFitError("every selected point is at one stress: the onset (sigma0, beta) and the crossover cannot "
+                               "be determined; fit flow curves over a range of stresses, or fix sigma0 and beta")
+    passive = np.ones(d.phi.size, bool) if d.sigma_a is None else d.sigma_a == 0
+    rises = []
+    for i in range(phis.size):
+        c = np.flatnonzero((d.index == i) & passive & finite)
+        if c.size < 2:
+            continue
+        first = c[np.argmin(d.log_sigma[c])]
+        rises.append((d.y[c].max() - d.y[first]) / max(np.median(d.s[c]) * THICKENING_SIGMAS, 0.05))
+    if rises and max(rises) < 1.0:
+        raise CollapseFitError("no curve thickens: the viscosity does not rise with stress by more than "
+                               f"{THICKENING_SIGMAS:g} error bars (or 5 %) at any volume fraction, so the onset stress, "
+                               "C(phi) and the crossover are not determined by these data; fix sigma0 and beta to fit the rest")
+
+
 def _retry(ev, d, res, loss, scale_covar, stages):
     """Up to RETRIES more passes, alternating unit and Jacobian scaling, while the fit has not converged."""
     for attempt in range(RETRIES):
@@ -1173,9 +1202,16 @@ def fit_collapse(
     all_bounds = _default_bounds(model, phis)
     for k, v in (bounds or {}).items():
         all_bounds[k] = (float(v[0]), float(v[1]))
+    outside = [f"{k} = {v:g} (bounds [{all_bounds[k][0]:g}, {all_bounds[k][1]:g}])" for k, v in fixed.items()
+               if not all_bounds[k][0] <= float(v) <= all_bounds[k][1]]
+    if outside:
+        raise CollapseFitError(f"fixed value(s) outside the parameter's bounds: {'; '.join(outside)}"
+                               + ("; phi0 below the largest fitted phi puts data beyond the isotropic jamming point"
+                                  if any(s.startswith("phi0 ") for s in outside) else ""))
     n_varys = sum(n not in fixed for n in names)
     if rows.size <= n_varys:
         raise CollapseFitError(f"{rows.size} points for {n_varys} free parameters; fix parameters or add data")
+    _refuse_degenerate(d, phis, model, fixed)
     scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
 
     ev = _Evaluator(model, names)

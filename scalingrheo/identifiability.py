@@ -358,11 +358,14 @@ class Minimum:
     n_starts: int = 1
 
 
-def _distinct(a: np.ndarray, b: np.ndarray, log_coord: np.ndarray, vary: np.ndarray) -> bool:
-    """Two minima differ when a varied parameter differs by more than 1 % (relative, or 1e-3 absolute)."""
-    diff = np.where(log_coord, np.abs(np.log(np.maximum(a, 1e-300)) - np.log(np.maximum(b, 1e-300))),
-                    np.abs(a - b) / np.maximum(np.maximum(np.abs(a), np.abs(b)), 0.1))
-    return bool(np.any(diff[vary] > 1e-2))
+def _distinct(a: Minimum, b_theta: np.ndarray, b_chi2: float, vary: np.ndarray) -> bool:
+    """Two optima are distinct minima when their chi-squares differ (by 1e-6 relative) and a varied
+    parameter differs by more than 1 % of the larger magnitude; a flat valley is one minimum."""
+    if abs(a.chisqr - b_chi2) <= 1e-6 * max(1.0, abs(b_chi2)):
+        return False
+    x, y = a.theta[vary], b_theta[vary]
+    size = np.maximum(np.abs(x), np.abs(y))
+    return bool(np.any((np.abs(x - y) > 1e-2 * size) & (size > 1e-8)))
 
 
 def multistart(problem: Problem, starts: list[tuple[str, np.ndarray]], margin: float) -> list[Minimum]:
@@ -381,9 +384,8 @@ def multistart(problem: Problem, starts: list[tuple[str, np.ndarray]], margin: f
         t, c, ok = problem.solve(t0, problem.vary, max_nfev=400, tol=1e-8)
         if not np.isfinite(c):
             continue
-        log_coord = _positive(problem, t)
         for m in found:
-            if not _distinct(m.theta, t, log_coord, problem.vary):
+            if not _distinct(m, t, c, problem.vary):
                 m.n_starts += 1
                 if c < m.chisqr:
                     m.theta, m.chisqr = t, c
@@ -624,7 +626,7 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
     if others:
         m = others[0]
         diff = [names[j] for j in idx if abs(m.theta[j] - theta[j]) > 0.05 * max(abs(theta[j]), 1e-12)]
-        notes.append(f"{len(others)} other minimum/minima within chi-square {margin:.3g} of the best "
+        notes.append(f"{len(others)} other {'minimum' if len(others) == 1 else 'minima'} within chi-square {margin:.3g} of the best "
                      f"(the nearest at +{m.chisqr - chi2:.3g}, differing in {', '.join(diff[:6]) or 'small amounts'}).")
     minima_out = [{"chisqr": float(m.chisqr), "delta_chisqr": float(m.chisqr - chi2), "start": m.start,
                    "n_starts": m.n_starts, "params": {n: float(v) for n, v in zip(names, m.theta)}} for m in minima]

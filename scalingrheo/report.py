@@ -139,17 +139,38 @@ def fit_quality(fit) -> dict:
 
 def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -> dict:
     """Everything about a collapse fit as one JSON-ready dict (the content of ``FIT.json``)."""
+    ident = fit.identifiability
+
+    def interval(n, ints):
+        if ident is None or not fit.vary[n] or ints[n] == (None, None):
+            return None
+        return list(ints[n])
+
     payload = {
-        "data": data_label, "model": json.loads(fit.model.to_json()), "x_c_report": x_c,
-        "parameters": {n: {"value": fit.params[n], "stderr": fit.stderr[n],
+        "data": data_label, "model": json.loads(fit.model.to_json()), "x_c_report": x_c, "workflow": fit.workflow,
+        "parameters": {n: {"value": fit.params[n], "interval_95": interval(n, ident.interval_95) if ident else None,
+                           "interval_68": interval(n, ident.interval_68) if ident else None,
+                           "verdict": fit.verdict(n), "interval_method": ident.method[n] if ident else None,
+                           "stderr": fit.stderr[n],
                            "stderr_bootstrap": (fit.stderr_bootstrap or {}).get(n),
                            "stderr_mcmc": (fit.stderr_mcmc or {}).get(n), "vary": fit.vary[n],
                            "lower": fit.bounds[n][0], "upper": fit.bounds[n][1]} for n in fit.parameter_names},
+        "units": "the data's own: stresses (sigma0, sigma_a0) in the units of the fitted stress and perturbation, "
+                 "F0 and A in those of the fitted viscosity; C in the x_c = 1 gauge",
         "statistics": {"n_data": fit.n_data, "n_varys": fit.n_varys, "chisqr": fit.chisqr, "redchi": fit.redchi,
                        "aic": fit.aic, "bic": fit.bic, "success": fit.success, "message": fit.message},
         "uncertainty": fit.uncertainty,
+        "warnings": list(fit.warnings),
         "quality": quality,
     }
+    if ident is not None:
+        payload["identifiability"] = {"scale": ident.scale, "scale_note": ident.scale_note, "margin": ident.margin,
+                                      "minima": ident.minima, "sloppy": ident.sloppy.to_dict(orient="records"),
+                                      "condition": ident.condition}
+    if fit.mcmc_info:
+        payload["mcmc"] = fit.mcmc_info
+    if fit.bootstrap_info:
+        payload["bootstrap"] = fit.bootstrap_info
     if x_c is not None:
         payload["parameters_in_gauge"] = fit.parameters_in_gauge(x_c)
     return jsonable(payload)

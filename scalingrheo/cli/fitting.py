@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +47,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="bounds, e.g. --bound delta=1:3 phi0=0.6:inf")
     f.add_argument("--bootstrap", type=int, default=0, metavar="N", help="bootstrap replicates over phi curves (default 0)")
     f.add_argument("--mcmc", type=int, default=0, metavar="N", help="emcee steps (default 0: none)")
+    f.add_argument("--workflow", default="staged", choices=("staged", "joint"),
+                   help="staged (default): phi0 and F0 from the lowest stresses, then the onset, then C and the crossover, "
+                        "then a joint polish; joint: every parameter free at once")
+    f.add_argument("--starts", type=int, default=4, metavar="N",
+                   help="extra spread starting points of the multistart search (default 4)")
+    f.add_argument("--no-identify", action="store_true",
+                   help="skip the profiles, multistart and verdicts (faster; intervals and verdicts are then not assessed)")
     f.add_argument("--loss", default="linear", choices=("linear", "soft_l1", "huber", "cauchy"), help="least-squares loss")
     f.add_argument("--seed", type=int, default=0, help="seed of bootstrap and MCMC")
     f.add_argument("--x-c", type=float, default=None, dest="x_c",
@@ -137,6 +146,28 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 # --------------------------------------------------------------------------------------------
 # fit
 # --------------------------------------------------------------------------------------------
+def parameter_lines(fit) -> str:
+    """The short parameter table that ``scalingrheo fit`` prints: value, 95 % interval, verdict."""
+    rows = []
+    width = max(len(n) for n in fit.parameter_names)
+    ident = fit.identifiability
+    for n in fit.parameter_names:
+        value = f"{fit.params[n]:.6g}"
+        if not fit.vary[n]:
+            rows.append(f"  {n:{width}s}  {value:>12s}  fixed")
+            continue
+        if ident is None:
+            err = fit.stderr[n]
+            rows.append(f"  {n:{width}s}  {value:>12s}  +- {err:.2g} (covariance; not assessed)")
+            continue
+        lo, hi = ident.interval_95[n]
+        interval = f"[{'-' if lo is None else f'{lo:.4g}'}, {'-' if hi is None else f'{hi:.4g}'}]"
+        rows.append(f"  {n:{width}s}  {value:>12s}  95 % {interval:24s} {ident.verdicts[n].replace('_', ' ')}"
+                    + ("" if ident.method[n] == "profile" else f" ({ident.method[n]})"))
+    header = f"  {'parameter':{width}s}  {'value':>12s}  95 % interval (profile; '-': not bounded by the data) and verdict"
+    return "\n".join([header, *rows])
+
+
 def run_fit(args: argparse.Namespace) -> int:
     from scalingrheo.collapse import fit_collapse
 
@@ -145,26 +176,36 @@ def run_fit(args: argparse.Namespace) -> int:
     initial = _floats(args.initial, "--initial")
     bounds = _bounds(args.bound)
     perturbation = None if args.perturbation == "none" else args.perturbation
-    fit = fit_collapse(flow, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
-                       initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
-                       bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed,
-                       progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
     out = Path(args.output)
+    # a FIT.json from an earlier run must not sit beside a new FIT.nc: remove it before fitting
+    out.with_suffix(".json").unlink(missing_ok=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_collapse(flow, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
+                           initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
+                           bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed, workflow=args.workflow,
+                           identify=not args.no_identify, starts=args.starts,
+                           progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
     result, quality, written = write_fit_files(fit, out, str(args.data), x_c=args.x_c)
-    table = fit.table()
-
-    import pandas as pd
-
-    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.6g}".format):
-        print(f"collapse fit of {args.data}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, "
-              f"perturbation {fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters")
-        print(table.to_string())
-    print("(values in the x_c = 1 gauge)")
+    print(f"collapse fit of {args.data}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, "
+          f"perturbation {fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters; "
+          f"workflow {fit.workflow}")
+    print(parameter_lines(fit))
+    print("(values in the x_c = 1 gauge" + (f"; intervals: {fit.identifiability.scale_note})" if fit.identifiability else ")"))
     if args.x_c is not None:
         gauge = fit.parameters_in_gauge(args.x_c)
         changed = [n for n in fit.parameter_names if not np.isclose(gauge[n], fit.params[n], rtol=0, atol=0)]
         print(f"in the x_c = {args.x_c:g} gauge: " + ", ".join(f"{n} = {gauge[n]:.6g}" for n in changed))
     print(f"chi-square {fit.chisqr:.4g}, reduced {fit.redchi:.4g}, AIC {fit.aic:.4g}, BIC {fit.bic:.4g}, success {fit.success}")
+    if fit.identifiability is not None:
+        ident = fit.identifiability
+        print(f"minima within chi-square {ident.margin:.3g} of the best: {len(ident.minima)}")
+        print("stiffest and sloppiest combinations (eigenvalues of J^T J in log-parameters):")
+        for row in ident.sloppy.itertuples():
+            print(f"  {row.kind:6s} {row.eigenvalue:10.3g}  {row.combination}")
+    for w in caught:
+        if not issubclass(w.category, DeprecationWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
     print("collapse quality:")
     for key, value in quality.items():
         print(f"  {key}: {value}")
@@ -198,8 +239,11 @@ def run_cardy(args: argparse.Namespace) -> int:
         print(f"  {which:4s}: slope {fit.slope:.4f} +- {fit.slope_stderr:.2g} over xi in "
               f"[{fit.xi_range[0]:.3g}, {fit.xi_range[1]:.3g}] ({fit.n_points} points"
               f"{', automatic range' if fit.automatic else ''})")
-    print(f"  delta = {cardy.delta:.4f} +- {cardy.delta_stderr:.2g}" +
-          (f" (collapse fit: {summary['collapse_delta']:.4f})" if "collapse_delta" in summary else ""))
+    collapse_delta = f" (collapse fit: {summary['collapse_delta']:.4f})" if "collapse_delta" in summary else ""
+    if cardy.delta_note:
+        print(f"  delta not determined: {cardy.delta_note}{collapse_delta}")
+    else:
+        print(f"  delta = {cardy.delta:.4f} +- {cardy.delta_stderr:.2g}{collapse_delta}")
     d = cardy.delta_vs_x_c.dropna(subset=["delta"])
     if len(d):
         print(f"  delta(x_c) over x_c in [{d['x_c'].min():.4g}, {d['x_c'].max():.4g}]: "
