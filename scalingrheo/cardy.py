@@ -301,18 +301,14 @@ class CardyAnalysis:
     def delta_note(self) -> str | None:
         """Why delta is not determined (None when it is).
 
-        Not determined when no fitted point comes within a factor of 2 of x_c (the "near" power law
-        then measures the far branch, slope -2 exactly for F = F0), when the near fit has no
-        spread (zero or non-finite error), or when the collapse fit's verdict for delta is not
-        ``determined``.
+        Not determined when no fitted point comes within a factor of 2 of x_c: the "near" power law
+        then measures the far branch (slope -2 exactly for F = F0, as for data that do not
+        thicken). The collapse fit's own verdict for delta is in :meth:`summary`
+        (``collapse_delta_verdict``).
         """
         if not self._near.xi_range[0] * self._x_c <= NEAR_XI_MAX:
             return (f"no point comes close to x_c (the nearest has xi x_c = {self._near.xi_range[0] * self._x_c:.3g} > "
                     f"{NEAR_XI_MAX:g}, x below x_c/2): the data do not reach the divergence")
-        if not (np.isfinite(self._near.slope_stderr) and self._near.slope_stderr > 1e-9 * max(abs(self._near.slope), 1.0)):
-            return "the near-x_c power law has no scatter (an exact power law of the model, not of data)"
-        if self._delta_verdict not in (None, "determined", "fixed"):
-            return f"the collapse fit's verdict for delta is {self._delta_verdict}"
         return None
 
     @property
@@ -339,6 +335,8 @@ class CardyAnalysis:
                "delta_vs_x_c": self._delta_vs_x_c.to_dict(orient="list")}
         if self._params is not None and "delta" in self._params:
             out["collapse_delta"] = float(self._params["delta"])
+            if self._delta_verdict is not None:
+                out["collapse_delta_verdict"] = self._delta_verdict
         return out
 
     def plot(self, ax=None, **kwargs):

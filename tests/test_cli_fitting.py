@@ -67,7 +67,7 @@ def test_fit_prints_table_and_quality(flow_path, workdir, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "asymptote crossover, linear C" in text
-    assert "stderr" in text and "c1" in text and "houdayer_hartmann" in text
+    assert "95 % interval" in text and "c1" in text and "houdayer_hartmann" in text
     assert not (workdir / "fit2" / "FIT_figures").exists()
     table = pd.read_csv(out.with_suffix(".csv"), index_col=0)
     assert table.loc["sigma0", "value"] == 0.25 and table.loc["beta", "value"] == 1.0     # both --fix values taken
@@ -80,12 +80,16 @@ def test_cardy_command(fit_path, workdir, capsys):
     assert rc == 0
     summary = json.loads((out / "cardy.json").read_text())
     assert summary["x_c"] == pytest.approx(PAPER_X_C)
-    assert 1.0 < summary["delta"] < 3.0 and summary["far"]["slope"] == pytest.approx(-2.0, abs=0.05)
+    # these data stop at x ~ 0.36 x_c: the "near" power law would only measure the far branch (slope ~ -2),
+    # so delta is reported as not determined (null), with the reason
+    assert summary["delta"] is None and not summary["delta_determined"] and "x_c" in summary["delta_note"]
+    assert summary["near"]["xi_low"] * summary["x_c"] > 1.0
+    assert summary["far"]["slope"] == pytest.approx(-2.0, abs=0.05)
     table = pd.read_csv(out / "cardy_delta_vs_x_c.csv")
     assert len(table) == 12                                      # 11 values plus the fitted x_c
     assert np.isclose(table["x_c"], PAPER_X_C).sum() == 1
     assert (out / "cardy.png").stat().st_size > 5000
-    assert "delta =" in capsys.readouterr().out
+    assert "delta not determined" in capsys.readouterr().out
 
 
 def test_phase_diagram_from_fit(fit_path, workdir):

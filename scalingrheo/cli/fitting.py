@@ -239,7 +239,10 @@ def run_cardy(args: argparse.Namespace) -> int:
         print(f"  {which:4s}: slope {fit.slope:.4f} +- {fit.slope_stderr:.2g} over xi in "
               f"[{fit.xi_range[0]:.3g}, {fit.xi_range[1]:.3g}] ({fit.n_points} points"
               f"{', automatic range' if fit.automatic else ''})")
-    collapse_delta = f" (collapse fit: {summary['collapse_delta']:.4f})" if "collapse_delta" in summary else ""
+    collapse_delta = ""
+    if "collapse_delta" in summary:
+        verdict = summary.get("collapse_delta_verdict")
+        collapse_delta = f" (collapse fit: {summary['collapse_delta']:.4f}" + (f", {verdict.replace('_', ' ')})" if verdict else ")")
     if cardy.delta_note:
         print(f"  delta not determined: {cardy.delta_note}{collapse_delta}")
     else:
