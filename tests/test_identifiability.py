@@ -1,0 +1,220 @@
+"""What the data determine: profiles, intervals, verdicts, other minima, and the hard cases of the fit."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from data_schema import write_dataset
+from scalingrheo.cli import main
+from scalingrheo.collapse import CollapseFitError, IdentifiabilityWarning, fit_collapse
+from scalingrheo.identifiability import DELTA_CHI2, VERDICTS, Problem, profile_parameters
+from scalingrheo.models import ScalingModel
+from scalingrheo.report import load_flow_curves
+from scalingrheo.selection import Selection
+from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
+
+
+# -- the profile machinery on a problem with a known answer --------------------------------------
+@dataclass
+class _LineDesign:
+    x: np.ndarray
+    y: np.ndarray
+    s: np.ndarray
+
+
+class _Line:
+    """y = a + b x: a linear model, whose profile chi-square is exactly a parabola."""
+
+    names = ["a", "b"]
+
+    def residual(self, theta, d):
+        return (d.y - theta[0] - theta[1] * d.x) / d.s
+
+    def log_eta_grad(self, theta, d):
+        return np.stack([np.ones_like(d.x), d.x], axis=1)
+
+
+def test_profile_interval_of_a_linear_model_is_the_exact_one():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0, 1, 40)
+    s = np.full(x.size, 0.1)
+    d = _LineDesign(x, 1.0 + 2.0 * x + s * rng.standard_normal(x.size), s)
+    problem = Problem(_Line(), d, np.array([-np.inf, -np.inf]), np.array([np.inf, np.inf]), np.array([True, True]))
+    A = np.stack([np.ones_like(x), x], axis=1) / s[:, None]
+    theta = np.linalg.lstsq(A, d.y / s, rcond=None)[0]
+    cov = np.linalg.inv(A.T @ A)
+    profiles = profile_parameters(problem, theta, problem.chisqr(theta), scale=1.0)
+    for j, name in enumerate(("a", "b")):
+        half = np.sqrt(DELTA_CHI2["95"] * cov[j, j])
+        lo, hi = profiles[name].interval_95
+        # the inner fits stop at a relative chi-square change of 1e-4 (PROFILE_TOL): 1e-3 of the half-width is ample
+        assert lo == pytest.approx(theta[j] - half, abs=1e-3 * half) and hi == pytest.approx(theta[j] + half, abs=1e-3 * half)
+        assert profiles[name].verdict == "determined"
+
+
+# -- the shipped synthetic set ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def shipped():
+    flow, _ = load_flow_curves(synthetic=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_collapse(flow)
+    return flow, fit, caught
+
+
+def test_shipped_synthetic_truth_inside_the_95_intervals_or_flagged(shipped):
+    flow, fit, _ = shipped
+    truth = json.loads(flow.attrs["provenance"])["params"]
+    ident = fit.identifiability
+    assert set(truth) == set(fit.parameter_names)
+    for name, value in truth.items():
+        lo, hi = ident.interval_95[name]
+        verdict = ident.verdicts[name]
+        assert verdict in VERDICTS
+        assert lo is None or value >= lo, (name, value, lo, verdict)
+        assert hi is None or value <= hi, (name, value, hi, verdict)
+
+
+def test_shipped_synthetic_second_minimum_is_found_and_said(shipped):
+    """Two minima 0.7 apart in chi-square (delta about 5 and about 1.4): both are reported, with a warning."""
+    _, fit, caught = shipped
+    minima = fit.identifiability.minima
+    assert len(minima) >= 2
+    deltas = [m["params"]["delta"] for m in minima]
+    assert min(deltas) < 2.0 < max(deltas)
+    assert all(m["delta_chisqr"] <= fit.identifiability.margin for m in minima)
+    assert any(issubclass(w.category, IdentifiabilityWarning) and "other minim" in str(w.message) for w in caught)
+    # delta is therefore not reported as known on both sides
+    assert fit.verdict("delta") != "determined"
+    table = fit.table()
+    assert {"interval_95_lower", "interval_95_upper", "verdict"} <= set(table.columns)
+
+
+def test_sloppy_modes_and_ensemble(shipped):
+    _, fit, _ = shipped
+    sloppy = fit.identifiability.sloppy
+    assert set(sloppy["kind"]) == {"stiff", "sloppy"}
+    stiff = sloppy.loc[sloppy["kind"] == "stiff", "eigenvalue"].min()
+    assert stiff > sloppy.loc[sloppy["kind"] == "sloppy", "eigenvalue"].max()
+    draws = fit.ensemble(50, seed=3)
+    assert len(draws) == 50 and list(draws.columns) == fit.parameter_names and draws.attrs["source"] == "profile"
+    for name in fit.parameter_names:
+        lo, hi = fit.bounds[name]
+        assert draws[name].between(lo, hi).all()
+    # the undetermined delta is spread over its range, not pinned at the best value
+    assert draws["delta"].std() > 0.5
+
+
+def test_collapse_result_keeps_the_verdicts(shipped, tmp_path):
+    from data_schema import read_dataset
+
+    _, fit, _ = shipped
+    path = write_dataset(fit.to_dataset(), tmp_path / "fit.nc")
+    ds = read_dataset(path, "collapse_result")
+    assert [str(v) for v in ds["verdict"].values] == [fit.verdict(n) for n in fit.parameter_names]
+    info = json.loads(ds.attrs["identifiability"])
+    assert len(info["minima"]) == len(fit.identifiability.minima)
+
+
+# -- hard cases ------------------------------------------------------------------------------------
+PHIS = (0.50, 0.53, 0.55, 0.56)
+
+
+@pytest.fixture(scope="module")
+def passive():
+    model, p = paper_truth("per_phi", phis=PHIS, perturbation=None)
+    flow = make_flow_curves(p, model, phis=PHIS, sigma_star=ragged_stress_grid(PHIS, 14, 1e-2, 1e2, seed=5),
+                            noise=0.03, seed=6)
+    return flow, model, p
+
+
+def test_parameter_at_a_bound_is_flagged(passive):
+    flow, _, _ = passive
+    with pytest.warns(IdentifiabilityWarning, match="at a bound: beta"):
+        fit = fit_collapse(flow, fixed={"w": 1.0}, bounds={"beta": (0.5, 0.8)}, starts=1)
+    assert fit.verdict("beta") == "at_bound" and fit.params["beta"] == pytest.approx(0.8)
+
+
+def test_singular_covariance_is_said(passive):
+    """A curve measured only far below the onset: its C has no effect on any residual (a zero Jacobian column)."""
+    flow, _, _ = passive
+    low = flow.copy(deep=True)
+    on = low["phi"].values == 0.50
+    # sigma* < 3e-3: ln f = -(sigma0/sigma*)^beta < -80, below the clip of ln x, so d residual/d C_0 = 0 exactly
+    low["sigma_star"].values[on] = np.geomspace(1e-5, 3e-3, on.sum())
+    low["eta_r"].values[on] = 26.0 * (1 + 0.03 * np.random.default_rng(0).standard_normal(on.sum()))
+    with pytest.warns(IdentifiabilityWarning, match="singular"):
+        fit = fit_collapse(low, fixed={"w": 1.0}, starts=1)
+    assert fit.verdict("C_0") != "determined"
+    assert not np.isfinite(fit.stderr["C_0"]) or fit.identifiability.condition > 1e14
+
+
+def test_non_monotone_C_is_recovered():
+    """C(phi) peaked in the middle of the phi range (as in real data): the fit keeps the peak where it is."""
+    model = ScalingModel("ramaswamy", "per_phi", None, phis=PHIS)
+    p = {"sigma0": 0.25, "beta": 1.0, "phi0": 0.64, "F0": 0.5, "A": 0.25, "delta": 1.48, "w": 1.0,
+         "C_0": 0.08, "C_1": 0.09, "C_2": 0.07, "C_3": 0.06}
+    flow = make_flow_curves(p, model, phis=PHIS, sigma_star=ragged_stress_grid(PHIS, 16, 1e-2, 1e2, seed=1),
+                            noise=0.02, seed=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        fit = fit_collapse(flow, fixed={"w": 1.0}, starts=1)
+    C = [fit.params[f"C_{i}"] for i in range(4)]
+    assert int(np.argmax(C)) == 1
+    for i in range(4):
+        # each 95 % interval misses its truth 1 time in 20; twice its half-width (about 4 sigma) is missed
+        # about once in 15000, so the test does not hang on the noise draw
+        lo, hi = fit.identifiability.interval_95[f"C_{i}"]
+        assert fit.verdict(f"C_{i}") == "determined"
+        assert abs(fit.params[f"C_{i}"] - p[f"C_{i}"]) < (hi - lo)
+
+
+def test_no_thickening_and_one_stress_are_refused(passive, tmp_path):
+    flow, _, _ = passive
+    flat = flow.copy(deep=True)
+    flat["eta_r"].values[:] = 0.5 * (0.64 - flat["phi"].values) ** -2.0     # Newtonian: no rise with stress
+    with pytest.raises(CollapseFitError, match="no curve thickens"):
+        fit_collapse(flat)
+    one = flow.copy(deep=True)
+    one["sigma_star"].values[:] = 1.0
+    with pytest.raises(CollapseFitError, match="one stress"):
+        fit_collapse(one)
+    path = write_dataset(flat, tmp_path / "flat.nc")
+    assert main(["fit", str(path), "-o", str(tmp_path / "flat_fit.nc"), "--no-figures"]) == 2
+
+
+def test_fix_outside_its_bound_is_refused(passive):
+    flow, _, _ = passive
+    with pytest.raises(CollapseFitError, match="outside the parameter's bounds: phi0 = 0.5"):
+        fit_collapse(flow, fixed={"phi0": 0.5})        # below the data: they would be isotropically jammed
+
+
+def test_fit_json_contract(passive, tmp_path, capsys):
+    flow, _, _ = passive
+    data = write_dataset(flow, tmp_path / "flow.nc")
+    out = tmp_path / "FIT.nc"
+    assert main(["fit", str(data), "-o", str(out), "--fix", "w=1", "--no-figures", "--starts", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "95 % interval" in captured.out and "verdict" in captured.out
+    payload = json.loads(out.with_suffix(".json").read_text())
+    names = ScalingModel("ramaswamy", "per_phi", None, phis=PHIS).parameter_names
+    assert set(payload["parameters"]) == set(names)
+    for name, entry in payload["parameters"].items():
+        assert entry["verdict"] in VERDICTS and isinstance(entry["value"], float)
+        interval = entry["interval_95"]
+        assert interval is None or (len(interval) == 2 and all(v is None or isinstance(v, float) for v in interval))
+        if entry["verdict"] == "determined":
+            assert interval[0] <= entry["value"] <= interval[1]
+        if entry["verdict"] in ("not_determined", "fixed"):
+            assert interval is None
+    assert payload["parameters"]["w"]["verdict"] == "fixed"
+    # a failing fit leaves no stale FIT.json beside the old FIT.nc
+    assert main(["fit", str(data), "-o", str(out), "--fix", "phi0=0.3", "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "phi0 = 0.3" in err and len(err.strip().splitlines()) == 1
+    assert not out.with_suffix(".json").exists()
