@@ -1215,14 +1215,10 @@ def fit_collapse(
     scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
 
     ev = _Evaluator(model, names)
-    joint_res, joint_stages = _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar)
     if workflow == "staged":
         res, stages = _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar)
-        if joint_res.chisqr < res.chisqr:
-            # the all-free fit from the same guesses reached a lower minimum: report that one
-            res, stages = joint_res, stages + ["all-free fit lower: " + " -> ".join(joint_stages)]
     else:
-        res, stages = joint_res, joint_stages
+        res, stages = _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar)
     uses_dphi = error_model.dphi not in (None, 0) or (error_model.dphi is None and perr_rows is not None and np.any(np.nan_to_num(perr_rows) > 0))
     if uses_dphi:
         d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, perr_rows, res.params["phi0"].value))
@@ -1240,7 +1236,11 @@ def fit_collapse(
     ident = None
     if identify:
         theta0 = vector({n: res.params[n].value for n in names})
-        more = [("data-derived guess", vector(guess)), ("all-free fit", vector({n: joint_res.params[n].value for n in names}))]
+        # the data-derived guesses, every parameter free from there (the joint workflow's start), and the
+        # delta starts on the other side of the Wyart-Cates value 2
+        more = [("data-derived guess", vector(guess))]
+        if "delta" in names and "delta" not in fixed:
+            more += [(f"data-derived guess with delta = {d0:g}", vector(dict(guess, delta=d0))) for d0 in DELTA_STARTS]
         if initial:
             more.append(("data-derived guess without the given initial values",
                          vector({**_initial_guess(d, model, phis, fixed), **fixed})))
