@@ -1270,6 +1270,7 @@ def fit_collapse(
     # lmfit leaves ``correl`` None on a parameter whose stderr it could not estimate while the others
     # still list their correlation with it: complete the matrix from its transpose (it is symmetric).
     corr_arr = np.where(np.isnan(corr_arr), corr_arr.T, corr_arr)
+    corr_arr = 0.5 * (corr_arr + corr_arr.T)     # lmfit's rounding leaves ~1e-6 asymmetries at ill-conditioned optima
     corr = pd.DataFrame(corr_arr, index=names, columns=names)
     uncertainty = [f"covariance: lmfit least_squares Jacobian at the optimum{', scaled by redchi' if scale_covar else ''}"
                    f" ({'available' if res.covar is not None else 'not available: singular'})"]

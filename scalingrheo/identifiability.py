@@ -44,6 +44,8 @@ PROFILE_MAX_NFEV = 40
 PROFILE_TOL = 1e-4
 #: Other minima within the margin whose own profiles are merged into the intervals (at most).
 MAX_BRANCHES = 2
+#: Eigenvalues of J^T J below this fraction of the largest count as zero (singular directions).
+SINGULAR_RCOND = 1e-14
 #: A parameter is "at its bound" within this fraction of the bound's scale.
 BOUND_TOL = 1e-6
 
@@ -288,12 +290,14 @@ def covariance(problem: Problem, theta: np.ndarray, scale: float, log_coord: np.
     H = J.T @ J
     w, V = np.linalg.eigh(H)
     cond = float(w.max() / w.min()) if w.min() > 0 else np.inf
+    null_level = w.max() * SINGULAR_RCOND
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv_w = np.where(w > w.max() * 1e-12, 1.0 / w, 0.0)
+        inv_w = np.where(w > null_level, 1.0 / w, 0.0)
     cov = (V * inv_w) @ V.T * scale
-    # directions with a vanishing eigenvalue: the parameters in them have no finite error
-    null = V[:, w <= w.max() * 1e-12]
-    bad = np.any(np.abs(null) > 1e-3, axis=1) if null.size else np.zeros(idx.size, bool)
+    # directions with a vanishing eigenvalue (at the level of rounding): the parameters with a
+    # sizeable share in them have no finite error
+    null = V[:, w <= null_level]
+    bad = np.any(np.abs(null) > 0.05, axis=1) if null.size else np.zeros(idx.size, bool)
     cov[bad, :] = np.nan
     cov[:, bad] = np.nan
     return idx, cov, cond

@@ -557,15 +557,23 @@ def synthetic_truth(flow: xr.Dataset, fit) -> dict[str, float] | None:
 
 def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[str]:
     table = fit.table()
+    ident = fit.identifiability
     has_boot = fit.stderr_bootstrap is not None
-    header = (["parameter", "value", "stderr (covariance)"] + (["stderr (bootstrap)"] if has_boot else []) + ["free"]
-              + (["used to make the data"] if truth else []))
+    header = (["parameter", "value", "stderr (covariance)"] + (["stderr (bootstrap)"] if has_boot else [])
+              + ["95 % interval", "verdict"] + (["used to make the data"] if truth else []))
     rows = []
     for name, row in table.iterrows():
+        if ident is not None and fit.vary[name]:
+            lo, hi = ident.interval_95[name]
+            interval = f"[{'-' if lo is None else num(lo, 4)}, {'-' if hi is None else num(hi, 4)}]"
+            if ident.method[name] != "profile":
+                interval += f" ({ident.method[name]})"
+        else:
+            interval = "-"
         cells = [name, num(row["value"]), num(row["stderr"])]
         if has_boot:
             cells.append(num(row["bootstrap"]))
-        cells.append("yes" if row["vary"] else "fixed")
+        cells += [interval, fit.verdict(name).replace("_", " ")]
         if truth:
             cells.append(num(truth[name]))
         rows.append(cells)
@@ -574,23 +582,39 @@ def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[st
     m = fit.model
     lines = ["## Collapse fit", "",
              f"eta_r (phi0 - phi)^2 = F(x), x = f(sigma*) C(phi) g(sigma_a*)/(phi0 - phi); crossover `{m.crossover}`, "
-             f"C `{m.anisotropy}`, perturbation `{m.perturbation}`. Values in the x_c = 1 gauge.", "",
+             f"C `{m.anisotropy}`, perturbation `{m.perturbation}`; workflow `{fit.workflow}`. Values in the x_c = 1 gauge.", "",
              f"* Points fitted: {fit.n_data}; free parameters: {fit.n_varys}; left out: {left_out}",
              f"* chi-square {num(fit.chisqr, 4)}, reduced chi-square {num(fit.redchi, 4)}, AIC {num(fit.aic, 4)}, "
              f"BIC {num(fit.bic, 4)}; converged: {'yes' if fit.success else 'no'}",
-             f"* Uncertainty: {fit.uncertainty}", "", _table(header, rows), ""]
+             f"* Uncertainty: {fit.uncertainty}"]
+    if ident is not None:
+        lines += [f"* Intervals: where the profile chi-square (minimised over all other parameters) rises by 3.84; "
+                  f"{ident.scale_note}. '-': the data do not bound the parameter on that side.",
+                  f"* Minima within chi-square {num(ident.margin, 3)} of the best: {len(ident.minima)}"]
+    lines += ["", _table(header, rows), ""]
+    if ident is not None:
+        lines += ["Stiffest and sloppiest parameter combinations (eigenvectors of the Fisher information J^T J in "
+                  "log-parameters; a small eigenvalue is a combination the data leave free):", "",
+                  _table(["kind", "eigenvalue", "combination"],
+                         [[r.kind, num(r.eigenvalue, 3), r.combination] for r in ident.sloppy.itertuples()]), ""]
+    if fit.warnings:
+        lines += ["Warnings:", ""] + [f"* {w[0].upper() + w[1:]}" for w in fit.warnings] + [""]
     weak = []
-    for name in fit.parameter_names:
-        if not fit.vary[name]:
-            continue
-        errs = [e for e in (fit.stderr[name], (fit.stderr_bootstrap or {}).get(name)) if e is not None and np.isfinite(e)]
-        value = fit.params[name]
-        at_bound = any(np.isfinite(b) and np.isclose(value, b, rtol=1e-6, atol=0) for b in fit.bounds[name])
-        if at_bound or (errs and max(errs) > POORLY_DETERMINED * abs(value)):
-            weak.append(f"{name} = {num(value, 3)}" + (" (at its bound)" if at_bound else f" (error up to {num(max(errs), 2)})"))
+    if ident is None:
+        for name in fit.parameter_names:
+            if not fit.vary[name]:
+                continue
+            errs = [e for e in (fit.stderr[name], (fit.stderr_bootstrap or {}).get(name)) if e is not None and np.isfinite(e)]
+            value = fit.params[name]
+            at_bound = any(np.isfinite(b) and np.isclose(value, b, rtol=1e-6, atol=0) for b in fit.bounds[name])
+            if at_bound or (errs and max(errs) > POORLY_DETERMINED * abs(value)):
+                weak.append(f"{name} = {num(value, 3)}" + (" (at its bound)" if at_bound else f" (error up to {num(max(errs), 2)})"))
+    else:
+        weak = [f"{n} ({fit.verdict(n).replace('_', ' ')})" for n in fit.parameter_names
+                if fit.verdict(n) not in ("determined", "fixed")]
     if weak:
-        lines += [f"Not determined by these data (error above {POORLY_DETERMINED:.0%} of the value, or at a bound): "
-                  + "; ".join(weak) + ".", ""]
+        lines += ["Not determined by these data" + (f" (error above {POORLY_DETERMINED:.0%} of the value, or at a bound)"
+                                                    if ident is None else "") + ": " + "; ".join(weak) + ".", ""]
     lines += ["Collapse quality (model-free, on the fitted points grouped by phi):", "",
               f"* Houdayer-Hartmann S = {num(quality['houdayer_hartmann'], 4)} ({quality['n_overlap_hh']} overlapping points; "
               "about 1 for a perfect collapse with correct error bars)",
@@ -615,8 +639,12 @@ def _cardy_section(cardy) -> list[str]:
         closest = int(np.argmin(np.where(below, cardy.xi, np.inf)))
         lines.append(f"* Closest point to x_c: x = {num(cardy.x[closest], 4)}, xi = {num(cardy.xi[closest], 3)} "
                      "(the near-x_c power law is that of frictional jamming only where xi << 1)")
+    if cardy.delta_note:
+        lines.append(f"* delta is not determined: {cardy.delta_note}")
     if "collapse_delta" in s:
-        lines.append(f"* delta of the collapse fit: {num(s['collapse_delta'], 4)}")
+        verdict = s.get("collapse_delta_verdict")
+        lines.append(f"* delta of the collapse fit: {num(s['collapse_delta'], 4)}"
+                     + (f" (verdict: {verdict.replace('_', ' ')})" if verdict else ""))
     if len(d):
         lines.append(f"* delta refitted for x_c from {num(d['x_c'].min(), 4)} to {num(d['x_c'].max(), 4)}: "
                      f"{num(d['delta'].min(), 3)} ... {num(d['delta'].max(), 3)} (how sensitive delta is to x_c)")

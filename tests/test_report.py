@@ -110,7 +110,10 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, reques
 
     cardy = json.loads((demo / "cardy.json").read_text())
     near = _table_rows(text, "| power law |")["near x_c (delta)"]
-    assert float(near[0]) == pytest.approx(cardy["delta"], rel=1e-3)
+    if cardy["delta"] is None:            # not determined (no point within x_c/2): the report says so
+        assert near[0] == "—" and "delta is not determined" in text
+    else:
+        assert float(near[0]) == pytest.approx(cardy["delta"], rel=1e-3)
     assert int(near[3]) == cardy["near"]["n_points"]
 
     phase = json.loads((demo / "phase_diagram.json").read_text())
