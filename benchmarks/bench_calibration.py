@@ -1,0 +1,150 @@
+"""Calibration of the collapse fit's intervals: how often the stated 68 % and 95 % intervals cover the truth.
+
+Synthetic flow-curve sets are drawn from known truths (``scalingrheo.synthetic``) with realistic
+spans: 4 to 6 volume fractions, data that stop short of x_c (the largest x of the data drawn
+between 0.5 and 0.9), 4 % noise, ragged stress grids, half of the sets with an activity
+perturbation. Each is fitted with the defaults of :func:`scalingrheo.collapse.fit_collapse`
+(staged workflow, profiles, multistart) and, per parameter, it is recorded whether the truth lies
+inside the 68 % and 95 % intervals and which verdict the parameter got.
+
+Run (from the repository root)::
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_calibration.py --n 200 --jobs 2
+
+It prints a Markdown table (coverage per parameter: over all sets with an open side counting as
+covering, over the ``determined`` ones only, and how many were not determined) and writes the raw
+records as JSON under ``--out`` (default ``scratch/calibration``), resuming from them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+SHARED = ("sigma0", "beta", "sigma_a0", "alpha", "phi0", "F0", "A", "delta", "w")
+SCAN = [0.0, 25.0, 50.0, 100.0, 150.0, 200.0]
+
+
+def draw_truth(rng: np.random.Generator):
+    """A random truth near the paper's values, and the design of its data set."""
+    from scalingrheo.models import ScalingModel
+
+    n_phi = int(rng.integers(4, 7))
+    phis = tuple(np.round(np.sort(rng.choice(np.arange(0.50, 0.5751, 0.005), n_phi, replace=False)), 3))
+    perturbed = bool(rng.random() < 0.5)
+    p = {"sigma0": float(np.exp(rng.uniform(np.log(0.1), np.log(0.6)))), "beta": float(rng.uniform(0.7, 1.5)),
+         "phi0": float(rng.uniform(0.62, 0.66)), "F0": float(np.exp(rng.uniform(np.log(0.3), np.log(1.0)))),
+         "delta": float(rng.uniform(1.2, 2.6)), "w": float(rng.uniform(0.6, 2.0))}
+    p["A"] = p["F0"] * float(np.exp(rng.uniform(np.log(0.2), np.log(1.0))))
+    if perturbed:
+        p["sigma_a0"] = float(np.exp(rng.uniform(np.log(80.0), np.log(200.0))))
+        p["alpha"] = float(rng.uniform(2.0, 4.0))
+    # C rising with phi; scaled so that the largest x of the data (sigma* = inf, largest phi) is x_top < 1
+    slope = float(rng.uniform(0.0, 1.0))
+    shape = 1.0 + slope * (np.asarray(phis) - phis[0]) / 0.075
+    x_top = float(rng.uniform(0.5, 0.9))
+    gap = p["phi0"] - np.asarray(phis)
+    scale = x_top / np.max(shape / gap)
+    for i, c in enumerate(shape * scale):
+        p[f"C_{i}"] = float(c)
+    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp" if perturbed else None, phis=phis)
+    return model, p, {"n_phi": n_phi, "perturbed": perturbed, "x_top": x_top}
+
+
+def one(seed: int) -> dict:
+    """Draw, make, fit and score one set."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from scalingrheo.collapse import CollapseFitError, fit_collapse
+    from scalingrheo.synthetic import make_flow_curves, ragged_stress_grid
+
+    rng = np.random.default_rng(seed)
+    model, p, design = draw_truth(rng)
+    phis = model.phis
+    flow = make_flow_curves(p, model, phis=phis, sigma_star=ragged_stress_grid(phis, int(rng.integers(9, 15)), 1e-2, 1e2,
+                                                                              seed=seed),
+                            sigma_a_star=SCAN if design["perturbed"] else None, noise=0.04, seed=seed)
+    t = time.process_time()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            fit = fit_collapse(flow, seed=seed)
+        except CollapseFitError as err:
+            return {"seed": seed, **design, "error": str(err)}
+    cpu = time.process_time() - t
+    ident = fit.identifiability
+    out = {"seed": seed, **design, "n_points": fit.n_data, "cpu_s": cpu, "minima": len(ident.minima), "params": {}}
+    truth = dict(p)
+    names = [n for n in SHARED if n in fit.params] + [n for n in fit.parameter_names if n.startswith("C_")]
+    for n in names:
+        lo95, hi95 = ident.interval_95[n]
+        lo68, hi68 = ident.interval_68[n]
+        v = truth[n]
+        out["params"][n] = {
+            "truth": v, "value": fit.params[n], "verdict": ident.verdicts[n], "method": ident.method[n],
+            "in68": bool((lo68 is None or v >= lo68) and (hi68 is None or v <= hi68)),
+            "in95": bool((lo95 is None or v >= lo95) and (hi95 is None or v <= hi95)),
+        }
+    return out
+
+
+def table(records: list[dict]) -> str:
+    rows = ["| parameter | sets | 68 % coverage (all) | 95 % coverage (all) | determined | 68 % (determined) | "
+            "95 % (determined) | one side only | not determined | at bound |", "|---|---|---|---|---|---|---|---|---|---|"]
+    ok = [r for r in records if "params" in r]
+    names = [n for n in SHARED if any(n in r["params"] for r in ok)] + ["C_i (all)"]
+    for n in names:
+        if n == "C_i (all)":
+            entries = [e for r in ok for k, e in r["params"].items() if k.startswith("C_")]
+        else:
+            entries = [r["params"][n] for r in ok if n in r["params"]]
+        if not entries:
+            continue
+        det = [e for e in entries if e["verdict"] == "determined"]
+        frac = lambda es, key: f"{np.mean([e[key] for e in es]):.2f}" if es else "-"  # noqa: E731
+        one_side = sum(e["verdict"] in ("lower_bound_only", "upper_bound_only") for e in entries)
+        rows.append(f"| {n} | {len(entries)} | {frac(entries, 'in68')} | {frac(entries, 'in95')} | {len(det)} | "
+                    f"{frac(det, 'in68')} | {frac(det, 'in95')} | {one_side} | "
+                    f"{sum(e['verdict'] == 'not_determined' for e in entries)} | {sum(e['verdict'] == 'at_bound' for e in entries)} |")
+    failed = len(records) - len(ok)
+    cpu = [r["cpu_s"] for r in ok]
+    rows.append("")
+    rows.append(f"{len(ok)} sets fitted ({failed} refused by the fit); CPU per fit: median {np.median(cpu):.2f} s, "
+                f"max {np.max(cpu):.2f} s; sets with more than one minimum within the margin: "
+                f"{sum(r['minima'] > 1 for r in ok)}")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=200, help="number of synthetic sets (default 200)")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--out", default="scratch/calibration", help="directory of the raw records")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "records.json"
+    records = {r["seed"]: r for r in json.loads(path.read_text())} if path.exists() else {}
+    todo = [s for s in range(args.first_seed, args.first_seed + args.n) if s not in records]
+    t = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for rec in pool.map(one, todo):
+            records[rec["seed"]] = rec
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(list(records.values()), default=float))
+            tmp.replace(path)
+    wall = time.perf_counter() - t
+    chosen = [records[s] for s in range(args.first_seed, args.first_seed + args.n)]
+    print(table(chosen))
+    print(f"\nwall time of this run: {wall:.0f} s for {len(todo)} new sets with {args.jobs} job(s)")
+
+
+if __name__ == "__main__":
+    main()
