@@ -4,11 +4,14 @@
 
     ln eta_r = ln F(x) - 2 ln(phi0 - phi),    x = f(sigma) C(phi) g(sigma_a)/(phi0 - phi),
 
-(PHYSICS.md section 4, gauge x_c = 1) to the selected points of a ``flow_curves`` dataset with an
+(docs/model.md, gauge x_c = 1) to the selected points of a ``flow_curves`` dataset with an
 lmfit :class:`~lmfit.Minimizer` (method ``least_squares``). Residuals are in ln eta, divided by
 the per-point error of :class:`ErrorModel`. The result is a :class:`CollapseFit` with read-only
 attributes, covariance, bootstrap and MCMC error bars, and ``to_dataset()`` for the
-``collapse_result`` schema.
+``collapse_result`` schema. By default the fit is staged (phi0 first, then the onset, then C and
+the crossover, then everything) and followed by an identifiability analysis
+(:mod:`scalingrheo.identifiability`): profile intervals, a verdict per parameter, the other minima
+and the sloppy combinations, with a warning for whatever the data leave open.
 
 Numerics
 --------
@@ -1108,6 +1111,21 @@ def fit_collapse(
         eta_r = eta/eta_solvent. Without it eta is fitted as it is, and F0 and A carry units of
         Pa s (an overall viscosity scale is exactly degenerate with F0 and A, so a separate free
         scale would not be identifiable). phi0, C, f, g and delta are the same either way.
+    workflow : {"staged", "joint"}
+        "staged" (default): the parameters in the order the data fix them (see Notes);
+        "joint": every parameter free at once from the data-derived guesses.
+    identify : bool
+        Run the identifiability analysis (default True): a multistart search, profile chi-squares
+        of the shared parameters, 68 %/95 % intervals and a verdict per parameter, the sloppy
+        combinations (:mod:`scalingrheo.identifiability`). Its result is ``fit.identifiability``,
+        in ``fit.table()`` and in ``to_dataset()``. False: covariance only, verdicts "not assessed".
+    starts : int
+        Spread starting points of the multistart, besides the data-derived guesses and the delta
+        starts (default 4).
+    profile_all : int
+        Profile every parameter, the per-phi C_i too, when there are at most this many free
+        parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
+        margin; profiles of the shared parameters cost far less than of 25 C_i).
 
     Returns
     -------
@@ -1116,8 +1134,10 @@ def fit_collapse(
     Raises
     ------
     CollapseFitError
-        No usable points, more free parameters than points, or ``per_phi`` with a single volume
-        fraction while neither ``C_0`` nor ``phi0`` is fixed (then C and phi0 are degenerate).
+        No usable points, more free parameters than points, ``per_phi`` with a single volume
+        fraction while neither ``C_0`` nor ``phi0`` is fixed (then C and phi0 are degenerate), a
+        fixed value outside its bounds (phi0 below the data), every point at one stress, or data
+        in which no curve thickens (the onset and the crossover are then not in the data).
     lmfit / schema errors
         For an invalid dataset (:class:`data_schema.SchemaError`).
 
@@ -1125,22 +1145,36 @@ def fit_collapse(
     -----
     FewPointsWarning
         A fitted volume fraction has fewer than :data:`MIN_POINTS_PER_CURVE` points.
+    IdentifiabilityWarning
+        One plain sentence each: a singular covariance, a parameter at a bound, parameters not
+        determined or bounded on one side only, other minima within the chi-square margin, a
+        lower minimum found by the multistart or a profile, runaway bootstrap replicates, an MCMC
+        chain that has not converged. The same sentences are in ``fit.warnings``.
 
     Notes
     -----
-    The fit runs in stages from guesses computed from the data: (0) phi0 and F0 from the lowest
-    viscosity of each curve (eta^-1/2 linear in phi), sigma_a0 from the half-way drop of the
-    activity scans, and sigma0 from a scan (13 values over the measured stresses, then 9 around
-    the best) in which, for
-    each value, every C_i is chosen by a vectorized grid search of the Wyart-Cates residual;
-    (1, optional, :data:`WC_STAGE`) a Wyart-Cates fit; (2) the requested crossover from three
-    starting values of delta (:data:`DELTA_STARTS`, both sides of the singular delta = 2 of the
-    Ramaswamy form) with a loose tolerance, keeping the lowest chi-square, then polished; if that
-    has not converged (a narrow valley carved by points within ~1e-4 of x_c), up to
-    :data:`RETRIES` more passes alternating unit and Jacobian parameter scaling; (3) when the phi
-    error term is used, one more pass with the weights at the new phi0. Each pass uses the
-    analytic Jacobian (:meth:`_Evaluator.log_eta_grad`) and at most :data:`MAX_NFEV` evaluations.
-    The stages are listed at the end of ``uncertainty``.
+    Guesses from the data: phi0 and F0 from the lowest viscosity of each curve (eta^-1/2 linear
+    in phi), sigma_a0 from the half-way drop of the activity scans, and sigma0 from a scan (13
+    values over the measured stresses, then 9 around the best) in which, for each value, every
+    C_i is chosen by a vectorized grid search of the Wyart-Cates residual.
+
+    The staged workflow then runs: (1) phi0 and F0 from the low-stress (frictionless)
+    divergence, ln eta = ln F0 - 2 ln(phi0 - phi) at the lowest stress of each curve; (2) sigma0,
+    beta, C and the perturbation with phi0 and the crossover held; (3) C and the crossover with
+    sigma0, beta and phi0 held, from three starting values of delta (:data:`DELTA_STARTS`, both
+    sides of the singular delta = 2 of the Ramaswamy form), the best one polished; (4) a joint
+    polish of everything. The joint workflow runs (3) with every parameter free. If a pass has
+    not converged (a narrow valley carved by points within ~1e-4 of x_c), up to :data:`RETRIES`
+    more passes alternate unit and Jacobian parameter scaling; when the phi error term is used,
+    one more pass reweights at the new phi0. Each pass uses the analytic Jacobian
+    (:meth:`_Evaluator.log_eta_grad`) and at most :data:`MAX_NFEV` evaluations.
+
+    The identifiability analysis refits from the guesses (with each delta start) and from
+    ``starts`` spread points; every distinct minimum within chi-square 3.84 x scale of the best is
+    kept (scale: the reduced chi-square when the error scale is estimated, ErrorModel.scale_covar,
+    else 1), and the fit moves to the lowest one found (also by a profile). The verdicts come
+    from the profiles of the final optimum, merged with those started from the other minima. The
+    stages are listed at the end of ``uncertainty``.
     """
     FLOW_CURVES.validate(flow)
     if workflow not in WORKFLOWS:

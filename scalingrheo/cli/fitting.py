@@ -203,8 +203,11 @@ def run_fit(args: argparse.Namespace) -> int:
         print("stiffest and sloppiest combinations (eigenvalues of J^T J in log-parameters):")
         for row in ident.sloppy.itertuples():
             print(f"  {row.kind:6s} {row.eigenvalue:10.3g}  {row.combination}")
+    # the fit's own warnings (plain sentences), once each; numerical RuntimeWarnings of the libraries are not for users
+    said = []
     for w in caught:
-        if not issubclass(w.category, DeprecationWarning):
+        if issubclass(w.category, UserWarning) and str(w.message) not in said:
+            said.append(str(w.message))
             print(f"warning: {w.message}", file=sys.stderr)
     print("collapse quality:")
     for key, value in quality.items():
