@@ -43,42 +43,62 @@ def _write(out: Path, name: str, payload) -> None:
     atomic_write_bytes(out / name, json.dumps(payload, indent=1, default=float).encode())
 
 
+def _timed(call, repeat: int):
+    walls, cpus, out = [], [], None
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        out = call()
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    return out, walls, cpus
+
+
 def timing(args) -> None:
     load = os.getloadavg()[0]
     ds, model, p = design(28, 40, 0.04, seed=1)
     n_points, n_par = ds.sizes["point"], len(model.parameter_names)
-    fit_collapse(ds)  # warm-up (imports, caches)
-    walls, cpus = [], []
-    for _ in range(args.repeat):
-        t, c = time.perf_counter(), time.process_time()
-        fit = fit_collapse(ds)
-        walls.append(time.perf_counter() - t)
-        cpus.append(time.process_time() - c)
-    t = time.perf_counter()
-    fit_b = fit_collapse(ds, bootstrap=args.bootstrap, seed=2)
-    t_boot = time.perf_counter() - t
-    t = time.perf_counter()
-    fit_m = fit_collapse(ds, mcmc={"steps": args.mcmc_steps}, seed=3)
-    t_mcmc = time.perf_counter() - t
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit_collapse(ds, identify=False)  # warm-up (imports, caches)
+        fit, walls, cpus = _timed(lambda: fit_collapse(ds, identify=False), args.repeat)
+        fit_i, walls_i, cpus_i = _timed(lambda: fit_collapse(ds), args.repeat)
+        t_boot = t_mcmc = float("nan")
+        fit_b = fit_m = None
+        if args.bootstrap:
+            t = time.perf_counter()
+            fit_b = fit_collapse(ds, bootstrap=args.bootstrap, seed=2, identify=False)
+            t_boot = time.perf_counter() - t
+        if args.mcmc_steps:
+            t = time.perf_counter()
+            fit_m = fit_collapse(ds, mcmc={"steps": args.mcmc_steps}, seed=3, identify=False)
+            t_mcmc = time.perf_counter() - t
     rows = {
         "points": n_points, "parameters": n_par, "fit_s_median": float(np.median(walls)), "fit_s_min": float(np.min(walls)),
-        "fit_s_max": float(np.max(walls)), "fit_cpu_s_median": float(np.median(cpus)), "load_average": load, "nfev_final_pass": fit.nfev, "redchi": fit.redchi, "success": fit.success,
+        "fit_s_max": float(np.max(walls)), "fit_cpu_s_median": float(np.median(cpus)),
+        "fit_identify_s_median": float(np.median(walls_i)), "fit_identify_cpu_s_median": float(np.median(cpus_i)),
+        "minima": len(fit_i.identifiability.minima), "verdicts": fit_i.identifiability.verdicts,
+        "load_average": load, "nfev_final_pass": fit.nfev, "redchi": fit.redchi, "success": fit.success,
         "bootstrap_replicates": args.bootstrap, "bootstrap_s": t_boot, "mcmc_steps": args.mcmc_steps,
-        "mcmc_walkers": fit_m.mcmc_info["walkers"], "mcmc_s": t_mcmc, "mcmc_acceptance": fit_m.mcmc_info["acceptance"],
-        "mcmc_max_tau": fit_m.mcmc_info["max_autocorr_steps"],
+        "mcmc_walkers": fit_m.mcmc_info["walkers"] if fit_m else None, "mcmc_s": t_mcmc,
+        "mcmc_acceptance": fit_m.mcmc_info["acceptance"] if fit_m else None,
+        "mcmc_max_tau": fit_m.mcmc_info["max_autocorr_steps"] if fit_m else None,
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
-        "stderr": {n: [fit.stderr[n], fit_b.stderr_bootstrap[n], fit_m.stderr_mcmc[n]] for n in SHARED},
+        "stderr": {n: [fit.stderr[n], fit_b.stderr_bootstrap[n] if fit_b else float("nan"),
+                       fit_m.stderr_mcmc[n] if fit_m else float("nan")] for n in SHARED},
     }
     _write(Path(args.out), "timing.json", rows)
-    print(f"| points | parameters | full fit, wall (median of {args.repeat}) | full fit, CPU | bootstrap x{args.bootstrap} | MCMC {rows['mcmc_walkers']} walkers x {args.mcmc_steps} |")
-    print("|---|---|---|---|---|---|")
+    print(f"| points | parameters | fit alone (staged), wall (median of {args.repeat}) | CPU | fit + profiles + multistart, wall | CPU | "
+          f"bootstrap x{args.bootstrap} | MCMC {rows['mcmc_walkers']} walkers x {args.mcmc_steps} |")
+    print("|---|---|---|---|---|---|---|---|")
     print(f"| {n_points} | {n_par} | {rows['fit_s_median']:.2f} s (min {rows['fit_s_min']:.2f}, max {rows['fit_s_max']:.2f}) | "
-          f"{rows['fit_cpu_s_median']:.2f} s | {t_boot:.1f} s | {t_mcmc:.1f} s |")
-    print(f"\n1-minute load average at the start: {rows['load_average']:.1f}")
+          f"{rows['fit_cpu_s_median']:.2f} s | {rows['fit_identify_s_median']:.2f} s | {rows['fit_identify_cpu_s_median']:.2f} s | "
+          f"{t_boot:.1f} s | {t_mcmc:.1f} s |")
+    print(f"\n1-minute load average at the start: {rows['load_average']:.1f}; minima within the margin: {rows['minima']}")
     print("\n| parameter | covariance | bootstrap | MCMC |\n|---|---|---|---|")
     for n, (a, b, c) in rows["stderr"].items():
         print(f"| {n} | {a:.3g} | {b:.3g} | {c:.3g} |")
-    print(f"\nMCMC acceptance {rows['mcmc_acceptance']:.2f}, max autocorrelation time {rows['mcmc_max_tau']:.0f} steps")
+    if fit_m:
+        print(f"\nMCMC acceptance {rows['mcmc_acceptance']:.2f}, max autocorrelation time {rows['mcmc_max_tau']:.0f} steps")
 
 
 def scaling(args) -> None:
