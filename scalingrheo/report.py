@@ -380,6 +380,7 @@ def make_report(
         fit = fit_collapse(flow, crossover="ramaswamy", anisotropy="per_phi", perturbation="auto",
                            bootstrap=int(bootstrap), seed=seed, progress=progress and bootstrap > 0)
     notes += [str(w.message) for w in caught if issubclass(w.category, FewPointsWarning)]
+    notes += [w[0].upper() + w[1:] for w in fit.warnings]
     result, quality, files = write_fit_files(fit, out / f"{_FIT_STEM}.nc", data_label)
 
     say("Cardy analysis")

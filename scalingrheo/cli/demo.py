@@ -42,8 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    import pandas as pd
-
+    from scalingrheo.cli.fitting import parameter_lines
     from scalingrheo.report import DEFAULT_BOOTSTRAP, DEFAULT_GRID, load_flow_curves, load_run, make_report, num
 
     start = time.perf_counter()
@@ -56,12 +55,9 @@ def run_demo(args: argparse.Namespace) -> int:
     report = make_report(flow, args.output, bootstrap=bootstrap, sigma_a_levels=args.sigma_a, progress=not args.quiet,
                          run=run, data_label=label, run_label=run_label, grid=grid, seed=args.seed)
     fit = report.fit
-    table = fit.table()
-    columns = ["value", "stderr"] + (["bootstrap"] if fit.stderr_bootstrap else []) + ["vary"]
-    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.float_format", "{:.6g}".format):
-        print(f"\ncollapse fit of {label}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, perturbation "
-              f"{fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters (x_c = 1 gauge)")
-        print(table[columns].to_string())
+    print(f"\ncollapse fit of {label}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, perturbation "
+          f"{fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters (x_c = 1 gauge)")
+    print(parameter_lines(fit))
     q = report.quality
     print(f"reduced chi-square {num(fit.redchi, 4)}; collapse quality: Houdayer-Hartmann S = {num(q['houdayer_hartmann'], 4)}, "
           f"Bhattacharjee-Seno P = {num(q['bhattacharjee_seno'], 4)}")
