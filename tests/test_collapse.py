@@ -439,3 +439,17 @@ def test_fit_runs_with_one_blas_thread_and_restores_the_count():
 
     assert inside() == [1] * len(before)
     assert blas_threads() == before
+
+
+def test_joint_workflow_stays_available_and_agrees_on_determined_parameters(data):
+    """The former all-free fit is workflow="joint"; where both say "determined" their intervals overlap."""
+    staged = fit_collapse(data, starts=1)
+    joint = fit_collapse(data, workflow="joint", starts=1)
+    assert staged.workflow == "staged" and joint.workflow == "joint" and "joint polish" in staged.uncertainty
+    for name in ("phi0", "sigma0", "beta", "sigma_a0", "alpha", "F0"):
+        if staged.verdict(name) == joint.verdict(name) == "determined":
+            a = staged.identifiability.interval_95[name]
+            b = joint.identifiability.interval_95[name]
+            assert a[0] <= b[1] and b[0] <= a[1], name
+    with pytest.raises(CollapseFitError, match="workflow"):
+        fit_collapse(data, workflow="free")

@@ -218,3 +218,22 @@ def test_fit_json_contract(passive, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "phi0 = 0.3" in err and len(err.strip().splitlines()) == 1
     assert not out.with_suffix(".json").exists()
+
+
+def test_mcmc_reports_autocorrelation_and_convergence(passive):
+    flow, _, _ = passive
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_collapse(flow, fixed={"w": 1.0}, starts=1, mcmc={"steps": 300, "burn": 100}, bootstrap=5)
+    info = fit.mcmc_info
+    tau = info["max_autocorr_steps"]
+    assert np.isfinite(tau) and tau > 0 and set(info["autocorr_steps"]) == set(info["parameters"])
+    assert info["converged_50_tau"] == bool(300 - 100 > 50 * tau)
+    said = [str(w.message) for w in caught if issubclass(w.category, IdentifiabilityWarning)]
+    assert info["converged_50_tau"] or any("MCMC has not converged" in m for m in said)
+    assert "autocorrelation time" in fit.uncertainty
+    # the bootstrap accounts for every replicate and keeps only the used ones
+    b = fit.bootstrap_info
+    assert b["used"] + b["failed"] + b["runaway"] == 5 and len(fit.bootstrap_samples) == b["used"]
+    draws = fit.ensemble(20, source="mcmc")
+    assert len(draws) == 20 and draws.attrs["source"] == "mcmc"
