@@ -285,6 +285,8 @@ def covariance(problem: Problem, theta: np.ndarray, scale: float, log_coord: np.
     Returns (cov, condition number); cov has NaN rows where J^T J is singular.
     """
     idx = np.flatnonzero(problem.vary)
+    if idx.size == 0:
+        return idx, np.zeros((0, 0)), 1.0
     J = problem.jacobian(theta)[:, idx]
     J = J * np.where(log_coord[idx], theta[idx], 1.0)[None, :]
     H = J.T @ J
@@ -439,6 +441,8 @@ def sloppy_modes(problem: Problem, theta: np.ndarray, n: int = 3) -> pd.DataFram
     """
     log_coord = _positive(problem, theta)
     idx = np.flatnonzero(problem.vary)
+    if idx.size == 0:
+        return pd.DataFrame(columns=["kind", "eigenvalue", "combination"])
     J = problem.jacobian(theta)[:, idx] * np.where(log_coord[idx], theta[idx], 1.0)[None, :]
     w, V = np.linalg.eigh(J.T @ J)
     names = problem.names
