@@ -893,7 +893,8 @@ def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
     return stress, eta, eta_err, sa, phi_err
 
 
-#: A curve "thickens" when ln eta rises with stress by more than this many error bars (or 5 %).
+#: A curve "thickens" when ln eta rises with stress, above its lowest value at smaller stresses,
+#: by more than this many error bars (or 5 %).
 THICKENING_SIGMAS = 3.0
 
 
@@ -914,8 +915,9 @@ def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed:
         c = np.flatnonzero((d.index == i) & passive & finite)
         if c.size < 2:
             continue
-        first = c[np.argmin(d.log_sigma[c])]
-        rises.append((d.y[c].max() - d.y[first]) / max(np.median(d.s[c]) * THICKENING_SIGMAS, 0.05))
+        # the largest rise of ln eta above its lowest value at smaller stresses (thinning, then thickening, counts)
+        y = d.y[c[np.argsort(d.log_sigma[c], kind="stable")]]
+        rises.append(np.max(y - np.minimum.accumulate(y)) / max(np.median(d.s[c]) * THICKENING_SIGMAS, 0.05))
     if rises and max(rises) < 1.0:
         raise CollapseFitError("no curve thickens: the viscosity does not rise with stress by more than "
                                f"{THICKENING_SIGMAS:g} error bars (or 5 %) at any volume fraction, so the onset stress, "
