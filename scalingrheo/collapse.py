@@ -1282,7 +1282,10 @@ def fit_collapse(
                          vector({**_initial_guess(d, model, phis, fixed), **fixed})))
         more += spread_starts(problem, theta0, int(starts), seed)
         profile_names = [n for n in names if n not in model.anisotropy_names or n_varys <= profile_all]
-        theta1, chi1, ident = assess(problem, theta0, float(res.chisqr), scale, scale_note, more, profile_names)
+        groups = ({"C_scale": [names.index(n) for n in model.anisotropy_names]}
+                  if model.anisotropy == "per_phi" and not any(n in fixed for n in model.anisotropy_names) else None)
+        theta1, chi1, ident = assess(problem, theta0, float(res.chisqr), scale, scale_note, more, profile_names,
+                                     scale_groups=groups)
         if chi1 < res.chisqr:
             res = _least_squares(ev, d, _make_params(names, dict(zip(names, theta1)), all_bounds, fixed), loss, scale_covar)
             stages.append("moved to a lower minimum found by the multistart or a profile")

@@ -197,7 +197,8 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
     free[j] = False
     to = (lambda u: np.exp(u)) if log_coord else (lambda u: u)  # noqa: E731
     u0 = np.log(best) if log_coord else best
-    cap = LOG_SPAN if log_coord else (PHI0_SPAN if problem.names[j] == "phi0" else 50.0 * step)
+    name = problem.names[j]
+    cap = LOG_SPAN if log_coord or name.startswith("ln_") else (PHI0_SPAN if name == "phi0" else 50.0 * step)
     stop = 1.2 * DELTA_CHI2["95"] * scale
     sides = {}
     for sign in (-1.0, 1.0):
@@ -508,12 +509,13 @@ class Identifiability:
     log_coordinates: dict = field(default_factory=dict)
     covariance_z: np.ndarray | None = field(default=None, repr=False)
     varied: list = field(default_factory=list)
+    derived: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         return {"verdicts": self.verdicts, "interval_68": self.interval_68, "interval_95": self.interval_95,
                 "method": self.method, "minima": self.minima, "margin": self.margin, "scale": self.scale,
                 "scale_note": self.scale_note, "sloppy": self.sloppy.to_dict(orient="records"),
-                "condition": self.condition, "warnings": self.warnings}
+                "condition": self.condition, "warnings": self.warnings, "derived": self.derived}
 
 
 def wald_interval(value: float, err: float, z: float, lo: float, hi: float, log_coord: bool):
@@ -529,7 +531,7 @@ def wald_interval(value: float, err: float, z: float, lo: float, hi: float, log_
 
 def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale_note: str,
            starts: list[tuple[str, np.ndarray]], profile_names: list[str] | None = None,
-           margin: float | None = None) -> tuple[np.ndarray, float, Identifiability]:
+           margin: float | None = None, scale_groups: dict | None = None) -> tuple[np.ndarray, float, Identifiability]:
     """Multistart, profiles, verdicts and sloppy modes of a fit; returns the (possibly better) optimum.
 
     Parameters
@@ -547,6 +549,9 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
         Parameters to profile (default all varied); the others get covariance (Wald) intervals.
     margin : float, optional
         Chi-square margin of the minima kept (default 3.84 x ``scale``).
+    scale_groups : dict, optional
+        label -> indices of positive parameters whose common scale is profiled
+        (:func:`scale_profile`), e.g. ``{"C_scale": [indices of the C_i]}``.
 
     Returns
     -------
@@ -638,9 +643,15 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
                      f"(the nearest at +{m.chisqr - chi2:.3g}, differing in {', '.join(diff[:6]) or 'small amounts'}).")
     minima_out = [{"chisqr": float(m.chisqr), "delta_chisqr": float(m.chisqr - chi2), "start": m.start,
                    "n_starts": m.n_starts, "params": {n: float(v) for n, v in zip(names, m.theta)}} for m in minima]
+    derived = {}
+    if scale_groups:
+        for label, group in scale_groups.items():
+            prof = scale_profile(problem, theta, chi2, scale, group, [m.theta for m in minima[1:1 + MAX_BRANCHES]])
+            if prof:
+                derived[label] = prof
     ident = Identifiability(verdicts, i68, i95, method, profiles, minima_out, float(margin), float(scale), scale_note,
                             sloppy_modes(problem, theta), cond, notes, {n: bool(v) for n, v in zip(names, log_coord)},
-                            cov, [names[j] for j in idx])
+                            cov, [names[j] for j in idx], derived)
     return theta, chi2, ident
 
 
@@ -685,3 +696,82 @@ def profile_draws(ident: Identifiability, params: dict, bounds: dict, n: int, se
         if all(bounds[k][0] <= draw[k] <= bounds[k][1] for k in varied):
             rows.append({k: draw.get(k, params[k]) for k in names})
     return pd.DataFrame(rows, columns=names)
+
+
+# --------------------------------------------------------------------------------------------
+# the scale of C (a direction, not a parameter)
+# --------------------------------------------------------------------------------------------
+class _ScaleCoordinates:
+    """The evaluator in coordinates where a group of positive parameters is (ln scale, deviations).
+
+    C_i = exp(m + u_i) with u_n = -(u_1 + ... + u_{n-1}): m = mean ln C_i is the group's scale
+    (their geometric mean is exp(m)); the other parameters are unchanged. ``names`` ends with
+    ``ln_scale`` and the n - 1 deviations.
+    """
+
+    def __init__(self, ev, group: np.ndarray):
+        self.ev = ev
+        self.group = np.asarray(group)
+        self.others = np.array([j for j in range(len(ev.names)) if j not in set(self.group.tolist())], dtype=int)
+        k = self.group.size
+        self.names = [ev.names[j] for j in self.others] + ["ln_scale"] + [f"u_{i}" for i in range(k - 1)]
+
+    def to_theta(self, z: np.ndarray) -> np.ndarray:
+        n_o = self.others.size
+        theta = np.empty(len(self.ev.names))
+        theta[self.others] = z[:n_o]
+        u = z[n_o + 1:]
+        theta[self.group] = np.exp(z[n_o] + np.append(u, -np.sum(u)))
+        return theta
+
+    def from_theta(self, theta: np.ndarray) -> np.ndarray:
+        lc = np.log(theta[self.group])
+        m = lc.mean()
+        return np.concatenate([theta[self.others], [m], (lc - m)[:-1]])
+
+    def residual(self, z, d):
+        return self.ev.residual(self.to_theta(z), d)
+
+    def log_eta_grad(self, z, d):
+        theta = self.to_theta(z)
+        G = self.ev.log_eta_grad(theta, d)
+        n_o = self.others.size
+        Gc = G[:, self.group] * theta[self.group][None, :]          # d ln eta / d ln C_i
+        out = np.empty((G.shape[0], len(self.names)))
+        out[:, :n_o] = G[:, self.others]
+        out[:, n_o] = Gc.sum(axis=1)
+        out[:, n_o + 1:] = Gc[:, :-1] - Gc[:, -1:]
+        return out
+
+
+def scale_profile(problem: Problem, theta: np.ndarray, chi2: float, scale: float, group: list[int],
+                  branches: list[np.ndarray] = ()) -> dict:
+    """Profile of the common scale of a group of positive parameters (the per-phi C_i).
+
+    The scale is their geometric mean; the profile minimises the chi-square over every other
+    parameter and over the ratios of the C_i at each value of it, from the best fit and from each of
+    ``branches`` (other minima), merged. Returns a JSON-ready dict:
+    ``value``, ``interval_68``, ``interval_95`` (None on an open side) and ``verdict``.
+    """
+    group = np.asarray(group)
+    if group.size < 2 or not np.all(problem.vary[group]) or not np.all(theta[group] > 0):
+        return {}
+    coords = _ScaleCoordinates(problem.ev, group)
+    lo = np.concatenate([problem.lower[coords.others], np.full(group.size, -np.inf)])
+    hi = np.concatenate([problem.upper[coords.others], np.full(group.size, np.inf)])
+    vary = np.concatenate([problem.vary[coords.others], np.ones(group.size, bool)])
+    sub = Problem(coords, problem.d, lo, hi, vary, problem.loss)
+    z = coords.from_theta(theta)
+    j = coords.others.size
+    idx, cov, _ = covariance(sub, z, scale, np.zeros(z.size, bool))
+    pos = int(np.flatnonzero(idx == j)[0])
+    err = float(np.sqrt(abs(cov[pos, pos]))) if np.isfinite(cov[pos, pos]) else np.nan
+    step = err if np.isfinite(err) and err > 0 else 0.1
+    pr = profile_one(sub, z, chi2, j, min(step, LOG_SPAN / 4), scale, False)
+    # profiles started from the other minima within the margin, merged as for the parameters
+    side = [profile_one(sub, coords.from_theta(t), chi2, j, min(step, LOG_SPAN / 4), scale, False) for t in branches]
+    if side:
+        pr = merge_branches(pr, side, -np.inf, np.inf)
+    ends = lambda iv: [None if v is None else float(np.exp(v)) for v in iv]  # noqa: E731
+    return {"value": float(np.exp(z[j])), "interval_68": ends(pr.interval_68), "interval_95": ends(pr.interval_95),
+            "verdict": pr.verdict, "definition": "geometric mean of the per-phi C_i (x_c = 1 gauge), profiled"}

@@ -164,6 +164,7 @@ def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -
         "quality": quality,
     }
     if ident is not None:
+        payload["derived"] = ident.derived
         payload["identifiability"] = {"scale": ident.scale, "scale_note": ident.scale_note, "margin": ident.margin,
                                       "minima": ident.minima, "sloppy": ident.sloppy.to_dict(orient="records"),
                                       "condition": ident.condition}
@@ -592,6 +593,11 @@ def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[st
         lines += [f"* Intervals: where the profile chi-square (minimised over all other parameters) rises by 3.84; "
                   f"{ident.scale_note}. '-': the data do not bound the parameter on that side.",
                   f"* Minima within chi-square {num(ident.margin, 3)} of the best: {len(ident.minima)}"]
+        for label, entry in ident.derived.items():
+            lo, hi = entry["interval_95"]
+            lines.append(f"* {label} ({entry['definition']}): {num(entry['value'], 4)}, 95 % "
+                         f"[{'-' if lo is None else num(lo, 4)}, {'-' if hi is None else num(hi, 4)}], "
+                         f"{entry['verdict'].replace('_', ' ')}")
     lines += ["", _table(header, rows), ""]
     if ident is not None:
         lines += ["Stiffest and sloppiest parameter combinations (eigenvectors of the Fisher information J^T J in "

@@ -78,6 +78,11 @@ def test_shipped_synthetic_truth_inside_the_95_intervals_or_flagged(shipped):
         assert verdict in VERDICTS
         assert lo is None or value >= lo, (name, value, lo, verdict)
         assert hi is None or value <= hi, (name, value, hi, verdict)
+    # the common scale of C (geometric mean of the C_i), profiled over everything else and the C ratios
+    c_scale = ident.derived["C_scale"]
+    true_scale = np.exp(np.mean([np.log(truth[n]) for n in fit.model.anisotropy_names]))
+    lo, hi = c_scale["interval_95"]
+    assert (lo is None or lo <= true_scale) and (hi is None or true_scale <= hi)
 
 
 def test_shipped_synthetic_second_minimum_is_found_and_said(shipped):
@@ -237,3 +242,29 @@ def test_mcmc_reports_autocorrelation_and_convergence(passive):
     assert b["used"] + b["failed"] + b["runaway"] == 5 and len(fit.bootstrap_samples) == b["used"]
     draws = fit.ensemble(20, source="mcmc")
     assert len(draws) == 20 and draws.attrs["source"] == "mcmc"
+
+
+def test_scale_coordinates_jacobian_matches_finite_differences(shipped):
+    """The C-scale profile runs in coordinates (ln scale, deviations): its chain-rule Jacobian is checked."""
+    from scalingrheo.collapse import _Design, _Evaluator
+    from scalingrheo.identifiability import _ScaleCoordinates
+
+    flow, fit, _ = shipped
+    model = fit.model
+    ev = _Evaluator(model, model.parameter_names)
+    phi = flow["phi"].values
+    d = _Design(phi, np.log(flow["sigma_star"].values), flow["sigma_a_star"].values, np.log(flow["eta_r"].values),
+                np.full(phi.size, 0.04), model.phi_index(phi), None, None)
+    group = [model.parameter_names.index(n) for n in model.anisotropy_names]
+    coords = _ScaleCoordinates(ev, group)
+    theta = np.array([fit.params[n] for n in model.parameter_names])
+    z = coords.from_theta(theta)
+    assert np.allclose(coords.to_theta(z), theta, rtol=1e-12)
+    J = -coords.log_eta_grad(z, d) / d.s[:, None]
+    h = 1e-6
+    for j in range(z.size):
+        step = np.zeros(z.size)
+        step[j] = h * max(1.0, abs(z[j]))
+        fd = (coords.residual(z + step, d) - coords.residual(z - step, d)) / (2 * step[j])
+        # central differences are accurate to ~h^2 times the third derivative: 1e-5 of the column's size is ample
+        assert np.allclose(J[:, j], fd, rtol=1e-4, atol=1e-5 * max(1.0, np.abs(fd).max())), coords.names[j]

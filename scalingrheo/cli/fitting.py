@@ -165,6 +165,11 @@ def parameter_lines(fit) -> str:
         rows.append(f"  {n:{width}s}  {value:>12s}  95 % {interval:24s} {ident.verdicts[n].replace('_', ' ')}"
                     + ("" if ident.method[n] == "profile" else f" ({ident.method[n]})"))
     header = f"  {'parameter':{width}s}  {'value':>12s}  95 % interval (profile; '-': not bounded by the data) and verdict"
+    for label, entry in (ident.derived if ident is not None else {}).items():
+        lo, hi = entry["interval_95"]
+        interval = f"[{'-' if lo is None else f'{lo:.4g}'}, {'-' if hi is None else f'{hi:.4g}'}]"
+        rows.append(f"  {label} = {entry['value']:.6g} ({entry['definition']}): 95 % {interval} "
+                    f"{entry['verdict'].replace('_', ' ')}")
     return "\n".join([header, *rows])
 
 
