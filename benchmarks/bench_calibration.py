@@ -81,7 +81,7 @@ def one(seed: int) -> dict:
     ident = fit.identifiability
     out = {"seed": seed, **design, "n_points": fit.n_data, "cpu_s": cpu, "minima": len(ident.minima), "params": {}}
     truth = dict(p)
-    names = [n for n in SHARED if n in fit.params] + [n for n in fit.parameter_names if n.startswith("C_")]
+    names = [n for n in SHARED if n in fit.params] + list(fit.model.anisotropy_names)
     for n in names:
         lo95, hi95 = ident.interval_95[n]
         lo68, hi68 = ident.interval_68[n]
@@ -91,6 +91,12 @@ def one(seed: int) -> dict:
             "in68": bool((lo68 is None or v >= lo68) and (hi68 is None or v <= hi68)),
             "in95": bool((lo95 is None or v >= lo95) and (hi95 is None or v <= hi95)),
         }
+    c = ident.derived.get("C_scale")
+    if c:
+        true_scale = float(np.exp(np.mean([np.log(truth[n]) for n in fit.model.anisotropy_names])))
+        cover = lambda iv: bool((iv[0] is None or true_scale >= iv[0]) and (iv[1] is None or true_scale <= iv[1]))  # noqa: E731
+        out["params"]["C_scale"] = {"truth": true_scale, "value": c["value"], "verdict": c["verdict"], "method": "profile",
+                                    "in68": cover(c["interval_68"]), "in95": cover(c["interval_95"])}
     return out
 
 
@@ -98,10 +104,10 @@ def table(records: list[dict]) -> str:
     rows = ["| parameter | sets | 68 % coverage (all) | 95 % coverage (all) | determined | 68 % (determined) | "
             "95 % (determined) | one side only | not determined | at bound |", "|---|---|---|---|---|---|---|---|---|---|"]
     ok = [r for r in records if "params" in r]
-    names = [n for n in SHARED if any(n in r["params"] for r in ok)] + ["C_i (all)"]
+    names = [n for n in SHARED if any(n in r["params"] for r in ok)] + ["C_scale", "C_i (all)"]
     for n in names:
         if n == "C_i (all)":
-            entries = [e for r in ok for k, e in r["params"].items() if k.startswith("C_")]
+            entries = [e for r in ok for k, e in r["params"].items() if k.startswith("C_") and k != "C_scale"]
         else:
             entries = [r["params"][n] for r in ok if n in r["params"]]
         if not entries:
