@@ -4,11 +4,14 @@
 
     ln eta_r = ln F(x) - 2 ln(phi0 - phi),    x = f(sigma) C(phi) g(sigma_a)/(phi0 - phi),
 
-(PHYSICS.md section 4, gauge x_c = 1) to the selected points of a ``flow_curves`` dataset with an
+(docs/model.md, gauge x_c = 1) to the selected points of a ``flow_curves`` dataset with an
 lmfit :class:`~lmfit.Minimizer` (method ``least_squares``). Residuals are in ln eta, divided by
 the per-point error of :class:`ErrorModel`. The result is a :class:`CollapseFit` with read-only
 attributes, covariance, bootstrap and MCMC error bars, and ``to_dataset()`` for the
-``collapse_result`` schema.
+``collapse_result`` schema. By default the fit is staged (phi0 first, then the onset, then C and
+the crossover, then everything) and followed by an identifiability analysis
+(:mod:`scalingrheo.identifiability`): profile intervals, a verdict per parameter, the other minima
+and the sloppy combinations, with a warning for whatever the data leave open.
 
 Numerics
 --------
@@ -47,6 +50,7 @@ import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
 from scalingrheo.model_pieces import X_JAM_EPS, GuessContext, OneHot  # noqa: F401  (X_JAM_EPS: see the module notes)
+from scalingrheo.identifiability import Identifiability, Problem, assess, at_bound, spread_starts
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
@@ -59,10 +63,6 @@ MIN_POINTS_PER_CURVE = 3
 #: Residual put in place of a non-finite one (last guard; never reached for finite parameters).
 RESIDUAL_GUARD = 1e10
 
-#: Run a Wyart-Cates stage before the requested crossover. Off: on data close to x_c with
-#: delta != 2 the Wyart-Cates optimum lies far from the true one (eta_r up to 1e7 in the tests),
-#: while the data-derived guesses plus the delta starts converge on every case tested.
-WC_STAGE = False
 #: Exponent of F = F0 (1 - x)^-delta used for the grid search of the initial C.
 GUESS_DELTA = 1.5
 #: Evaluations allowed in one least-squares pass.
@@ -72,11 +72,30 @@ RETRIES = 4
 #: Starting values of delta for the final stage when delta is neither given nor fixed.
 DELTA_STARTS = (1.2, 1.6, 2.5)
 
+WORKFLOWS = ("staged", "joint")
+
+
+
+def _mcmc_moves():
+    """emcee moves of the sampler: differential evolution with snooker updates.
+
+    On the shipped synthetic set (two minima 0.7 apart in chi-square, 15 parameters) they gave an
+    autocorrelation time of about 155 steps, against about 160 for half stretch, half DE.
+    """
+    import emcee
+
+    return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+
+
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 
 
 class FewPointsWarning(UserWarning):
     """A volume fraction has too few selected points to pin its own parameters (C_i)."""
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data do not determine part of the fit (a bound, a singular covariance, other minima, no convergence)."""
 
 
 class CollapseFitError(ValueError):
@@ -596,13 +615,23 @@ class CollapseFit:
     bootstrap_samples: np.ndarray | None = field(default=None, repr=False)
     mcmc_samples: np.ndarray | None = field(default=None, repr=False)
     mcmc_info: dict | None = None
+    identifiability: Identifiability | None = field(default=None, repr=False)
+    workflow: str = "staged"
+    warnings: tuple = ()
+    bootstrap_info: dict | None = None
 
     @property
     def parameter_names(self) -> list[str]:
         return list(self.params)
 
     def table(self) -> pd.DataFrame:
-        """Parameters as a table: value, stderr, bootstrap, mcmc, relative error, vary, bounds."""
+        """Parameters as a table.
+
+        Columns: value, stderr (covariance), bootstrap, mcmc (when run), relative error, and from the
+        identifiability analysis ``interval_95_lower``/``interval_95_upper`` (NaN on a side the data
+        do not bound), ``interval_method`` (profile or covariance) and ``verdict`` (one of
+        :data:`scalingrheo.identifiability.VERDICTS`); then vary and the bounds.
+        """
         names = self.parameter_names
         df = pd.DataFrame({"value": [self.params[n] for n in names], "stderr": [self.stderr[n] for n in names]}, index=names)
         df["bootstrap"] = [self.stderr_bootstrap[n] for n in names] if self.stderr_bootstrap else np.nan
@@ -610,11 +639,81 @@ class CollapseFit:
             df["mcmc"] = [self.stderr_mcmc[n] for n in names]
         with np.errstate(divide="ignore", invalid="ignore"):
             df["relative error"] = df["stderr"] / df["value"].abs()
+        ident = self.identifiability
+        if ident is not None:
+            side = lambda n, k: np.nan if ident.interval_95[n][k] is None else ident.interval_95[n][k]  # noqa: E731
+            df["interval_95_lower"] = [side(n, 0) for n in names]
+            df["interval_95_upper"] = [side(n, 1) for n in names]
+            df["interval_method"] = [ident.method[n] for n in names]
+            df["verdict"] = [ident.verdicts[n] for n in names]
         df["vary"] = [self.vary[n] for n in names]
         df["lower"] = [self.bounds[n][0] for n in names]
         df["upper"] = [self.bounds[n][1] for n in names]
         df.index.name = "parameter"
         return df
+
+    def ensemble(self, n: int = 200, *, seed: int = 0, source: str = "auto") -> pd.DataFrame:
+        """``n`` parameter sets that the data allow, for propagating the fit's uncertainty (phase diagrams).
+
+        Parameters
+        ----------
+        n : int
+            Number of parameter sets.
+        seed : int
+            Seed of the draws.
+        source : {"auto", "mcmc", "bootstrap", "profile"}
+            "mcmc": draws from the chain (only a converged chain is used by "auto"); "bootstrap":
+            draws from the replicates that did not run away; "profile": draws from the minima within
+            the chi-square margin, their covariance, and uniform over the profile ranges of the
+            parameters that are not determined
+            (:func:`scalingrheo.identifiability.profile_draws`). "auto": the first available of a
+            converged MCMC chain, a bootstrap with at least 20 replicates used, the profiles.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per parameter set, one column per parameter (x_c = 1 gauge); ``attrs["source"]``
+            says where they came from.
+        """
+        from scalingrheo.identifiability import profile_draws
+
+        names = self.parameter_names
+        rng = np.random.default_rng(seed)
+        if source == "auto":
+            if self.mcmc_samples is not None and self.mcmc_info and self.mcmc_info.get("converged_50_tau"):
+                source = "mcmc"
+            elif self.bootstrap_samples is not None and len(self.bootstrap_samples) >= 20:
+                source = "bootstrap"
+            else:
+                source = "profile"
+        if source == "mcmc":
+            if self.mcmc_samples is None:
+                raise CollapseFitError("no MCMC chain: fit with mcmc=... first")
+            chain = self.mcmc_samples[rng.integers(0, len(self.mcmc_samples), size=n)]
+            var = self.mcmc_info["parameters"]
+            out = pd.DataFrame([self.params] * n, columns=names)
+            for j, v in enumerate(var):
+                out[v] = chain[:, j]
+        elif source == "bootstrap":
+            if self.bootstrap_samples is None or not len(self.bootstrap_samples):
+                raise CollapseFitError("no bootstrap replicates: fit with bootstrap=... first")
+            pick = self.bootstrap_samples[rng.integers(0, len(self.bootstrap_samples), size=n)]
+            out = pd.DataFrame(pick, columns=names)
+            out = out.fillna({k: self.params[k] for k in names})   # C of curves a replicate did not draw
+        elif source == "profile":
+            if self.identifiability is None:
+                raise CollapseFitError("no identifiability analysis: fit with identify=True")
+            out = profile_draws(self.identifiability, self.params, self.bounds, n, seed)
+        else:
+            raise CollapseFitError(f"source must be auto, mcmc, bootstrap or profile, got {source!r}")
+        out.attrs["source"] = source
+        return out
+
+    def verdict(self, name: str) -> str:
+        """The identifiability verdict of one parameter ("fixed" when held, "not assessed" without identify)."""
+        if not self.vary[name]:
+            return "fixed"
+        return self.identifiability.verdicts[name] if self.identifiability is not None else "not assessed"
 
     def predict(self, phi, sigma, sigma_a=None) -> np.ndarray:
         """Predicted viscosity, in the units of the fitted data.
@@ -672,6 +771,13 @@ class CollapseFit:
             data["stderr_bootstrap"] = [self.stderr_bootstrap[n] for n in names]
         if self.stderr_mcmc:
             data["stderr_mcmc"] = [self.stderr_mcmc[n] for n in names]
+        ident = self.identifiability
+        if ident is not None:
+            for level, ints in (("68", ident.interval_68), ("95", ident.interval_95)):
+                for k, side in enumerate(("lower", "upper")):
+                    data[f"interval_{level}_{side}"] = [np.nan if ints[n][k] is None else ints[n][k] for n in names]
+            data["verdict"] = [ident.verdicts[n] for n in names]
+            data["interval_method"] = [ident.method[n] for n in names]
         variable_attrs = {}
         for name in (stress_name(flow), viscosity_name(flow), perturbation_name(flow)):
             if name is not None:
@@ -689,7 +795,12 @@ class CollapseFit:
         if self.eta_solvent is not None:
             attrs["eta_solvent"] = float(self.eta_solvent)
         if self.mcmc_info:
-            attrs["mcmc"] = json.dumps(self.mcmc_info)
+            attrs["mcmc"] = json.dumps(self.mcmc_info, default=float)
+        if ident is not None:
+            from scalingrheo.report import jsonable
+
+            attrs["identifiability"] = json.dumps(jsonable(ident.to_json()), allow_nan=False)
+        attrs["warnings"] = json.dumps(list(self.warnings))
         return COLLAPSE_RESULT.build(data, attrs, variable_attrs=variable_attrs)
 
 
@@ -750,6 +861,159 @@ def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
     return stress, eta, eta_err, sa, phi_err
 
 
+#: A curve "thickens" when ln eta rises with stress, above its lowest value at smaller stresses,
+#: by more than this many error bars (or 5 %).
+THICKENING_SIGMAS = 3.0
+
+
+def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed: Mapping[str, float]) -> None:
+    """Refuse data from which the onset cannot be fitted: one stress only, or no curve that thickens.
+
+    Held onset parameters (``sigma0`` and ``beta`` both fixed) lift the refusal.
+    """
+    if "sigma0" in fixed and "beta" in fixed:
+        return
+    finite = np.isfinite(d.log_sigma)
+    if np.unique(np.round(d.log_sigma[finite], 9)).size < 2:
+        raise CollapseFitError("every selected point is at one stress: the onset (sigma0, beta) and the crossover cannot "
+                               "be determined; fit flow curves over a range of stresses, or fix sigma0 and beta")
+    passive = np.ones(d.phi.size, bool) if d.sigma_a is None else d.sigma_a == 0
+    rises = []
+    for i in range(phis.size):
+        c = np.flatnonzero((d.index == i) & passive & finite)
+        if c.size < 2:
+            continue
+        # the largest rise of ln eta above its lowest value at smaller stresses (thinning, then thickening, counts)
+        y = d.y[c[np.argsort(d.log_sigma[c], kind="stable")]]
+        rises.append(np.max(y - np.minimum.accumulate(y)) / max(np.median(d.s[c]) * THICKENING_SIGMAS, 0.05))
+    if rises and max(rises) < 1.0:
+        raise CollapseFitError("no curve thickens: the viscosity does not rise with stress by more than "
+                               f"{THICKENING_SIGMAS:g} error bars (or 5 %) at any volume fraction, so the onset stress, "
+                               "C(phi) and the crossover are not determined by these data; fix sigma0 and beta to fit the rest")
+
+
+def _retry(ev, d, res, loss, scale_covar, stages):
+    """Up to RETRIES more passes, alternating unit and Jacobian scaling, while the fit has not converged."""
+    for attempt in range(RETRIES):
+        if res.success:
+            break
+        # a stall in a narrow valley (points within ~1e-4 of x_c): Jacobian scaling adapts the
+        # trust region to the steepest directions; alternating with unit scaling lets the others move
+        scale = 1.0 if attempt % 2 == 0 else "jac"
+        retry = _least_squares(ev, d, res.params, loss, scale_covar, x_scale=scale)
+        if retry.chisqr > res.chisqr:
+            break
+        res = retry
+        stages.append(f"retried (x_scale {scale})")
+    return res
+
+
+def _best_of_delta_starts(ev, d, values, all_bounds, fixed, known, loss, scale_covar, stages, label):
+    """One pass per delta start (DELTA_STARTS) with a loose tolerance; the best one, polished."""
+    names = ev.names
+    starts = [values]
+    if "delta" in names and "delta" not in known and "delta" not in fixed:
+        # the exponent is the one strongly non-linear direction (several local minima when the data
+        # stay far from x_c): start on both sides of the Wyart-Cates value 2 and keep the best
+        starts = [dict(values, delta=d0) for d0 in DELTA_STARTS]
+    res = None
+    for start in starts:
+        trial = _least_squares(ev, d, _make_params(names, start, all_bounds, fixed), loss, scale_covar,
+                               tol=1e-5 if len(starts) > 1 else 1e-8)
+        if res is None or trial.chisqr < res.chisqr:
+            res = trial
+    if len(starts) > 1:
+        tried = ", ".join(f"{start['delta']:g}" for start in starts)
+        stages.append(f"{label} (delta started at {tried})")
+    else:  # one start (delta known, fixed, or absent: wyart_cates has none)
+        stages.append(label)
+    if len(starts) > 1 or not res.success:
+        res = _least_squares(ev, d, res.params, loss, scale_covar)
+        stages.append("polished")
+    return res
+
+
+def _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar):
+    """Every parameter free at once from the data-derived guesses (``workflow="joint"``)."""
+    stages = []
+    res = _best_of_delta_starts(ev, d, dict(guess), all_bounds, fixed, known, loss, scale_covar, stages,
+                                ev.model.crossover)
+    return _retry(ev, d, res, loss, scale_covar, stages), stages
+
+
+def _low_stress_phi0_F0(d: _Design, phis: np.ndarray, known: Mapping[str, float]) -> dict[str, float]:
+    """phi0 and F0 from the frictionless divergence: ln eta = ln F0 - 2 ln(phi0 - phi) at the lowest stresses.
+
+    Per curve the points at its lowest stress (without perturbation when there is one) are used;
+    nothing is returned with fewer than two curves or when phi0 (or F0) is given.
+    """
+    from scipy.optimize import least_squares
+
+    rows = []
+    for i in range(phis.size):
+        c = np.flatnonzero((d.index == i) & np.isfinite(d.log_sigma) & ((d.sigma_a == 0) if d.sigma_a is not None else True))
+        if c.size:
+            rows.append(c[d.log_sigma[c] <= d.log_sigma[c].min() + 1e-9])
+    if len(rows) < 2 or ("phi0" in known and "F0" in known):
+        return {}
+    rows = np.concatenate(rows)
+    phi, y, s = d.phi[rows], d.y[rows], d.s[rows]
+    lo = phis.max() + GAP_MIN
+    phi0_in, F0_in = known.get("phi0"), known.get("F0")
+
+    def split(v):
+        phi0 = phi0_in if phi0_in is not None else lo + np.exp(v[0])
+        return phi0, (F0_in if F0_in is not None else np.exp(v[-1]))
+
+    def resid(v):
+        phi0, F0 = split(v)
+        return (y - np.log(F0) + 2.0 * np.log(phi0 - phi)) / s
+
+    phi0_g = phi0_in if phi0_in is not None else phis.max() + 0.05
+    F0_g = F0_in if F0_in is not None else float(np.median(np.exp(y) * (phi0_g - phi) ** 2))
+    v0 = ([] if phi0_in is not None else [np.log(phi0_g - lo)]) + ([] if F0_in is not None else [np.log(F0_g)])
+    fit = least_squares(resid, np.array(v0), method="lm" if len(v0) <= len(rows) else "trf")
+    phi0, F0 = split(fit.x)
+    if not (np.isfinite(phi0) and phi0 <= 1.0 and np.isfinite(F0) and F0 > 0):
+        return {}
+    return {"phi0": float(phi0), "F0": float(F0)}
+
+
+def _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar):
+    """The staged workflow (``workflow="staged"``): the parameters in the order the data fix them.
+
+    (1) phi0 and F0 from the low-stress (frictionless) divergence; (2) sigma0, beta, C and the
+    perturbation with phi0, F0 and the crossover held; (3) C and the crossover with sigma0 and
+    beta held; (4) a joint polish of everything. Parameters given by the user (``initial``,
+    ``fixed``) keep their values as starts or holds throughout.
+    """
+    names = ev.names
+    stages = []
+    values = dict(guess)
+    low = _low_stress_phi0_F0(d, phis, known)
+    if low:
+        values.update({k: v for k, v in low.items() if k not in known})
+        if "A" not in known and "F0" in names:
+            values["A"] = values["F0"]
+        stages.append(f"phi0 {values['phi0']:.4g} and F0 from the lowest stresses")
+        values.update(_initial_guess(d, model, phis, {**known, "phi0": values["phi0"], "F0": values.get("F0", guess.get("F0", 1.0))}))
+        values.update({k: v for k, v in low.items() if k not in known})
+        values.update(known)
+    crossover = [n for n in ("F0", "A", "delta", "w") if n in names]
+    hold = {n: values[n] for n in ["phi0", *crossover] if n not in fixed}
+    res = _least_squares(ev, d, _make_params(names, values, all_bounds, {**fixed, **hold}), loss, scale_covar)
+    values.update({n: float(res.params[n].value) for n in names})
+    stages.append("onset, C and perturbation with phi0 and the crossover held")
+    hold = {n: values[n] for n in ("sigma0", "beta", "phi0") if n in names and n not in fixed}
+    res = _best_of_delta_starts(ev, d, values, all_bounds, {**fixed, **hold}, known, loss, scale_covar, stages,
+                                "C and crossover with the onset and phi0 held")
+    values.update({n: float(res.params[n].value) for n in names})
+    res = _least_squares(ev, d, _make_params(names, values, all_bounds, fixed), loss, scale_covar)
+    stages.append("joint polish")
+    return _retry(ev, d, res, loss, scale_covar, stages), stages
+
+
+
 @_one_blas_thread
 def fit_collapse(
     flow: xr.Dataset,
@@ -770,6 +1034,10 @@ def fit_collapse(
     progress: bool = False,
     x_c_report: float | None = None,
     eta_solvent: float | None = None,
+    workflow: str = "staged",
+    identify: bool = True,
+    starts: int = 4,
+    profile_all: int = 0,
 ) -> CollapseFit:
     """Fit the scaling collapse to a flow-curve set.
 
@@ -816,6 +1084,21 @@ def fit_collapse(
         eta_r = eta/eta_solvent. Without it eta is fitted as it is, and F0 and A carry units of
         Pa s (an overall viscosity scale is exactly degenerate with F0 and A, so a separate free
         scale would not be identifiable). phi0, C, f, g and delta are the same either way.
+    workflow : {"staged", "joint"}
+        "staged" (default): the parameters in the order the data fix them (see Notes);
+        "joint": every parameter free at once from the data-derived guesses.
+    identify : bool
+        Run the identifiability analysis (default True): a multistart search, profile chi-squares
+        of the shared parameters, 68 %/95 % intervals and a verdict per parameter, the sloppy
+        combinations (:mod:`scalingrheo.identifiability`). Its result is ``fit.identifiability``,
+        in ``fit.table()`` and in ``to_dataset()``. False: covariance only, verdicts "not assessed".
+    starts : int
+        Spread starting points of the multistart, besides the data-derived guesses and the delta
+        starts (default 4).
+    profile_all : int
+        Profile every parameter, the per-phi C_i too, when there are at most this many free
+        parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
+        margin; profiles of the shared parameters cost far less than of 25 C_i).
 
     Returns
     -------
@@ -824,8 +1107,10 @@ def fit_collapse(
     Raises
     ------
     CollapseFitError
-        No usable points, more free parameters than points, or ``per_phi`` with a single volume
-        fraction while neither ``C_0`` nor ``phi0`` is fixed (then C and phi0 are degenerate).
+        No usable points, more free parameters than points, ``per_phi`` with a single volume
+        fraction while neither ``C_0`` nor ``phi0`` is fixed (then C and phi0 are degenerate), a
+        fixed value outside its bounds (phi0 below the data), every point at one stress, or data
+        in which no curve thickens (the onset and the crossover are then not in the data).
     lmfit / schema errors
         For an invalid dataset (:class:`data_schema.SchemaError`).
 
@@ -833,24 +1118,40 @@ def fit_collapse(
     -----
     FewPointsWarning
         A fitted volume fraction has fewer than :data:`MIN_POINTS_PER_CURVE` points.
+    IdentifiabilityWarning
+        One plain sentence each: a singular covariance, a parameter at a bound, parameters not
+        determined or bounded on one side only, other minima within the chi-square margin, a
+        lower minimum found by the multistart or a profile, runaway bootstrap replicates, an MCMC
+        chain that has not converged. The same sentences are in ``fit.warnings``.
 
     Notes
     -----
-    The fit runs in stages from guesses computed from the data: (0) phi0 and F0 from the lowest
-    viscosity of each curve (eta^-1/2 linear in phi), sigma_a0 from the half-way drop of the
-    activity scans, and sigma0 from a scan (13 values over the measured stresses, then 9 around
-    the best) in which, for
-    each value, every C_i is chosen by a vectorized grid search of the Wyart-Cates residual;
-    (1, optional, :data:`WC_STAGE`) a Wyart-Cates fit; (2) the requested crossover from three
-    starting values of delta (:data:`DELTA_STARTS`, both sides of the singular delta = 2 of the
-    Ramaswamy form) with a loose tolerance, keeping the lowest chi-square, then polished; if that
-    has not converged (a narrow valley carved by points within ~1e-4 of x_c), up to
-    :data:`RETRIES` more passes alternating unit and Jacobian parameter scaling; (3) when the phi
-    error term is used, one more pass with the weights at the new phi0. Each pass uses the
-    analytic Jacobian (:meth:`_Evaluator.log_eta_grad`) and at most :data:`MAX_NFEV` evaluations.
-    The stages are listed at the end of ``uncertainty``.
+    Guesses from the data: phi0 and F0 from the lowest viscosity of each curve (eta^-1/2 linear
+    in phi), sigma_a0 from the half-way drop of the activity scans, and sigma0 from a scan (13
+    values over the measured stresses, then 9 around the best) in which, for each value, every
+    C_i is chosen by a vectorized grid search of the Wyart-Cates residual.
+
+    The staged workflow then runs: (1) phi0 and F0 from the low-stress (frictionless)
+    divergence, ln eta = ln F0 - 2 ln(phi0 - phi) at the lowest stress of each curve; (2) sigma0,
+    beta, C and the perturbation with phi0 and the crossover held; (3) C and the crossover with
+    sigma0, beta and phi0 held, from three starting values of delta (:data:`DELTA_STARTS`, both
+    sides of the singular delta = 2 of the Ramaswamy form), the best one polished; (4) a joint
+    polish of everything. The joint workflow runs (3) with every parameter free. If a pass has
+    not converged (a narrow valley carved by points within ~1e-4 of x_c), up to :data:`RETRIES`
+    more passes alternate unit and Jacobian parameter scaling; when the phi error term is used,
+    one more pass reweights at the new phi0. Each pass uses the analytic Jacobian
+    (:meth:`_Evaluator.log_eta_grad`) and at most :data:`MAX_NFEV` evaluations.
+
+    The identifiability analysis refits from the guesses (with each delta start) and from
+    ``starts`` spread points; every distinct minimum within chi-square 3.84 x scale of the best is
+    kept (scale: the reduced chi-square when the error scale is estimated, ErrorModel.scale_covar,
+    else 1), and the fit moves to the lowest one found (also by a profile). The verdicts come
+    from the profiles of the final optimum, merged with those started from the other minima. The
+    stages are listed at the end of ``uncertainty``.
     """
     FLOW_CURVES.validate(flow)
+    if workflow not in WORKFLOWS:
+        raise CollapseFitError(f"workflow must be one of {WORKFLOWS}, got {workflow!r}")
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
     selection = selection or Selection()
@@ -907,60 +1208,65 @@ def fit_collapse(
     all_bounds = _default_bounds(model, phis)
     for k, v in (bounds or {}).items():
         all_bounds[k] = (float(v[0]), float(v[1]))
+    outside = [f"{k} = {v:g} (bounds [{all_bounds[k][0]:g}, {all_bounds[k][1]:g}])" for k, v in fixed.items()
+               if not all_bounds[k][0] <= float(v) <= all_bounds[k][1]]
+    if outside:
+        raise CollapseFitError(f"fixed value(s) outside the parameter's bounds: {'; '.join(outside)}"
+                               + ("; phi0 below the largest fitted phi puts data beyond the isotropic jamming point"
+                                  if any(s.startswith("phi0 ") for s in outside) else ""))
     n_varys = sum(n not in fixed for n in names)
     if rows.size <= n_varys:
         raise CollapseFitError(f"{rows.size} points for {n_varys} free parameters; fix parameters or add data")
+    _refuse_degenerate(d, phis, model, fixed)
     scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
 
-    stages = []
-    values = dict(guess)
-    if model.crossover != "wyart_cates" and WC_STAGE:
-        wc_model = dataclasses.replace(model, crossover="wyart_cates")
-        wc_names = wc_model.parameter_names
-        wc_fixed = {k: v for k, v in fixed.items() if k in wc_names}
-        wc_bounds = {**_default_bounds(wc_model, phis), **{k: v for k, v in all_bounds.items() if k in wc_names}}
-        res = _least_squares(_Evaluator(wc_model, wc_names), d, _make_params(wc_names, values, wc_bounds, wc_fixed),
-                             loss, scale_covar)
-        stages.append("wyart_cates")
-        values.update({n: res.params[n].value for n in wc_names if n not in fixed})
-        if "A" not in known:
-            values["A"] = values["F0"]     # Ramaswamy with A = F0 at delta = 2 is Wyart-Cates
-        values.update(known)
     ev = _Evaluator(model, names)
-    starts = [values]
-    if "delta" in names and "delta" not in known:
-        # the exponent is the one strongly non-linear direction (several local minima when the data
-        # stay far from x_c): start on both sides of the Wyart-Cates value 2 and keep the best
-        starts = [dict(values, delta=d0) for d0 in DELTA_STARTS]
-    res = None
-    for start in starts:
-        # the starts only choose a basin: a loose tolerance, then the best one is polished
-        trial = _least_squares(ev, d, _make_params(names, start, all_bounds, fixed), loss, scale_covar,
-                               tol=1e-5 if len(starts) > 1 else 1e-8)
-        if res is None or trial.chisqr < res.chisqr:
-            res = trial
-    tried = ", ".join(f"{start['delta']:g}" for start in starts) if len(starts) > 1 else ""
-    stages.append(f"{model.crossover} (delta started at {tried})" if len(starts) > 1 else model.crossover)
-    if len(starts) > 1 or not res.success:
-        res = _least_squares(ev, d, res.params, loss, scale_covar)
-        stages.append("polished")
-    for attempt in range(RETRIES):
-        if res.success:
-            break
-        # a stall in a narrow valley (points within ~1e-4 of x_c): Jacobian scaling adapts the
-        # trust region to the steepest directions; alternating with unit scaling lets the others move
-        scale = 1.0 if attempt % 2 == 0 else "jac"
-        retry = _least_squares(ev, d, res.params, loss, scale_covar, x_scale=scale)
-        if retry.chisqr > res.chisqr:
-            break
-        res = retry
-        stages.append(f"retried (x_scale {scale})")
+    if workflow == "staged":
+        res, stages = _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar)
+    else:
+        res, stages = _joint_fit(ev, d, guess, all_bounds, fixed, known, loss, scale_covar)
     uses_dphi = error_model.dphi not in (None, 0) or (error_model.dphi is None and perr_rows is not None and np.any(np.nan_to_num(perr_rows) > 0))
     if uses_dphi:
         d = d.with_s(error_model.log_sigma(np.exp(d.y), err_rows, d.phi, perr_rows, res.params["phi0"].value))
         res = _least_squares(ev, d, res.params, loss, scale_covar)
         stages.append("reweighted")
 
+    scale = float(res.redchi) if scale_covar and np.isfinite(res.redchi) and res.redchi > 0 else 1.0
+    scale_note = (f"chi-square rises scaled by the reduced chi-square {scale:.4g} (the error scale is estimated "
+                  "from the residuals: ErrorModel.scale_covar or no error bars)" if scale_covar else
+                  "chi-square rises not scaled (the error bars are taken as absolute: ErrorModel(scale_covar=False))")
+    vector = lambda values: np.array([float(values[n]) for n in names])  # noqa: E731
+    problem = Problem(ev, d, vector({n: all_bounds[n][0] if n not in fixed else min(all_bounds[n][0], fixed[n]) for n in names}),
+                      vector({n: all_bounds[n][1] if n not in fixed else max(all_bounds[n][1], fixed[n]) for n in names}),
+                      np.array([n not in fixed for n in names]), loss)
+    ident = None
+    if identify:
+        theta0 = vector({n: res.params[n].value for n in names})
+        # the data-derived guesses, every parameter free from there (the joint workflow's start), and the
+        # delta starts on the other side of the Wyart-Cates value 2
+        more = [("data-derived guess", vector(guess))]
+        if "delta" in names and "delta" not in fixed:
+            more += [(f"data-derived guess with delta = {d0:g}", vector(dict(guess, delta=d0))) for d0 in DELTA_STARTS]
+        if initial:
+            more.append(("data-derived guess without the given initial values",
+                         vector({**_initial_guess(d, model, phis, fixed), **fixed})))
+        more += spread_starts(problem, theta0, int(starts), seed)
+        profile_names = [n for n in names if n not in model.anisotropy_names or n_varys <= profile_all]
+        groups = ({"C_scale": [names.index(n) for n in model.anisotropy_names]}
+                  if model.anisotropy == "per_phi" and not any(n in fixed for n in model.anisotropy_names) else None)
+        theta1, chi1, ident = assess(problem, theta0, float(res.chisqr), scale, scale_note, more, profile_names,
+                                     scale_groups=groups)
+        if chi1 < res.chisqr:
+            res = _least_squares(ev, d, _make_params(names, dict(zip(names, theta1)), all_bounds, fixed), loss, scale_covar)
+            stages.append("moved to a lower minimum found by the multistart or a profile")
+        messages = list(ident.warnings)
+    else:
+        messages = []
+        if res.covar is None and n_varys:
+            messages.append("the covariance is singular: no covariance error bars (identify=True says which parameters the data fix).")
+        on_bound = [n for n in names if n not in fixed and at_bound(float(res.params[n].value), *all_bounds[n])]
+        if on_bound:
+            messages.append(f"parameter(s) at a bound: {', '.join(on_bound)}; their value is set by the bound, not by the data.")
     best = {n: float(res.params[n].value) for n in names}
     stderr = {n: (float(res.params[n].stderr) if res.params[n].vary and res.params[n].stderr is not None else np.nan) for n in names}
     corr_arr = np.full((len(names), len(names)), np.nan)
@@ -973,6 +1279,7 @@ def fit_collapse(
     # lmfit leaves ``correl`` None on a parameter whose stderr it could not estimate while the others
     # still list their correlation with it: complete the matrix from its transpose (it is symmetric).
     corr_arr = np.where(np.isnan(corr_arr), corr_arr.T, corr_arr)
+    corr_arr = 0.5 * (corr_arr + corr_arr.T)     # lmfit's rounding leaves ~1e-6 asymmetries at ill-conditioned optima
     corr = pd.DataFrame(corr_arr, index=names, columns=names)
     uncertainty = [f"covariance: lmfit least_squares Jacobian at the optimum{', scaled by redchi' if scale_covar else ''}"
                    f" ({'available' if res.covar is not None else 'not available: singular'})"]
@@ -980,16 +1287,30 @@ def fit_collapse(
     theta = np.array([best[n] for n in names])
     boot_std, boot_samples = None, None
     if bootstrap:
-        boot_std, boot_samples, n_ok = _bootstrap(ev, d, res.params, phis.size, int(bootstrap), loss, scale_covar, seed, progress)
+        boot_std, boot_samples, boot_info = _bootstrap(ev, d, res.params, phis.size, int(bootstrap), loss, scale_covar,
+                                                       seed, progress, ident)
         uncertainty.append(f"bootstrap over whole phi curves (resampled with replacement, refitted from the optimum): "
-                           f"{n_ok} of {bootstrap} replicates converged; std with ddof=1")
+                           f"{boot_info['used']} of {bootstrap} replicates used ({boot_info['failed']} failed, "
+                           f"{boot_info['runaway']} runaway excluded); std with ddof=1")
+        if boot_info["failed"] or boot_info["runaway"]:
+            messages.append(f"bootstrap: {boot_info['failed']} of {bootstrap} replicates failed and {boot_info['runaway']} ran away "
+                            f"(a parameter at a bound or far outside its profile interval: {', '.join(boot_info['runaway_parameters']) or '-'}); "
+                            "they are excluded from the bootstrap spread.")
     mcmc_std, mcmc_samples, mcmc_info = None, None, None
     if mcmc:
         redchi = res.redchi if scale_covar else 1.0
-        mcmc_std, mcmc_samples, mcmc_info = _mcmc(ev, d, res.params, mcmc, redchi, seed, progress)
+        mcmc_std, mcmc_samples, mcmc_info = _mcmc(ev, d, res.params, mcmc, redchi, seed, progress, problem, ident)
         uncertainty.append(f"MCMC (emcee {mcmc_info['walkers']} walkers x {mcmc_info['steps']} steps, burn {mcmc_info['burn']}, "
-                           f"thin {mcmc_info['thin']}; flat priors within the bounds; Gaussian likelihood of the weighted residuals"
-                           f"{' divided by redchi' if scale_covar else ''}): posterior std")
+                           f"thin {mcmc_info['thin']}; in ln(value) for positive parameters; prior {mcmc_info['prior']}; "
+                           f"Gaussian likelihood of the weighted residuals{' divided by redchi' if scale_covar else ''}): posterior std; "
+                           f"integrated autocorrelation time up to {mcmc_info['max_autocorr_steps']:.3g} steps, "
+                           f"{'converged' if mcmc_info['converged_50_tau'] else 'NOT converged'} (chain after burn-in > 50 tau)")
+        if not mcmc_info["converged_50_tau"]:
+            messages.append(f"MCMC has not converged: {mcmc_info['steps'] - mcmc_info['burn']} steps after burn-in against "
+                            f"50 x the autocorrelation time {mcmc_info['max_autocorr_steps']:.3g} (slowest: "
+                            f"{mcmc_info['slowest']}); its spread is not a posterior. Run more steps.")
+    for message in messages:
+        warnings.warn(message[0].upper() + message[1:], IdentifiabilityWarning, stacklevel=3)
 
     # every input point: x, F and residuals
     x_all, F_all, r_all = _per_point(model, best, phi_all, stress, sa_all, eta, mask, ev.residual(theta, d), rows)
@@ -1005,7 +1326,8 @@ def fit_collapse(
         n_data=int(res.ndata), n_varys=int(res.nvarys), success=bool(res.success), message=str(res.message),
         uncertainty="; ".join(uncertainty) + f"; stages: {' -> '.join(stages)}", error_model=error_model, loss=loss,
         flow=flow, eta_solvent=eta_solvent, x_c_report=x_c_report, nfev=int(res.nfev),
-        bootstrap_samples=boot_samples, mcmc_samples=mcmc_samples, mcmc_info=mcmc_info,
+        bootstrap_samples=boot_samples, mcmc_samples=mcmc_samples, mcmc_info=mcmc_info, identifiability=ident,
+        workflow=workflow, warnings=tuple(messages), bootstrap_info=boot_info if bootstrap else None,
     )
 
 
@@ -1029,8 +1351,14 @@ def _per_point(model, p, phi, stress, sa, eta, mask, r_sel, rows):
     return x, F, r
 
 
-def _bootstrap(ev, d, params, nphi, n_boot, loss, scale_covar, seed, progress):
-    """Refit to whole phi curves resampled with replacement; std over converged replicates."""
+def _bootstrap(ev, d, params, nphi, n_boot, loss, scale_covar, seed, progress, ident=None):
+    """Refit to whole phi curves resampled with replacement; std over the replicates that did not run away.
+
+    A replicate runs away when a varied parameter ends on a bound it was not on at the optimum, or
+    (with an identifiability analysis) lies farther from the optimum than 5 times its 95 % profile
+    interval's half-width on that side. Failed and runaway replicates are counted in the returned
+    info and left out of the spread (and of the returned samples).
+    """
     from tqdm.auto import tqdm
 
     rng = np.random.default_rng(seed)
@@ -1058,61 +1386,110 @@ def _bootstrap(ev, d, params, nphi, n_boot, loss, scale_covar, seed, progress):
             if i not in pick:
                 samples[b, names.index(n)] = np.nan
     ok = np.any(np.isfinite(samples), axis=1)
+    runaway = np.zeros(n_boot, dtype=bool)
+    culprits = set()
+    for j, n in enumerate(names):
+        if not params[n].vary:
+            continue
+        best, lo, hi = params[n].value, params[n].min, params[n].max
+        col = samples[:, j]
+        bad = np.zeros(n_boot, dtype=bool)
+        if not at_bound(best, lo, hi):
+            bad |= np.array([np.isfinite(v) and at_bound(v, lo, hi) for v in col])
+        if ident is not None and ident.verdicts.get(n) == "determined":
+            a, b_ = ident.interval_95[n]
+            with np.errstate(invalid="ignore"):
+                bad |= (col < best - 5 * (best - a)) | (col > best + 5 * (b_ - best))
+        bad &= ok
+        if bad.any():
+            culprits.add(n)
+        runaway |= bad
+    use = ok & ~runaway
     std = {}
     for j, n in enumerate(names):
-        col = samples[ok, j]
+        col = samples[use, j]
         col = col[np.isfinite(col)]
         std[n] = float(np.std(col, ddof=1)) if params[n].vary and col.size >= 2 else np.nan
-    return std, samples[ok], int(ok.sum())
+    info = {"requested": n_boot, "failed": int(n_boot - ok.sum()),
+            "runaway": int(runaway.sum()), "used": int(use.sum()), "runaway_parameters": sorted(culprits)}
+    return std, samples[use], info
 
 
-def _mcmc(ev, d, params, mcmc, redchi, seed, progress):
-    """Posterior standard deviations with emcee (vectorized over walkers)."""
+def _mcmc(ev, d, params, mcmc, redchi, seed, progress, problem=None, ident=None):
+    """Posterior standard deviations with emcee (vectorized over walkers), sampled in log coordinates.
+
+    Positive parameters are sampled in ln(value), the others linearly; the prior is flat in these
+    coordinates within the bounds and within a factor of 1000 (ln) of the optimum for a bound that
+    is open. The walkers start from a Gaussian ball with the covariance in these coordinates (or,
+    where it is singular, 0.1 in ln), so that they begin with the posterior's shape. The integrated
+    autocorrelation time is estimated after burn-in; the chain is converged when its length after
+    burn-in exceeds 50 times the largest one.
+    """
     import emcee
+
+    from scalingrheo.identifiability import _positive, covariance
 
     opts = {"steps": int(mcmc)} if not isinstance(mcmc, Mapping) else dict(mcmc)
     names = ev.names
     var = [n for n in names if params[n].vary]
     ndim = len(var)
     steps = int(opts.get("steps", 2000))
-    walkers = int(opts.get("walkers", max(2 * ndim + 2, 32)))
+    walkers = int(opts.get("walkers", max(4 * ndim, 48)))
     walkers += walkers % 2
-    burn = int(opts.get("burn", steps // 2))
+    burn = int(opts.get("burn", steps // 3))
     thin = int(opts.get("thin", 1))
     theta0 = np.array([params[n].value for n in names])
     var_pos = np.array([names.index(n) for n in var])
     lo = np.array([params[n].min for n in var])
     hi = np.array([params[n].max for n in var])
-    scale = np.array([params[n].stderr if params[n].stderr else 1e-4 * max(abs(params[n].value), 1e-6) for n in var])
+    logc = (lo >= 0) & (theta0[var_pos] > 0)
+    z0 = np.where(logc, np.log(np.where(logc, theta0[var_pos], 1.0)), theta0[var_pos])
+    with np.errstate(divide="ignore"):
+        zlo = np.where(logc, np.maximum(np.log(np.maximum(lo, 0.0)), z0 - np.log(1e3)), lo)
+        zhi = np.where(logc, np.minimum(np.log(hi), z0 + np.log(1e3)), hi)
+    spread = np.where(logc, 0.1, 1e-3 * np.maximum(np.abs(z0), 1e-3))
+    cov = np.diag(spread**2)
+    if problem is not None:
+        _, c, _ = covariance(problem, theta0, redchi if np.isfinite(redchi) and redchi > 0 else 1.0, _positive(problem, theta0))
+        ok = np.all(np.isfinite(c))
+        if ok:
+            cov = c + np.diag((1e-6 * np.maximum(np.abs(z0), 1e-6)) ** 2)
+        else:
+            good = np.isfinite(np.diag(c))
+            cov[np.ix_(good, good)] = c[np.ix_(good, good)]
     rng = np.random.default_rng(seed)
-    start = theta0[var_pos] + 1e-2 * scale * rng.standard_normal((walkers, ndim))
-    # keep the walkers strictly inside finite bounds (reflect the few that a bound cuts)
-    start = np.where(start <= lo, 2 * lo - start + 1e-12, start)
-    start = np.where(start >= hi, 2 * hi - start - 1e-12, start)
+    start = rng.multivariate_normal(z0, cov, size=walkers, method="eigh")
+    start = np.clip(start, np.where(np.isfinite(zlo), zlo + 1e-9, -np.inf), np.where(np.isfinite(zhi), zhi - 1e-9, np.inf))
     redchi = redchi if np.isfinite(redchi) and redchi > 0 else 1.0
 
-    def log_prob(v: np.ndarray) -> np.ndarray:
-        theta = np.repeat(theta0[None, :], v.shape[0], axis=0)
-        theta[:, var_pos] = v
-        inside = np.all((v >= lo) & (v <= hi), axis=1)
+    def log_prob(z: np.ndarray) -> np.ndarray:
+        theta = np.repeat(theta0[None, :], z.shape[0], axis=0)
+        theta[:, var_pos] = np.where(logc, np.exp(np.minimum(z, 700.0)), z)
+        inside = np.all((z >= zlo) & (z <= zhi), axis=1)
         r = (d.y - ev.log_eta(theta, d)) / d.s
         lp = -0.5 * np.sum(r**2, axis=1) / redchi
         return np.where(inside & np.isfinite(lp), lp, -np.inf)
 
-    sampler = emcee.EnsembleSampler(walkers, ndim, log_prob, vectorize=True)
+    sampler = emcee.EnsembleSampler(walkers, ndim, log_prob, vectorize=True,
+                                    moves=_mcmc_moves())
     sampler.random_state = np.random.RandomState(seed).get_state()
-    with np.errstate(invalid="ignore"):  # -inf - -inf for walkers proposed outside the bounds
+    with np.errstate(invalid="ignore", over="ignore"):  # -inf - -inf for walkers proposed outside the bounds
         sampler.run_mcmc(start, steps, progress=progress)
-    chain = sampler.get_chain(discard=burn, thin=thin, flat=True)
+    zchain = sampler.get_chain(discard=burn, thin=thin, flat=True)
+    chain = np.where(logc, np.exp(np.minimum(zchain, 700.0)), zchain)
     std = {n: np.nan for n in names}
     for j, n in enumerate(var):
         std[n] = float(np.std(chain[:, j], ddof=1))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # emcee warns when the chain is short for tau; we report tau anyway
         tau = sampler.get_autocorr_time(tol=0, discard=burn) if steps - burn > 50 else np.full(ndim, np.nan)
+    finite = np.isfinite(tau)
+    tau_max = float(np.nanmax(tau)) if finite.any() else float("nan")
     info = {"walkers": walkers, "steps": steps, "burn": burn, "thin": thin,
             "acceptance": float(np.mean(sampler.acceptance_fraction)),
-            "max_autocorr_steps": float(np.nanmax(tau)) if np.any(np.isfinite(tau)) else float("nan"),
-            "converged_50_tau": bool(np.all(np.isfinite(tau)) and steps - burn > 50 * np.nanmax(tau)),
+            "autocorr_steps": {n: float(t) for n, t in zip(var, tau)},
+            "max_autocorr_steps": tau_max, "slowest": var[int(np.nanargmax(tau))] if finite.any() else "",
+            "converged_50_tau": bool(finite.all() and steps - burn > 50 * tau_max),
+            "prior": "flat in ln(value) (positive parameters) or value, within the bounds and a factor of 1000 of the optimum",
             "parameters": var}
     return std, chain, info
