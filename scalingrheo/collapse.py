@@ -797,7 +797,7 @@ class CollapseFit:
         if self.mcmc_info:
             attrs["mcmc"] = json.dumps(self.mcmc_info, default=float)
         if ident is not None:
-            from scalingrheo.report import jsonable
+            from scalingrheo.results import jsonable
 
             attrs["identifiability"] = json.dumps(jsonable(ident.to_json()), allow_nan=False)
         attrs["warnings"] = json.dumps(list(self.warnings))
@@ -1259,6 +1259,8 @@ def fit_collapse(
         if chi1 < res.chisqr:
             res = _least_squares(ev, d, _make_params(names, dict(zip(names, theta1)), all_bounds, fixed), loss, scale_covar)
             stages.append("moved to a lower minimum found by the multistart or a profile")
+            # the polish from there can stall in the same narrow valleys as the first fit did
+            res = _retry(ev, d, res, loss, scale_covar, stages)
         messages = list(ident.warnings)
     else:
         messages = []
