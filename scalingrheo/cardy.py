@@ -1,6 +1,6 @@
 """The Cardy analysis of a scaling collapse: H = x^2 F against the distance to x_c.
 
-With x = f C g/(phi0 - phi) and F = eta_r (phi0 - phi)^2 (PHYSICS.md section 4),
+With x = f C g/(phi0 - phi) and F = eta_r (phi0 - phi)^2 (docs/model.md section 4),
 
     H = x^2 F = eta_r (C f g)^2,        xi = |1/x - 1/x_c|,
 

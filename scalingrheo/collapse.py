@@ -624,6 +624,21 @@ class CollapseFit:
     def parameter_names(self) -> list[str]:
         return list(self.params)
 
+    def plot(self, ax=None, **kwargs):
+        """Draw the collapse F against x (see :func:`scalingrheo.plotting.plot_collapse_fit`); returns the Axes."""
+        from scalingrheo.plotting import plot_collapse_fit
+
+        return plot_collapse_fit(self, ax=ax, **kwargs)
+
+    def _repr_png_(self) -> bytes:
+        import matplotlib.pyplot as plt
+
+        from scalingrheo.plotting import figure_png
+
+        fig, ax = plt.subplots(figsize=(5.5, 4.2))
+        self.plot(ax=ax)
+        return figure_png(fig)
+
     def table(self) -> pd.DataFrame:
         """Parameters as a table.
 
@@ -866,10 +881,13 @@ def _prepare(flow: xr.Dataset, mask: np.ndarray, eta_solvent: float | None):
 THICKENING_SIGMAS = 3.0
 
 
-def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed: Mapping[str, float]) -> None:
+def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed: Mapping[str, float],
+                       unweighted: bool = False) -> None:
     """Refuse data from which the onset cannot be fitted: one stress only, or no curve that thickens.
 
-    Held onset parameters (``sigma0`` and ``beta`` both fixed) lift the refusal.
+    Held onset parameters (``sigma0`` and ``beta`` both fixed) lift the refusal. For data without
+    error bars (``unweighted``: every s is 1, a unit weight rather than an error) the scatter of
+    ln eta is estimated from the differences between neighbouring points of each curve instead.
     """
     if "sigma0" in fixed and "beta" in fixed:
         return
@@ -878,14 +896,21 @@ def _refuse_degenerate(d: _Design, phis: np.ndarray, model: ScalingModel, fixed:
         raise CollapseFitError("every selected point is at one stress: the onset (sigma0, beta) and the crossover cannot "
                                "be determined; fit flow curves over a range of stresses, or fix sigma0 and beta")
     passive = np.ones(d.phi.size, bool) if d.sigma_a is None else d.sigma_a == 0
-    rises = []
+    curves = []
     for i in range(phis.size):
         c = np.flatnonzero((d.index == i) & passive & finite)
-        if c.size < 2:
-            continue
+        if c.size >= 2:
+            curves.append(c[np.argsort(d.log_sigma[c], kind="stable")])
+    if unweighted and curves:
+        # robust scatter of ln eta: the median absolute neighbour difference (a trend only inflates it)
+        steps = np.concatenate([np.abs(np.diff(d.y[c])) for c in curves])
+        scatter = 1.4826 * float(np.median(steps)) / np.sqrt(2.0)
+    rises = []
+    for c in curves:
         # the largest rise of ln eta above its lowest value at smaller stresses (thinning, then thickening, counts)
-        y = d.y[c[np.argsort(d.log_sigma[c], kind="stable")]]
-        rises.append(np.max(y - np.minimum.accumulate(y)) / max(np.median(d.s[c]) * THICKENING_SIGMAS, 0.05))
+        y = d.y[c]
+        s = scatter if unweighted else float(np.median(d.s[c]))
+        rises.append(np.max(y - np.minimum.accumulate(y)) / max(s * THICKENING_SIGMAS, 0.05))
     if rises and max(rises) < 1.0:
         raise CollapseFitError("no curve thickens: the viscosity does not rise with stress by more than "
                                f"{THICKENING_SIGMAS:g} error bars (or 5 %) at any volume fraction, so the onset stress, "
@@ -1173,6 +1198,14 @@ def fit_collapse(
     model = model.for_data(phis, None if sa_all is None else sa_all[rows])
     if model.perturbation is not None and sa_all is None:
         raise CollapseFitError(f"the model has perturbation {model.perturbation!r} but the dataset has no sigma_a_star or perturbation variable")
+    if model.perturbation is not None and model.pieces["perturbation"].parameter_names:
+        levels = np.unique(np.where(np.isfinite(sa_all[rows]), sa_all[rows], 0.0))
+        if levels.size == 1:
+            # one level everywhere: g (or the onset shift) is a constant that C(phi) or sigma0 absorbs
+            raise CollapseFitError(
+                f"the perturbation ({perturbation_name(flow)}) is {levels[0]:g} at every selected point: the parameters of "
+                f"{model.perturbation!r} cannot be told apart from C(phi) and the onset; fit without a perturbation "
+                "(perturbation=None, scalingrheo fit --perturbation none) or with several levels")
 
     names = model.parameter_names
     unknown = [k for k in (*initial, *fixed, *(bounds or {})) if k not in names]
@@ -1217,7 +1250,7 @@ def fit_collapse(
     n_varys = sum(n not in fixed for n in names)
     if rows.size <= n_varys:
         raise CollapseFitError(f"{rows.size} points for {n_varys} free parameters; fix parameters or add data")
-    _refuse_degenerate(d, phis, model, fixed)
+    _refuse_degenerate(d, phis, model, fixed, unweighted=error_model.unweighted(err_rows, perr_rows))
     scale_covar = error_model.scale_covar or error_model.unweighted(err_rows, perr_rows)
 
     ev = _Evaluator(model, names)

@@ -16,7 +16,7 @@ parameters fits as well. This module says what the data do fix:
   for parameters that may be zero or negative): the stiffest combinations are what the data fix,
   the sloppiest what they leave free.
 
-Everything works on the fit's evaluator (``log_eta``, ``log_eta_grad``, ``residual``, ``names``)
+Everything works on the fit's evaluator (``log_eta``, ``residual``, ``residual_jacobian``, ``names``)
 and design; it does not depend on the model's form.
 """
 
@@ -57,7 +57,7 @@ class Problem:
     Parameters
     ----------
     ev : object
-        The fit's evaluator (``names``, ``residual(theta, d)``, ``log_eta_grad(theta, d)``).
+        The fit's evaluator (``names``, ``residual(theta, d)``, ``residual_jacobian(theta, d)``).
     d : object
         The fit's design (``s``: the standard error of each point's ln eta).
     lower, upper : numpy.ndarray
@@ -83,8 +83,8 @@ class Problem:
         return float(np.sum(self.ev.residual(theta, self.d) ** 2))
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        """d residual/d theta for all parameters (npoints x nparam)."""
-        return -self.ev.log_eta_grad(theta, self.d) / self.d.s[:, None]
+        """d residual/d theta for all parameters (rows of the residual, penalty rows included, x nparam)."""
+        return self.ev.residual_jacobian(theta, self.d)
 
     def solve(self, theta: np.ndarray, free: np.ndarray, max_nfev: int = 1000, tol: float = 1e-8):
         """Minimise over the parameters ``free`` (bool mask) from ``theta``; returns (theta, chi2, ok)."""
@@ -105,7 +105,7 @@ class Problem:
         def jac(x):
             t = theta.copy()
             t[idx] = x
-            return -self.ev.log_eta_grad(t, self.d)[:, idx] / self.d.s[:, None]
+            return self.ev.residual_jacobian(t, self.d)[:, idx]
 
         with np.errstate(all="ignore"):
             res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", loss=self.loss, x_scale="jac",
@@ -732,9 +732,16 @@ class _ScaleCoordinates:
     def residual(self, z, d):
         return self.ev.residual(self.to_theta(z), d)
 
+    def residual_jacobian(self, z, d):
+        theta = self.to_theta(z)
+        return self._chain(self.ev.residual_jacobian(theta, d), theta)
+
     def log_eta_grad(self, z, d):
         theta = self.to_theta(z)
-        G = self.ev.log_eta_grad(theta, d)
+        return self._chain(self.ev.log_eta_grad(theta, d), theta)
+
+    def _chain(self, G, theta):
+        """A derivative with respect to theta (rows x parameters) in these coordinates."""
         n_o = self.others.size
         Gc = G[:, self.group] * theta[self.group][None, :]          # d ln eta / d ln C_i
         out = np.empty((G.shape[0], len(self.names)))

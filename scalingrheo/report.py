@@ -464,7 +464,7 @@ def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, 
             caption += f" (run {run_label or run.attrs.get('code_version', '')}: phi = {num(run.attrs['phi'], 4)}, N = {run.attrs['N']})"
         lines += [f"### {caption}", "", f"![{caption}]({Path(path).relative_to(base).as_posix()})", ""]
     lines += ["## What was assumed", "",
-              "* The scaling form of PHYSICS.md section 4 with the Ramaswamy crossover; C(phi) free per volume fraction "
+              "* The scaling form of docs/model.md section 4 with the Ramaswamy crossover; C(phi) free per volume fraction "
               "(no parametric form); g = exp[-(sigma_a*/sigma_a0)^alpha] when the data have a non-zero perturbation.",
               "* The gauge x_c = 1: C and x are reported relative to the critical scaling variable (multiply by the "
               "paper's x_c to compare with its C = 7.51 phi - 2.85).",

@@ -61,6 +61,13 @@ def fit_quality(fit) -> dict:
     return jsonable(collapse_quality(fit))
 
 
+def point_counts(fit) -> dict:
+    """Points of the data set, fitted, and left out by reason (the first reason of scalingrheo.selection.REASONS that applies)."""
+    reasons = [str(r) for r in np.asarray(fit.reasons).tolist() if r]
+    return {"in_data": int(np.asarray(fit.mask).size), "fitted": int(np.asarray(fit.mask).sum()),
+            "left_out": {r: reasons.count(r) for r in dict.fromkeys(reasons)}}
+
+
 def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -> dict:
     """Everything about a collapse fit as one JSON-ready dict (the content of ``FIT.json``)."""
     ident = fit.identifiability
@@ -84,6 +91,7 @@ def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -
         "statistics": {"n_data": fit.n_data, "n_varys": fit.n_varys, "chisqr": fit.chisqr, "redchi": fit.redchi,
                        "aic": fit.aic, "bic": fit.bic, "success": fit.success, "message": fit.message},
         "uncertainty": fit.uncertainty,
+        "points": point_counts(fit),
         "warnings": list(fit.warnings),
         "quality": quality,
     }

@@ -71,7 +71,6 @@ class Case:
     xfail: str = ""
 
 
-DEGENERATE_FIT = "degenerate fits are refused or flagged by the fitting code (issue 14, no silent garbage)"
 
 CATALOGUE: tuple[Case, ...] = (
     # ---- the command line itself
@@ -119,7 +118,7 @@ CATALOGUE: tuple[Case, ...] = (
     Case("fit: --bound not numbers", "fit good.nc -o out/FIT.nc --bound phi0=a:b", 2, r"--bound phi0=a:b: expected LO:HI with numbers"),
     Case("fit: no -o", "fit good.nc", 2, r"the following arguments are required: -o/--output"),
     Case("fit: constant perturbation column", "fit constant_sigma_a.nc -o out/FIT.nc --no-figures", 2,
-         r"sigma_a_star", xfail=DEGENERATE_FIT),
+         r"the perturbation \(sigma_a_star\) is 50 at every selected point"),
     # ---- cardy
     Case("cardy: missing file", "cardy missing.nc -o out", 2, r"no such file: missing\.nc"),
     Case("cardy: a flow-curve set instead of a fit", "cardy good.nc -o out", 2,
@@ -519,6 +518,12 @@ def test_parser_constants_agree_with_the_library():
 
     assert info.SCHEMA_NAMES == tuple(sorted(SCHEMAS))
     assert (demo.DEFAULT_BOOTSTRAP, demo.DEFAULT_GRID) == (report.DEFAULT_BOOTSTRAP, report.DEFAULT_GRID)
+    from scalingrheo import models
+    from scalingrheo.cli import fitting
+
+    assert fitting.CROSSOVER_FORMS == models.CROSSOVERS and fitting.ANISOTROPY_FORMS == models.ANISOTROPIES
+    # every perturbation form but additive_user (a Python function, not a command-line choice)
+    assert set(fitting.PERTURBATION_FORMS) == set(models.PERTURBATIONS) - {None, "additive_user"}
 
 
 # ------------------------------------------------------------------------------------------------

@@ -96,7 +96,7 @@ def test_jammed_and_broken_runs_are_flagged_not_dropped(tmp_path):
     # A flagged set still writes and reads back.
     write_dataset(ds, tmp_path / "flow.nc")
     assert read_dataset(tmp_path / "flow.nc", kind="flow_curves")["valid"].sum() == 1
-    assert not collect_runs(paths[:1] + [_variant(tmp_path, "high.nc", 1e10)], eta_r_max=1e11)["flag"].values[1]
+    assert not collect_runs(paths[:1] + [_variant(tmp_path, "high.nc", 1e10)], eta_r_max=1e12)["flag"].values[1]
     # 1e15 can never be a valid flow-curve point: a larger threshold is refused, not applied
     with pytest.raises(ValueError, match=r"eta_r_max = 1e\+20: expected a threshold in \(0, 1e\+12\]"):
         collect_runs(paths, eta_r_max=1e20)

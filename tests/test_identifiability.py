@@ -35,8 +35,8 @@ class _Line:
     def residual(self, theta, d):
         return (d.y - theta[0] - theta[1] * d.x) / d.s
 
-    def log_eta_grad(self, theta, d):
-        return np.stack([np.ones_like(d.x), d.x], axis=1)
+    def residual_jacobian(self, theta, d):
+        return -np.stack([np.ones_like(d.x), d.x], axis=1) / d.s[:, None]
 
 
 def test_profile_interval_of_a_linear_model_is_the_exact_one():
@@ -191,6 +191,18 @@ def test_no_thickening_and_one_stress_are_refused(passive, tmp_path):
         fit_collapse(one)
     path = write_dataset(flat, tmp_path / "flat.nc")
     assert main(["fit", str(path), "-o", str(tmp_path / "flat_fit.nc"), "--no-figures"]) == 2
+
+
+def test_data_without_error_bars_are_judged_by_their_own_scatter(passive):
+    # without eta_r_err every point has unit weight (s = 1): a rise of 3 "error bars" would be a factor e^3;
+    # the refusal then compares the rise with the scatter between neighbouring points instead
+    flow, _, _ = passive
+    bare = flow.drop_vars("eta_r_err")
+    assert fit_collapse(bare, identify=False).n_data > 0          # thickens: fitted, not refused
+    flat = bare.copy(deep=True)
+    flat["eta_r"].values[:] = 0.5 * (0.64 - flat["phi"].values) ** -2.0   # Newtonian, no error bars
+    with pytest.raises(CollapseFitError, match="no curve thickens"):
+        fit_collapse(flat, identify=False)
 
 
 def test_fix_outside_its_bound_is_refused(passive):

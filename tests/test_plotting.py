@@ -218,6 +218,21 @@ def test_plot_collapse_fit_draws_the_fit_dataset(active_result):
     assert ax.get_xscale() == "log" and "scaling collapse" in ax.get_title()
 
 
+def test_a_collapse_fit_draws_itself_and_shows_as_png():
+    from scalingrheo.collapse import fit_collapse
+    from scalingrheo.synthetic import make_flow_curves, paper_truth
+
+    model, p = paper_truth("linear", perturbation=None)
+    flow = make_flow_curves(p, model, phis=(0.50, 0.53, 0.56), sigma_star=np.geomspace(1e-2, 1e2, 12), noise=0.0, seed=0)
+    fit = fit_collapse(flow, anisotropy="linear", perturbation=None, identify=False)
+    ax = fit.plot()
+    assert ax.has_data() and "scaling collapse" in ax.get_title()
+    open_figures = len(plt.get_fignums())
+    png = fit._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    assert len(plt.get_fignums()) == open_figures
+
+
 # --------------------------------------------------------------------------------------------
 # labels from the data, and the onset figure of the additive forms
 # --------------------------------------------------------------------------------------------

@@ -25,18 +25,46 @@ PAPER_PHI0 = 0.64
 PAPER_PHI_MU = 0.58
 PAPER_DELTA = 1.48
 
+#: The form names of scalingrheo.models (CROSSOVERS, ANISOTROPIES, PERTURBATIONS), written out so that building
+#: the parser imports no numerical library; tests/test_bad_inputs.py checks they agree. ``additive_user`` needs a
+#: Python function and is reachable from Python only.
+CROSSOVER_FORMS = ("ramaswamy", "asymptote", "wyart_cates")
+ANISOTROPY_FORMS = ("per_phi", "linear", "quadratic", "logistic")
+PERTURBATION_FORMS = ("stretched_exp", "onset_shift", "additive_power", "additive_voltage", "onset_per_level")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser("fit", help="fit the scaling collapse to a flow-curve set",
                        description="Fit eta_r (phi0 - phi)^2 = F(f C g/(phi0 - phi)) to a flow_curves dataset.")
     f.add_argument("data", help="flow_curves dataset (.nc)")
     f.add_argument("-o", "--output", required=True, help="collapse_result to write (.nc); FIT.csv and FIT.json go beside it")
-    f.add_argument("--crossover", default="ramaswamy", choices=("ramaswamy", "asymptote", "wyart_cates"),
+    f.add_argument("--crossover", default="ramaswamy", choices=CROSSOVER_FORMS,
                    help="crossover function F(x) (default ramaswamy)")
-    f.add_argument("--anisotropy", default="per_phi", choices=("per_phi", "linear", "quadratic"),
+    f.add_argument("--anisotropy", default="per_phi", choices=ANISOTROPY_FORMS,
                    help="form of C(phi) (default per_phi: one value per volume fraction)")
-    f.add_argument("--perturbation", default="auto", choices=("auto", "none", "stretched_exp", "onset_shift"),
-                   help="perturbation factor (default auto: stretched_exp if the data have a non-zero perturbation)")
+    f.add_argument("--smoothness", type=options.non_negative, default=None, metavar="LAMBDA",
+                   help="with --anisotropy per_phi: penalty LAMBDA x (second difference of ln C) (default none)")
+    f.add_argument("--perturbation", default="auto", choices=("auto", "none", *PERTURBATION_FORMS),
+                   help="perturbation form: a factor g (stretched_exp), an onset shift (onset_shift, additive_power, "
+                        "additive_voltage: sigma0 + s_a P^2) or a free onset per level (onset_per_level) "
+                        "(default auto: stretched_exp if the data have a non-zero perturbation)")
+    f.add_argument("--floor", type=options.number(low=0.0, high=1.0), default=0.0, metavar="REL",
+                   help="relative error floor added in quadrature to every point's error, e.g. 0.02 (default 0)")
+    f.add_argument("--phi-err", type=options.number(low=0.0, high=0.5), default=None, metavar="DPHI", dest="phi_err",
+                   help="uncertainty of every volume fraction (default the data's phi_err, else 0)")
+    f.add_argument("--ignore-errors", action="store_true",
+                   help="ignore the data's own viscosity error bars (then only --floor and --phi-err weight the points)")
+    f.add_argument("--absolute-errors", action="store_true",
+                   help="take the error bars as absolute: the covariance and profile intervals are not scaled by the "
+                        "reduced chi-square")
+    f.add_argument("--exclude", action="append", default=[], metavar="RULE",
+                   help="leave out points, e.g. --exclude phi=0.5 or --exclude 'sigma_max=0.02,phi=0.56' "
+                        "(keys combine with AND; NAME, NAME_min, NAME_max, index; repeatable)")
+    f.add_argument("--use-invalid", action="store_true", help="also fit points flagged valid = False (not the shear-jammed ones)")
+    f.add_argument("--keep-rising-branch", action="store_true",
+                   help="keep the points of a perturbation scan after its viscosity minimum (default: left out)")
+    f.add_argument("--min-points", type=options.integer(1), default=1, metavar="N",
+                   help="drop volume fractions with fewer than N selected points (default 1)")
     f.add_argument("--fix", action="extend", nargs="+", default=[], metavar="NAME=VALUE", help="hold parameters fixed, e.g. --fix w=1 delta=1.48")
     f.add_argument("--initial", action="extend", nargs="+", default=[], metavar="NAME=VALUE", help="starting values, e.g. --initial phi0=0.64")
     f.add_argument("--bound", action="extend", nargs="+", default=[], metavar="NAME=LO:HI",
@@ -142,6 +170,25 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 # --------------------------------------------------------------------------------------------
 # fit
 # --------------------------------------------------------------------------------------------
+def _perturbation_of(flow, perturbation: str | None) -> str | None:
+    # what fit_collapse's perturbation="auto" resolves to, for a model built here (--smoothness)
+    if perturbation != "auto":
+        return perturbation
+    name = next((n for n in ("sigma_a_star", "perturbation") if n in flow), None)
+    return "stretched_exp" if name is not None and bool((flow[name].fillna(0) > 0).any()) else None
+
+
+def left_out_line(fit) -> str:
+    """How many points were fitted, and how many were left out and why (``scalingrheo fit`` prints it)."""
+    from scalingrheo.results import point_counts
+
+    counts = point_counts(fit)
+    said = ", ".join(f"{n} {r}" for r, n in counts["left_out"].items())
+    left = sum(counts["left_out"].values())
+    return (f"points: {counts['in_data']} in the data, {counts['fitted']} fitted"
+            + (f", {left} left out ({said})" if left else ", none left out"))
+
+
 def parameter_lines(fit) -> str:
     """The short parameter table that ``scalingrheo fit`` prints: value, 95 % interval, verdict."""
     rows = []
@@ -169,14 +216,40 @@ def parameter_lines(fit) -> str:
     return "\n".join([header, *rows])
 
 
+def _rules(items: list[str]) -> list[dict]:
+    """``--exclude 'phi=0.56,sigma_max=0.02'`` -> [{"phi": 0.56, "sigma_max": 0.02}]; ``index=3;7`` for indices."""
+    rules = []
+    for text in items:
+        rule = {}
+        for part in text.split(","):
+            name, sep, value = part.partition("=")
+            name = name.strip()
+            if not sep or not name or not value.strip():
+                raise ValueError(f"--exclude {text!r}: expected NAME=VALUE[,NAME=VALUE...], e.g. phi=0.5 or sigma_max=0.02")
+            try:
+                rule[name] = [int(v) for v in value.split(";")] if name == "index" else float(value)
+            except ValueError:
+                raise ValueError(f"--exclude {text!r}: {value.strip()!r} is not a number") from None
+        rules.append(rule)
+    return rules
+
+
 def run_fit(args: argparse.Namespace) -> int:
     import numpy as np
 
     from data_schema import read_dataset
-    from scalingrheo.collapse import fit_collapse
+    from scalingrheo.collapse import ErrorModel, fit_collapse
+    from scalingrheo.models import ScalingModel
     from scalingrheo.results import fit_figures, write_fit_files
+    from scalingrheo.selection import Selection
 
     flow = read_dataset(args.data, "flow_curves")
+    selection = Selection(use_invalid=args.use_invalid, monotone_branch=not args.keep_rising_branch,
+                          exclude=_rules(args.exclude), min_points_per_curve=args.min_points)
+    error_model = ErrorModel(floor=args.floor, dphi=args.phi_err, use_measurement=not args.ignore_errors,
+                             scale_covar=not args.absolute_errors)
+    if args.smoothness is not None and args.anisotropy != "per_phi":
+        raise ValueError("--smoothness applies to --anisotropy per_phi only")
     fixed = _floats(args.fix, "--fix")
     initial = _floats(args.initial, "--initial")
     bounds = _bounds(args.bound)
@@ -186,8 +259,13 @@ def run_fit(args: argparse.Namespace) -> int:
     out.with_suffix(".json").unlink(missing_ok=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = fit_collapse(flow, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
+        model = None
+        if args.smoothness is not None:
+            model = ScalingModel(crossover=args.crossover, anisotropy="per_phi", smoothness=args.smoothness,
+                                 perturbation=_perturbation_of(flow, perturbation))
+        fit = fit_collapse(flow, model, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
                            initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
+                           selection=selection, error_model=error_model,
                            bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed, workflow=args.workflow,
                            identify=not args.no_identify, starts=args.starts,
                            progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
@@ -195,6 +273,7 @@ def run_fit(args: argparse.Namespace) -> int:
     print(f"collapse fit of {args.data}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, "
           f"perturbation {fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters; "
           f"workflow {fit.workflow}")
+    print(left_out_line(fit))
     print(parameter_lines(fit))
     print("(values in the x_c = 1 gauge" + (f"; intervals: {fit.identifiability.scale_note})" if fit.identifiability else ")"))
     if args.x_c is not None:
@@ -218,7 +297,7 @@ def run_fit(args: argparse.Namespace) -> int:
     for key, value in quality.items():
         print(f"  {key}: {value}")
     if not args.no_figures:
-        written += fit_figures(result, Path(args.figures) if args.figures else out.parent / f"{out.stem}_figures")
+        written += fit_figures(result, Path(args.figures) if args.figures else out.parent / f"{out.stem}_figures", data=flow)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
