@@ -724,6 +724,11 @@ class CollapseFit:
         out.attrs["source"] = source
         return out
 
+    @property
+    def verdicts(self) -> dict[str, str]:
+        """``{parameter: verdict}`` for every parameter of the model (see :meth:`verdict`)."""
+        return {n: self.verdict(n) for n in self.parameter_names}
+
     def verdict(self, name: str) -> str:
         """The identifiability verdict of one parameter ("fixed" when held, "not assessed" without identify)."""
         if not self.vary[name]:

@@ -37,7 +37,7 @@ from scalingrheo.quality import collapse_quality
 #: Options of :class:`~scalingrheo.models.ScalingModel` a form spec may set besides the forms.
 FORM_OPTIONS = ("smoothness",)
 #: The CollapseFit attribute whose per-parameter verdicts fill the ``identifiability`` column
-#: (``{name: verdict}``), once the fit provides it.
+#: (``{name: verdict}``, :attr:`scalingrheo.collapse.CollapseFit.verdicts`).
 VERDICTS_ATTRIBUTE = "verdicts"
 
 
@@ -137,7 +137,7 @@ def _identifiability(fit) -> str:
         return ""
     bad = {}
     for name, verdict in dict(verdicts).items():
-        if verdict != "determined":
+        if verdict not in ("determined", "fixed"):
             bad.setdefault(str(verdict), []).append(name)
     if not bad:
         return "all determined"
