@@ -303,12 +303,17 @@ class CardyAnalysis:
 
         Not determined when no fitted point comes within a factor of 2 of x_c: the "near" power law
         then measures the far branch (slope -2 exactly for F = F0, as for data that do not
-        thicken). The collapse fit's own verdict for delta is in :meth:`summary`
-        (``collapse_delta_verdict``).
+        thicken); nor when the collapse fit's own verdict for delta (``collapse_delta_verdict`` of
+        :meth:`summary`) is anything but determined or fixed.
         """
         if not self._near.xi_range[0] * self._x_c <= NEAR_XI_MAX:
             return (f"no point comes close to x_c (the nearest has xi x_c = {self._near.xi_range[0] * self._x_c:.3g} > "
                     f"{NEAR_XI_MAX:g}, x below x_c/2): the data do not reach the divergence")
+        if self._delta_verdict not in (None, "determined", "fixed", "not assessed"):
+            # the points' x come from the collapse fit: where its delta (and with it the crossover) is not fixed by
+            # the data, the near-x_c slope measures the fit's choice, not the data's divergence
+            return (f"the collapse fit does not determine delta (verdict: {self._delta_verdict.replace('_', ' ')}), so "
+                    "the positions of the points near x_c are not determined either")
         return None
 
     @property

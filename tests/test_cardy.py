@@ -183,3 +183,19 @@ def test_result_is_read_only():
 def test_wrong_dataset_kind_is_refused(flow_curves):
     with pytest.raises(ValueError, match="collapse_result"):
         cardy_analysis(flow_curves)
+
+
+@pytest.mark.parametrize("verdict, determined", [("determined", True), ("fixed", True),
+                                                 ("upper_bound_only", False), ("not_determined", False)])
+def test_delta_follows_the_collapse_fits_verdict(verdict, determined):
+    # the points' x come from the fit: a delta the fit does not determine makes the near-x_c slope the fit's choice
+    model, params, ds = _exact()
+    ds = ds.copy()
+    ds["verdict"] = ("parameter", np.array(["determined"] * ds.sizes["parameter"], dtype=object))
+    ds["verdict"].loc[{"parameter": "delta"}] = verdict
+    cardy = cardy_analysis(ds)
+    assert (cardy.delta_note is None) is determined
+    if determined:
+        assert cardy.delta == pytest.approx(params["delta"], abs=1e-3)
+    else:
+        assert np.isnan(cardy.delta) and verdict.replace("_", " ") in cardy.delta_note
