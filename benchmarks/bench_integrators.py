@@ -45,7 +45,7 @@ K_N = SimulationConfig(phi=PHI, N=250, f_r=90.0, stokes_number=0.01).normal_stif
 """Normal stiffness of every benchmark run unless ``--k-n`` says otherwise: the default of both
 integrators (the free stiffness of the inertial step at St = 0.01, 4.16e7). One value for every
 variant, because the default rule scales it with 1/St and the comparison is of integration errors
-of one model. The first measurements (session 1, docs/benchmarks/integrators.md) used 1e7."""
+of one model. The first measurements (2026-12-12, docs/benchmarks/integrators.md) used 1e7."""
 LEVELS = {"low": 800.0, "mid": 300.0, "high": 90.0}
 """Default f_r per stress level, chosen so that the measured sigma* = eta_r / f_r (code units) is near
 0.05 ("low") and 7.29 ("high"), and, for a third state point of the steady comparison, in the middle
