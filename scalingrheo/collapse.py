@@ -1068,6 +1068,7 @@ def fit_collapse(
     identify: bool = True,
     starts: int = 4,
     profile_all: int = 0,
+    smoothness: float = 0.0,
 ) -> CollapseFit:
     """Fit the scaling collapse to a flow-curve set.
 
@@ -1129,6 +1130,9 @@ def fit_collapse(
         Profile every parameter, the per-phi C_i too, when there are at most this many free
         parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
         margin; profiles of the shared parameters cost far less than of 25 C_i).
+    smoothness : float
+        With ``anisotropy="per_phi"`` and no ``model``: the penalty lambda of
+        :class:`~scalingrheo.models.ScalingModel` (lambda x the second difference of ln C; default 0).
 
     Returns
     -------
@@ -1199,7 +1203,8 @@ def fit_collapse(
     if model is None:
         if perturbation == "auto":
             perturbation = None if sa_all is None or not np.any(sa_all[rows] > 0) else "stretched_exp"
-        model = ScalingModel(crossover, anisotropy, perturbation, phis=tuple(phis) if anisotropy == "per_phi" else ())
+        model = ScalingModel(crossover, anisotropy, perturbation, phis=tuple(phis) if anisotropy == "per_phi" else (),
+                             smoothness=smoothness)
     model = model.for_data(phis, None if sa_all is None else sa_all[rows])
     if model.perturbation is not None and sa_all is None:
         raise CollapseFitError(f"the model has perturbation {model.perturbation!r} but the dataset has no sigma_a_star or perturbation variable")

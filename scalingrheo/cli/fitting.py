@@ -170,14 +170,6 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 # --------------------------------------------------------------------------------------------
 # fit
 # --------------------------------------------------------------------------------------------
-def _perturbation_of(flow, perturbation: str | None) -> str | None:
-    # what fit_collapse's perturbation="auto" resolves to, for a model built here (--smoothness)
-    if perturbation != "auto":
-        return perturbation
-    name = next((n for n in ("sigma_a_star", "perturbation") if n in flow), None)
-    return "stretched_exp" if name is not None and bool((flow[name].fillna(0) > 0).any()) else None
-
-
 def left_out_line(fit) -> str:
     """How many points were fitted, and how many were left out and why (``scalingrheo fit`` prints it)."""
     from scalingrheo.results import point_counts
@@ -239,7 +231,6 @@ def run_fit(args: argparse.Namespace) -> int:
 
     from data_schema import read_dataset
     from scalingrheo.collapse import ErrorModel, fit_collapse
-    from scalingrheo.models import ScalingModel
     from scalingrheo.results import fit_figures, write_fit_files
     from scalingrheo.selection import Selection
 
@@ -259,19 +250,15 @@ def run_fit(args: argparse.Namespace) -> int:
     out.with_suffix(".json").unlink(missing_ok=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        model = None
-        if args.smoothness is not None:
-            model = ScalingModel(crossover=args.crossover, anisotropy="per_phi", smoothness=args.smoothness,
-                                 perturbation=_perturbation_of(flow, perturbation))
-        fit = fit_collapse(flow, model, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
+        fit = fit_collapse(flow, crossover=args.crossover, anisotropy=args.anisotropy, perturbation=perturbation,
                            initial=initial or None, fixed=fixed or None, bounds=bounds or None, loss=args.loss,
-                           selection=selection, error_model=error_model,
+                           selection=selection, error_model=error_model, smoothness=args.smoothness or 0.0,
                            bootstrap=args.bootstrap, mcmc=args.mcmc, seed=args.seed, workflow=args.workflow,
                            identify=not args.no_identify, starts=args.starts,
                            progress=bool(args.bootstrap or args.mcmc), x_c_report=args.x_c)
     result, quality, written = write_fit_files(fit, out, str(args.data), x_c=args.x_c)
     print(f"collapse fit of {args.data}: {fit.model.crossover} crossover, {fit.model.anisotropy} C, "
-          f"perturbation {fit.model.perturbation}; {fit.n_data} points, {fit.n_varys} free parameters; "
+          f"perturbation {fit.model.perturbation}; {int(fit.mask.sum())} points, {fit.n_varys} free parameters; "
           f"workflow {fit.workflow}")
     print(left_out_line(fit))
     print(parameter_lines(fit))
