@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 
-from simulator import forces as fk
 from simulator import measure
 from simulator.config import SimulationConfig
 from simulator.integrators.inertial import InertialVerlet

@@ -19,11 +19,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import xarray as xr
 
 from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_name
-from scalingrheo.results import cardy_figure, close_figure, write_cardy_files, write_fit_files, write_phase_files
+from scalingrheo.results import (cardy_figure, close_figure, point_counts, write_cardy_files, write_fit_files,
+                                 write_phase_files)
 
 #: Bootstrap replicates over whole phi curves in the default report (a fit takes ~0.1-0.5 s).
 DEFAULT_BOOTSTRAP = 100
@@ -347,8 +347,7 @@ def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[st
         if truth:
             cells.append(num(truth[name]))
         rows.append(cells)
-    reasons = pd.Series(np.asarray(fit.reasons)[np.asarray(fit.reasons) != ""]).value_counts()
-    left_out = ", ".join(f"{n} {r}" for r, n in reasons.items()) or "none"
+    left_out = ", ".join(f"{n} {r}" for r, n in point_counts(fit)["left_out"].items()) or "none"
     m = fit.model
     lines = ["## Collapse fit", "",
              f"eta_r (phi0 - phi)^2 = F(x), x = f(sigma*) C(phi) g(sigma_a*)/(phi0 - phi); crossover `{m.crossover}`, "

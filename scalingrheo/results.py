@@ -62,10 +62,12 @@ def fit_quality(fit) -> dict:
 
 
 def point_counts(fit) -> dict:
-    """Points of the data set, fitted, and left out by reason (the first reason of scalingrheo.selection.REASONS that applies)."""
+    """Points of the data set, fitted, and left out by reason (the first reason of scalingrheo.selection.REASONS
+    that applies), the most frequent reason first."""
     reasons = [str(r) for r in np.asarray(fit.reasons).tolist() if r]
+    counts = sorted(((r, reasons.count(r)) for r in dict.fromkeys(reasons)), key=lambda item: -item[1])
     return {"in_data": int(np.asarray(fit.mask).size), "fitted": int(np.asarray(fit.mask).sum()),
-            "left_out": {r: reasons.count(r) for r in dict.fromkeys(reasons)}}
+            "left_out": dict(counts)}
 
 
 def fit_payload(fit, data_label: str, quality: dict, x_c: float | None = None) -> dict:

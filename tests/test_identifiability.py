@@ -15,7 +15,6 @@ from scalingrheo.collapse import CollapseFitError, IdentifiabilityWarning, fit_c
 from scalingrheo.identifiability import DELTA_CHI2, VERDICTS, Problem, profile_parameters
 from scalingrheo.models import ScalingModel
 from scalingrheo.data import load_flow_curves
-from scalingrheo.selection import Selection
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
 
