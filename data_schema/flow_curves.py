@@ -5,7 +5,8 @@ or ``sigma`` in Pa), optionally a perturbation level (``sigma_a_star``, or a nam
 ``perturbation`` with its own units), a viscosity (``eta_r``, or ``eta`` in Pa s) and provenance.
 Meaningless-but-real values (jammed runs with negative or 1e15 viscosities) stay in the set with
 ``valid = False`` and a ``flag`` saying why; fits leave them out by default.
-:func:`axis_label` labels a variable from the set's attributes (units, ``perturbation_name``).
+:func:`axis_label` labels a variable from the set's attributes (units, ``perturbation_name``);
+:func:`perturbation_label` names the set's perturbation in text (``sigma_a*``, ``osp_rate``).
 """
 
 from __future__ import annotations
@@ -112,6 +113,30 @@ def perturbation_name(ds: xr.Dataset) -> str | None:
     return None
 
 
+def perturbation_label(ds: xr.Dataset, default: str | None = None) -> str | None:
+    """What a set's perturbation is called in text.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A flow-curve set (or a collapse result, which has the variables but not the name).
+    default : str, optional
+        What to return when ``ds`` has no perturbation variable.
+
+    Returns
+    -------
+    str or None
+        ``"sigma_a*"`` for the active stress ``sigma_a_star``; for a named ``perturbation`` its
+        ``perturbation_name`` attribute (``"osp_rate"``, ``"acoustic_voltage"``; ``"perturbation"``
+        if unnamed); ``default`` without a perturbation. Reports write it as it is; figures set
+        ``sigma_a*`` as the symbol of the active stress.
+    """
+    name = perturbation_name(ds)
+    if name == "perturbation":
+        return str(ds.attrs.get("perturbation_name") or "perturbation")
+    return default if name is None else "sigma_a*"
+
+
 # Symbols of the schema variables, for axis labels.
 _SYMBOLS = {
     "sigma": "σ", "sigma_star": "σ*", "eta": "η", "eta_r": "η_r", "eta_err": "δη", "eta_r_err": "δη_r",
@@ -145,7 +170,7 @@ def axis_label(ds, name: str) -> str:
     if name not in ds.variables:
         raise KeyError(f"the set has no variable {name!r}; it has {', '.join(map(str, ds.variables))}")
     if name == "perturbation":
-        symbol = str(ds.attrs.get("perturbation_name") or "perturbation")
+        symbol = perturbation_label(ds)
     else:
         symbol = _SYMBOLS.get(name, name)
     units = ds[name].attrs.get("units")

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from data_schema import atomic_write_bytes
+from data_schema import atomic_write_bytes, perturbation_label, perturbation_name
 from data_schema.flow_curves import axis_label
 from scalingrheo.anisotropy import anisotropy_function
 from scalingrheo.models import ScalingModel, model_from_result
@@ -135,14 +135,13 @@ def _x_c(source, x_c) -> float:
 
 
 def _perturbation(ds: xr.Dataset) -> tuple[str | None, np.ndarray | None]:
-    for name in ("sigma_a_star", "perturbation"):
-        if name in ds:
-            return name, np.asarray(ds[name].values, dtype=float)
-    return None, None
+    name = perturbation_name(ds)
+    return (name, np.asarray(ds[name].values, dtype=float)) if name else (None, None)
 
 
-# mathtext for the schema's symbols (axis_label writes them in plain Unicode)
-_MATH = {"σ*": r"$\sigma^*$", "σ": r"$\sigma$", "η_r": r"$\eta_r$", "η": r"$\eta$", "σ_a*": r"$\sigma_a^*$"}
+# mathtext for the schema's symbols (axis_label writes them in plain Unicode, perturbation_label
+# the active stress as sigma_a*)
+_MATH = {"σ*": r"$\sigma^*$", "σ": r"$\sigma$", "η_r": r"$\eta_r$", "η": r"$\eta$", "sigma_a*": r"$\sigma_a^*$"}
 
 
 @dataclass(frozen=True)
@@ -209,10 +208,13 @@ def _names(source, data: xr.Dataset | None = None) -> _Names:
 
     s_symbol, s_units, s_note = variable(("sigma_star", "sigma"), "σ*")
     v_symbol, v_units, v_note = variable(("eta_r", "eta"), "η_r")
-    if not any(n in d for d in sets for n in ("sigma_a_star", "perturbation")):
+    named = next((d for d in sets if perturbation_name(d) is not None), None)
+    if named is None:
         p_symbol, p_units, perturbation = "P", "", None
-    else:
-        p_symbol, p_units, _ = variable(("sigma_a_star", "perturbation"), "P")
+    else:   # the name from perturbation_label (as the report writes it), the units from axis_label
+        _, p_units, _ = variable((perturbation_name(named),), "P")
+        label = perturbation_label(named)
+        p_symbol = _MATH.get(label, label)
         perturbation = text(p_symbol, p_units)
     return _Names(text(s_symbol, s_units, s_note), s_symbol, s_units, text(v_symbol, v_units, v_note), perturbation,
                   p_symbol, p_units, s_note)

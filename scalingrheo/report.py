@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_name
+from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_label, perturbation_name
 from scalingrheo.results import (cardy_figure, close_figure, point_counts, write_cardy_files, write_fit_files,
                                  write_phase_files)
 
@@ -144,6 +144,7 @@ def make_report(
     fig_dir.mkdir(parents=True, exist_ok=True)
     data_label = data_label or str(flow.encoding.get("source") or flow.attrs.get("origin", "flow-curve set"))
     say = print if progress else (lambda *a, **k: None)
+    level = perturbation_label(flow, default="sigma_a*")   # how the text names the perturbation
     notes: list[str] = []
     if flow.attrs.get("perturbation_note"):   # why the set has the perturbation it has (the shipped default)
         note = str(flow.attrs["perturbation_note"])
@@ -176,32 +177,23 @@ def make_report(
                 why = (f"none of the {int(perturbed.sum())} perturbed points was selected ({rising} lie on rising "
                        "branches: the viscosity grows with the perturbation from its unperturbed value, so there "
                        "is no dethickening for g to describe)")
-            notes.append(f"the fit has no perturbation factor g ({why}): only the sigma_a* = 0 phase diagram is "
+            notes.append(f"the fit has no perturbation factor g ({why}): only the {level} = 0 phase diagram is "
                          "drawn, and no g figure")
         levels = [0.0]
-    say(f"phase diagrams at {level_name(flow)} = {', '.join(f'{s:g}' for s in levels)}")
+    say(f"phase diagrams at {level} = {', '.join(f'{s:g}' for s in levels)}")
     # the fit's own ensemble (bootstrap replicates that did not run away, else draws from the profiles,
     # uniform where a parameter is not determined): DST is then coded only where the data determine it
     diagram = phase_diagram(result, levels, grid=grid, ensemble=fit.ensemble(200, seed=seed))
     files += write_phase_files(diagram, out, _PHASE_STEM, f"{_FIT_STEM}.nc", "")
 
     say("drawing")
-    figures = _draw(flow, result, cardy, diagram, fig_dir, run, notes, dpi, plotting)
+    figures = _draw(flow, result, cardy, diagram, fig_dir, run, notes, dpi, plotting, level)
     report_path = out / "report.md"
     text = report_markdown(fit=fit, quality=quality, cardy=cardy, diagram=diagram, flow=flow, data_label=data_label,
                            figures=figures, files=files, base=out, notes=notes, run=run, run_label=run_label)
     atomic_write_bytes(report_path, text.encode())
     return Report(fit=fit, result=result, quality=quality, cardy=cardy, phase_diagram=diagram, figures=figures,
                   files=files, report_path=report_path, notes=notes)
-
-
-def level_name(flow: xr.Dataset) -> str:
-    """What the perturbation levels of a flow-curve set measure: ``sigma_a*``, or the name its
-    ``perturbation_name`` attribute gives (``osp_rate``, ``acoustic_voltage``, ...)."""
-    pert = perturbation_name(flow)
-    if pert == "perturbation":
-        return str(flow.attrs.get("perturbation_name") or "perturbation")
-    return "sigma_a*"
 
 
 def default_levels(flow: xr.Dataset, fit) -> tuple[float, ...]:
@@ -222,12 +214,13 @@ def default_levels(flow: xr.Dataset, fit) -> tuple[float, ...]:
     return (0.0, top) if top > 0 else (0.0,)
 
 
-#: (file stem, caption) of every figure, in report order.
+#: (file stem, caption) of every figure, in report order; ``{P}`` is the perturbation's name
+#: (:func:`data_schema.perturbation_label`: sigma_a*, osp_rate, ...).
 FIGURE_CAPTIONS = {
-    "flow_curves": "Flow curves eta_r(sigma*) at sigma_a* = 0, with the fitted model (paper Fig. 1a)",
-    "activity_scans": "eta_r against sigma_a* at fixed sigma*, with the fitted model (as the paper's Fig. 1b)",
-    "contacts_sigma": "Frictional contacts per particle n_fc against sigma* at sigma_a* = 0",
-    "contacts_sigma_a": "Frictional contacts per particle n_fc against sigma_a* at fixed sigma*",
+    "flow_curves": "Flow curves eta_r(sigma*) at {P} = 0, with the fitted model (paper Fig. 1a)",
+    "activity_scans": "eta_r against {P} at fixed sigma*, with the fitted model (as the paper's Fig. 1b)",
+    "contacts_sigma": "Frictional contacts per particle n_fc against sigma* at {P} = 0",
+    "contacts_sigma_a": "Frictional contacts per particle n_fc against {P} at fixed sigma*",
     "force_chains": "Contact network of one configuration, bonds coloured by force",
     "collapse": "The scaling collapse F = eta_r (phi0 - phi)^2 against x",
     "cardy": "Cardy plot H = x^2 F against |1/x - 1/x_c|, local slopes and delta(x_c)",
@@ -238,7 +231,13 @@ FIGURE_CAPTIONS = {
 }
 
 
-def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dpi: int, plotting) -> list[Path]:
+def _scan_kind(level: str) -> str:
+    """What the report calls the scans along the perturbation: activity scans for sigma_a*."""
+    return "activity" if level == "sigma_a*" else "perturbation"
+
+
+def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dpi: int, plotting,
+          level: str) -> list[Path]:
     figures = []
 
     def save(fig, stem):
@@ -256,14 +255,14 @@ def _draw(flow, result, cardy, diagram, fig_dir: Path, run, notes: list[str], dp
         try:
             save(plotting.plot_perturbation_scans(result, data=flow).figure, "activity_scans")
         except ValueError as err:
-            notes.append(f"no activity-scan figure: {err}")
+            notes.append(f"no {_scan_kind(level)}-scan figure: {err}")
     if "n_fc" in flow and np.any(np.isfinite(np.asarray(flow["n_fc"].values, dtype=float))):
         save(plotting.plot_contacts(flow, against="stress").figure, "contacts_sigma")
         if has_pert:
             try:
                 save(plotting.plot_contacts(flow, against="perturbation").figure, "contacts_sigma_a")
             except ValueError as err:
-                notes.append(f"no n_fc(sigma_a*) figure: {err}")
+                notes.append(f"no n_fc({level}) figure: {err}")
     else:
         notes.append("the data carry no n_fc (frictional contacts per particle): no contact-number figures")
     if run is not None:
@@ -354,13 +353,14 @@ def synthetic_truth(flow: xr.Dataset, fit) -> dict[str, float] | None:
     gen, m = prov["model"], fit.model
     same = (gen.get("crossover") == m.crossover and gen.get("anisotropy") == m.anisotropy
             and gen.get("perturbation") == m.perturbation
-            and (m.anisotropy != "per_phi" or np.allclose(gen.get("phis", []), m.phis) and len(gen.get("phis", [])) == len(m.phis)))
+            and (m.anisotropy != "per_phi"   # the same phis (a subset of the set has fewer: compare lengths first)
+                 or len(gen.get("phis", [])) == len(m.phis) and np.allclose(gen.get("phis", []), m.phis)))
     if not same or set(prov["params"]) != set(fit.parameter_names):
         return None
     return {k: float(v) for k, v in prov["params"].items()}
 
 
-def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[str]:
+def _fit_section(fit, quality, level: str, truth: dict[str, float] | None = None) -> list[str]:
     table = fit.table()
     ident = fit.identifiability
     has_boot = fit.stderr_bootstrap is not None
@@ -390,7 +390,7 @@ def _fit_section(fit, quality, truth: dict[str, float] | None = None) -> list[st
     left_out = ", ".join(f"{n} {r}" for r, n in point_counts(fit)["left_out"].items()) or "none"
     m = fit.model
     lines = ["## Collapse fit", "",
-             f"eta_r (phi0 - phi)^2 = F(x), x = f(sigma*) C(phi) g(sigma_a*)/(phi0 - phi); crossover `{m.crossover}`, "
+             f"eta_r (phi0 - phi)^2 = F(x), x = f(sigma*) C(phi) g({level})/(phi0 - phi); crossover `{m.crossover}`, "
              f"C `{m.anisotropy}`, perturbation `{m.perturbation}`; workflow `{fit.workflow}`. Values in the x_c = 1 gauge.", "",
              f"* Points fitted: {fit.n_data}; free parameters: {fit.n_varys}; left out: {left_out}",
              f"* chi-square {num(fit.chisqr, 4)}, reduced chi-square {num(fit.redchi, 4)}, AIC {num(fit.aic, 4)}, "
@@ -477,60 +477,58 @@ def _cardy_section(cardy) -> list[str]:
     return lines
 
 
-def _phase_section(diagram) -> list[str]:
+def _phase_section(diagram, level: str) -> list[str]:
     fractions = diagram.fractions()
     phi_J = diagram.lines["phi_J"].values[:, -1]
     rows = [[num(sa, 4), num(pj, 4)] + [num(fractions.loc[sa, c], 3) for c in fractions.columns]
             for sa, pj in zip(diagram.sigma_a_star, phi_J)]
     top = num(diagram.stress.max(), 3)
     return ["## Phase diagrams", "",
-            f"phi0 = {num(diagram.phi0, 4)}, phi_mu = phi_J(sigma* -> inf, sigma_a* = 0) = {num(diagram.phi_mu, 4)}, "
+            f"phi0 = {num(diagram.phi0, 4)}, phi_mu = phi_J(sigma* -> inf, {level} = 0) = {num(diagram.phi_mu, 4)}, "
             f"x_c = {num(diagram.x_c, 4)}. {diagram.crossover_note}; {diagram.anisotropy_note}.", "",
-            _table(["sigma_a*", f"phi_J at sigma* = {top}"] + [f"share: {c}" for c in fractions.columns], rows)]
+            _table([level, f"phi_J at sigma* = {top}"] + [f"share: {c}" for c in fractions.columns], rows)]
 
 
 def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, files, base: Path, notes,
                     run=None, run_label=None) -> str:
-    """The text of ``report.md``: data, fit table, quality, Cardy, phase diagrams, figures, assumptions."""
+    """The text of ``report.md``: data, fit table, quality, Cardy, phase diagrams, figures, assumptions.
+
+    The perturbation is named as the set names it (:func:`data_schema.perturbation_label`:
+    sigma_a*, osp_rate, ...) in every line the report writes; the notes keep their own words.
+    """
     from datetime import datetime, timezone
 
     base = Path(base)
+    level = perturbation_label(flow, default="sigma_a*")
     lines = ["# scalingrheo report", "",
              f"Made {datetime.now(timezone.utc).isoformat(timespec='seconds')} by `scalingrheo demo` "
              "(scalingrheo.report.make_report). Every number below is computed from the data by the fit, the Cardy "
              "analysis and the phase-diagram calculation.", ""]
     lines += _data_section(flow, data_label) + [""]
     truth = synthetic_truth(flow, fit)
-    lines += _fit_section(fit, quality, truth) + [""]
+    lines += _fit_section(fit, quality, level, truth) + [""]
     if truth:
         lines += ["The last column holds the parameters the synthetic data were made from (the file's provenance), "
                   "for comparison; they did not enter the fit.", ""]
     lines += _cardy_section(cardy) + [""]
-    lines += _phase_section(diagram) + [""]
+    lines += _phase_section(diagram, level) + [""]
     lines += ["## Figures", ""]
-    fixed = len(lines)
     for path in figures:
         stem = Path(path).stem
-        caption = FIGURE_CAPTIONS.get(stem, stem)
+        caption = FIGURE_CAPTIONS.get(stem, stem).format(P=level)
         if stem == "force_chains" and run is not None:
             caption += f" (run {run_label or run.attrs.get('code_version', '')}: phi = {num(run.attrs['phi'], 4)}, N = {run.attrs['N']})"
         lines += [f"### {caption}", "", f"![{caption}]({Path(path).relative_to(base).as_posix()})", ""]
     lines += ["## What was assumed", "",
               "* The scaling form of docs/model.md section 4 with the Ramaswamy crossover; C(phi) free per volume fraction "
-              "(no parametric form); g = exp[-(sigma_a*/sigma_a0)^alpha] when the data have a non-zero perturbation.",
+              f"(no parametric form); g = exp[-({level}/sigma_a0)^alpha] when the data have a non-zero perturbation.",
               "* The gauge x_c = 1: C and x are reported relative to the critical scaling variable (multiply by the "
               "paper's x_c to compare with its C = 7.51 phi - 2.85).",
-              "* The selection: invalid and jammed points left out; along each activity scan only the branch where "
+              f"* The selection: invalid and jammed points left out; along each {_scan_kind(level)} scan only the branch where "
               "eta_r stays constant or falls (Selection(), 5 % tolerance).",
               f"* Phase diagrams: {diagram.anisotropy_note}; {diagram.crossover_note}.",
               "* Errors: from the covariance of the least-squares fit"
               + (", and from a bootstrap over whole phi curves" if fit.stderr_bootstrap else "") + "."]
-    # the report's own text speaks of the set's perturbation (sigma_a*, osp_rate, ...); the notes keep theirs
-    name = level_name(flow)
-    if name != "sigma_a*":
-        lines = [line.replace("sigma_a*", name).replace("activity scan", "perturbation scan")
-                 if k >= fixed or line.startswith(("eta_r (phi0", "phi0 = ", "| sigma_a*")) else line
-                 for k, line in enumerate(lines)]
     if notes:
         lines += ["", "## Notes", ""] + [f"* {n}" for n in notes]
     lines += ["", "## Files", ""] + [f"* `{Path(p).relative_to(base).as_posix()}`" for p in files]

@@ -11,7 +11,8 @@ import pytest
 
 from data_schema import FLOW_CURVES, read_dataset, write_dataset
 from scalingrheo.cli import main
-from scalingrheo.importers.collect import IncompleteSweepWarning, collect_run, collect_runs, merge_replica_points
+from scalingrheo.importers.collect import (IncompleteSweepWarning, collect_run, collect_runs, find_runs,
+                                          merge_replica_points)
 from simulator.config import SimulationConfig
 from simulator.sweep import Sweep, run_sweep
 from test_sweep_runners import ar1_runner, toy_steady
@@ -32,7 +33,7 @@ def test_every_run_becomes_a_point_with_the_toy_values(sweep_dir):
     FLOW_CURVES.validate(ds)
     points = sweep.state_points()
     assert ds.sizes["point"] == len(points)
-    assert list(ds["source"].values) == [f"points/{p.id}/run.nc" for p in points]
+    assert list(ds["source"].values) == [f"{out.name}/points/{p.id}/run.nc" for p in points]
     assert list(ds["replica"].values) == [p.replica for p in points]
     assert ds["valid"].values.all()
     for k, p in enumerate(points):
@@ -48,6 +49,25 @@ def test_every_run_becomes_a_point_with_the_toy_values(sweep_dir):
         assert abs(ds["n_fc"].values[k] - n_fc) < 5 * ds["n_fc_err"].values[k] + 1e-12
     provenance = json.loads(ds.attrs["provenance"])
     assert provenance["points_without_run"] == [] and provenance["merge_replicas"] is False
+
+
+def test_sources_name_the_directory_whether_one_input_or_several(sweep_dir, tmp_path, monkeypatch):
+    # one rule: a run's source is its path from the parent of the directory given
+    out, sweep, ds = sweep_dir
+    alone = [source for _, source in find_runs(out)]
+    assert alone == list(ds["source"].values) and all(s.startswith(f"{out.name}/points/") for s in alone)
+    link = tmp_path / "osp"                       # a link keeps the name it was given, not its target's
+    link.symlink_to(out, target_is_directory=True)
+    tail = [s.removeprefix(f"{out.name}/") for s in alone]
+    assert [source for _, source in find_runs(link)] == [f"osp/{t}" for t in tail]
+    assert [source for _, source in find_runs([out, link])] == alone + [f"osp/{t}" for t in tail]
+    monkeypatch.chdir(out)
+    assert [source for _, source in find_runs(".")] == alone
+    loose = tmp_path / "loose" / "a"              # no manifest: every run.nc below, the same rule
+    loose.mkdir(parents=True)
+    (loose / "run.nc").write_bytes((out / tail[0]).read_bytes())
+    assert find_runs(tmp_path / "loose") == [(loose / "run.nc", "loose/a/run.nc")]
+    assert find_runs(loose / "run.nc") == [(loose / "run.nc", str(loose / "run.nc"))]   # a file: its path as given
 
 
 def test_replica_errors_are_consistent_with_replica_scatter(sweep_dir):

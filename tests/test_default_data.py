@@ -11,7 +11,8 @@ import pytest
 
 from data_schema import FLOW_CURVES, read_dataset
 from scalingrheo.data.make_default_data import (
-    COMMANDS, OSP_COMMANDS, OSP_NOTE, build_activity_flow_curves, build_osp_flow_curves, f_r_for_sigma_star, plan_activity,
+    COMMANDS, OSP_COMMANDS, build_activity_flow_curves, build_osp_flow_curves, f_r_for_sigma_star, osp_note,
+    plan_activity,
 )
 from scalingrheo.data import ACTIVITY_DATA, DEFAULT_DATA
 from simulator.sweep import Sweep, run_sweep
@@ -83,7 +84,7 @@ def test_osp_scans_join_the_passive_points_and_replace_their_twins(tmp_path):
 
     flow = build_osp_flow_curves([tmp_path / "osp"], passive=path)
     FLOW_CURVES.validate(flow)
-    assert flow.attrs["perturbation_name"] == "osp_rate" and flow.attrs["perturbation_note"] == OSP_NOTE
+    assert flow.attrs["perturbation_name"] == "osp_rate"
     assert "sigma_a_star" not in flow
     source = flow["source"].values.astype(str)
     pert = flow["perturbation"].values
@@ -95,6 +96,12 @@ def test_osp_scans_join_the_passive_points_and_replace_their_twins(tmp_path):
     prov = json.loads(flow.attrs["provenance"])
     assert prov["commands"] == list(COMMANDS + OSP_COMMANDS)
     assert prov["N"] == [20, 40] and prov["N_by_stage"] == {"passive flow curves": [20], "osp scans": [40]}
+    # the note names the N of this build (from its provenance), not those of the shipped set
+    note = flow.attrs["perturbation_note"]
+    assert note == osp_note(prov)
+    assert "The OSP scans are at N = 40, the passive flow curves at N = 20;" in note and "N = 500" not in note
+    assert "N = 1, 2, the passive flow curves at N = 3;" in osp_note({"N_by_stage": {"passive flow curves": [3],
+                                                                                     "osp scans": [1, 2]}})
     (twin,) = prov["replaced"]
     assert twin["phi"] == 0.56 and math.isinf(twin["gamma_dot_star"]) and twin["kept"].startswith("osp/points/")
     assert twin["removed"] not in source and twin["kept"] in source
@@ -138,7 +145,7 @@ def test_shipped_default_set_has_osp_scans_that_dethicken():
         activity = read_dataset(real, "flow_curves")
     prov = json.loads(flow.attrs["provenance"])
     assert prov["simulated"] is True and flow.attrs["perturbation_name"] == "osp_rate"
-    assert flow.attrs["perturbation_note"] == OSP_NOTE and prov["N_by_stage"]["osp scans"] == [500]
+    assert flow.attrs["perturbation_note"] == osp_note(prov) and prov["N_by_stage"]["osp scans"] == [500]
     assert "sigma_a_star" not in flow
     # every passive point of the activity set is here, or replaced by an OSP-sweep run of the same state
     source = flow["source"].values.astype(str)

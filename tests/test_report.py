@@ -83,6 +83,9 @@ def test_demo_on_shipped_data_writes_every_figure_file_and_the_report(shipped_de
     assert "make_default_data build-osp" in text              # the commands that made the data
     assert "orthogonal superposition (OSP)" in text and "activity thickens" in text   # which perturbation, and why
     assert "g(osp_rate)" in text and "| osp_rate |" in text
+    # sigma_a* only in the set's own note, which is quoted (it says why the perturbation is not activity)
+    notes = text.index("\n## Notes\n")
+    assert "sigma_a*" not in text[:notes] and "sigma_a*" not in text[text.index("\n## Files\n"):]
     result = read_dataset(shipped_demo / "FIT.nc", "collapse_result")
     assert "stderr_bootstrap" in result
     assert json.loads(result.attrs["model"])["perturbation"] is not None
@@ -150,6 +153,49 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, reques
         assert sorted(float(k) for k in levels) == [0.0, 150.0]
     for level, cells in levels.items():
         assert float(cells[0]) == pytest.approx(phase["phi_J_at_largest_stress"][str(float(level))], rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def activity_and_osp_reports(tmp_path_factory):
+    """report.md of the shipped activity set, and of the same numbers relabelled as OSP scans."""
+    flow, label = load_flow_curves(shipped="activity")
+    osp = flow.rename({"sigma_a_star": "perturbation"})
+    osp.attrs["perturbation_name"] = "osp_rate"
+    osp["perturbation"].attrs["units"] = "1"
+    texts = []
+    for ds in (flow, osp):
+        out = tmp_path_factory.mktemp("report")
+        texts.append(make_report(ds, out, bootstrap=0, progress=False, grid=30, data_label=label).report_path.read_text())
+    return texts
+
+
+def test_the_report_names_the_perturbation_as_the_set_does(activity_and_osp_reports):
+    activity, osp = (text.splitlines() for text in activity_and_osp_reports)
+    # activity: sigma_a* in the fit formula, the phase table, the captions, the assumptions and the
+    # note that says why only sigma_a* = 0 is drawn (the activity thickens: no g)
+    for words in ("g(sigma_a*)/(phi0 - phi)", "phi_J(sigma* -> inf, sigma_a* = 0)", "| sigma_a* | phi_J at",
+                  "### Flow curves eta_r(sigma*) at sigma_a* = 0", "### eta_r against sigma_a* at fixed sigma*",
+                  "along each activity scan", "only the sigma_a* = 0 phase diagram is drawn"):
+        assert any(words in line for line in activity), words
+    # OSP: the same fit of the same numbers, so every line is the activity line with the name
+    # swapped, written so from the start (also the notes the report adds), apart from the time it
+    # was made and the data section's variable name; no line says sigma_a*
+    assert not any("sigma_a*" in line for line in osp)
+    assert len(osp) == len(activity)
+    differ = [(a, o) for a, o in zip(activity, osp) if not a.startswith("Made ")
+              and a.replace("sigma_a*", "osp_rate").replace("activity scan", "perturbation scan") != o]
+    assert len(differ) == 1, differ
+    assert differ[0][0].endswith("; sigma_a_star from 0 to 200") and differ[0][1].endswith("; perturbation from 0 to 200")
+
+
+def test_make_report_on_a_subset_of_the_synthetic_set(tmp_path):
+    # the file's provenance lists six phis, the fit has three: no comparison column, no error
+    flow, label = load_flow_curves(synthetic=True)
+    phis = np.unique(flow["phi"].values)
+    subset = flow.isel(point=np.flatnonzero(np.isin(flow["phi"].values, phis[::2])))
+    report = make_report(subset, tmp_path, bootstrap=0, progress=False, grid=30, data_label=label)
+    text = report.report_path.read_text()
+    assert len(report.fit.model.phis) == 3 and "| parameter |" in text and "used to make the data" not in text
 
 
 def test_make_report_returns_read_only_results(tmp_path):

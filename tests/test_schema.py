@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from data_schema import (COLLAPSE_RESULT, FLOW_CURVES, RUN, SCHEMAS, SchemaError, read_dataset,
+from data_schema import (COLLAPSE_RESULT, FLOW_CURVES, RUN, SCHEMAS, SchemaError, perturbation_label, read_dataset,
                          write_dataset)
+from data_schema.flow_curves import axis_label
 from data_schema import io as schema_io
 
 
@@ -84,6 +85,21 @@ def test_named_perturbation_needs_units_and_a_name():
     no_name.attrs.pop("perturbation_name")
     with pytest.raises(SchemaError, match="perturbation_name"):
         FLOW_CURVES.validate(no_name)
+
+
+def test_perturbation_label_names_the_perturbation_as_the_set_does(flow_curves):
+    data = {"phi": [0.5], "sigma": [3.0], "eta": [1.0], "perturbation": [2.0], "valid": [True], "source": ["a"]}
+    named = FLOW_CURVES.build(data, {"origin": "t", "created": "now", "perturbation_name": "acoustic_voltage"},
+                              variable_attrs={"perturbation": {"units": "V"}})
+    assert perturbation_label(named) == "acoustic_voltage"
+    assert axis_label(named, "perturbation") == "acoustic_voltage [V]"      # the axis label says the same
+    # a dataset with the variable but not its name (as a collapse result keeps it): the generic word
+    unnamed = named.copy()
+    unnamed.attrs.pop("perturbation_name")
+    assert perturbation_label(unnamed) == "perturbation" and axis_label(unnamed, "perturbation") == "perturbation [V]"
+    assert "sigma_a_star" in flow_curves and perturbation_label(flow_curves) == "sigma_a*"
+    passive = flow_curves.drop_vars("sigma_a_star")
+    assert perturbation_label(passive) is None and perturbation_label(passive, default="sigma_a*") == "sigma_a*"
 
 
 def test_wrong_units_dims_and_dtype_are_named(flow_curves):

@@ -60,7 +60,7 @@ def test_a_run_changed_without_changing_size_or_mtime_is_not_done(tmp_path):
     assert sweep_status(tmp_path) == {"pending": [changed.index], "done": [kept.index]}
     with pytest.warns(IncompleteSweepWarning, match=f"1 run file.*changed since the sweep wrote them.*points/{changed.id}"):
         ds = collect_runs(tmp_path)
-    assert list(ds["source"].values) == [f"points/{kept.id}/run.nc"]
+    assert list(ds["source"].values) == [f"{tmp_path.name}/points/{kept.id}/run.nc"]
     assert json.loads(ds.attrs["provenance"])["points_changed"] == [f"{tmp_path}/points/{changed.id}"]
     report = run_sweep(sweep, tmp_path, runner=ar1_runner, progress=False)
     assert [o.id for o in report.done] == [changed.id] and [o.id for o in report.skipped] == [kept.id]
@@ -75,7 +75,7 @@ def test_two_sweep_files_in_one_directory_keep_both_manifests(tmp_path):
     assert len(list((tmp_path / "manifests").glob("*.json"))) == 2
     assert len(list((tmp_path / "manifests").glob("*.toml"))) == 2
     ds = collect_runs(tmp_path)
-    want = [f"points/{p.id}/run.nc" for p in first.state_points() + second.state_points()]
+    want = [f"{tmp_path.name}/points/{p.id}/run.nc" for p in first.state_points() + second.state_points()]
     assert list(ds["source"].values) == want  # the first sweep's points first, none dropped
     again = run_sweep(first, tmp_path, runner=ar1_runner, progress=False)
     assert len(again.skipped) == 2 and len(list((tmp_path / "manifests").glob("*.json"))) == 2

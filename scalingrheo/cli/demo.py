@@ -56,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     from scalingrheo.cli.fitting import parameter_lines
     from scalingrheo.data import load_flow_curves, load_run
-    from scalingrheo.report import level_name, make_report, num
+    from data_schema import perturbation_label
+    from scalingrheo.report import make_report, num
 
     start = time.perf_counter()
     shipped = "synthetic" if args.synthetic else "activity" if args.activity else "default"
@@ -79,7 +80,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"Cardy: far exponent {num(-c.far.slope, 4)} +- {num(c.far.slope_stderr, 2)}, delta = {num(c.delta, 4)} +- "
           f"{num(c.delta_stderr, 2)} (x_c = {num(c.x_c, 4)})")
     d = report.phase_diagram
-    print(f"phase diagrams at {level_name(flow)} = {', '.join(num(s, 4) for s in d.sigma_a_star)}: phi0 = {num(d.phi0, 4)}, "
+    print(f"phase diagrams at {perturbation_label(flow, default='sigma_a*')} = {', '.join(num(s, 4) for s in d.sigma_a_star)}: phi0 = {num(d.phi0, 4)}, "
           f"phi_mu = {num(d.phi_mu, 4)}")
     for note in report.notes:
         print(f"note: {note}")

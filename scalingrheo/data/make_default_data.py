@@ -49,8 +49,8 @@ import xarray as xr
 from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
 from scalingrheo.importers.collect import collect_run, collect_runs, find_runs
 
-__all__ = ["ACTIVE_SIGMA_STAR", "OSP_NOTE", "SIGMA_A_STAR", "build_activity_flow_curves", "build_osp_flow_curves",
-           "f_r_for_sigma_star", "plan_activity"]
+__all__ = ["ACTIVE_SIGMA_STAR", "SIGMA_A_STAR", "build_activity_flow_curves", "build_osp_flow_curves",
+           "f_r_for_sigma_star", "osp_note", "plan_activity"]
 
 HERE = Path(__file__).parent
 SWEEPS = HERE / "sweeps"
@@ -72,13 +72,28 @@ OSP_COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/default_osp.toml -o scratch/default_sweep/osp --workers 2",
     "python -m scalingrheo.data.make_default_data build-osp scratch/default_sweep/osp",
 )
-#: Why the default set's perturbation is orthogonal superposition (stored in the set; the report prints it).
-OSP_NOTE = ("the perturbation of these data is orthogonal superposition (OSP), Gamma_dot = gamma_osp omega_osp / "
+def osp_note(provenance: dict) -> str:
+    """Why the default set's perturbation is orthogonal superposition, and at which N each stage ran.
+
+    Stored in the set as ``perturbation_note`` (the report prints it).
+
+    Parameters
+    ----------
+    provenance : dict
+        The set's provenance, as :func:`build_osp_flow_curves` writes it (its ``N_by_stage``:
+        the particle numbers of the passive flow curves and of the OSP scans).
+
+    Returns
+    -------
+    str
+    """
+    n = {stage: ", ".join(map(str, values)) for stage, values in provenance["N_by_stage"].items()}
+    return ("the perturbation of these data is orthogonal superposition (OSP), Gamma_dot = gamma_osp omega_osp / "
             "shear_rate, not activity: in our simulations of the model activity thickens (eta_r and n_fc rise with "
             "sigma_a* under every variant we tried; docs/validation.md section 4.5 and the activity set "
-            "flow_curves_activity.nc), while OSP dethickens (section 6), so g is fitted to OSP scans. The OSP scans "
-            "are at N = 500, the passive flow curves at N = 200; where both N ran the same state point the N = 500 "
-            "run is kept (the provenance attribute lists both)")
+            f"flow_curves_activity.nc), while OSP dethickens (section 6), so g is fitted to OSP scans. The OSP scans "
+            f"are at N = {n['osp scans']}, the passive flow curves at N = {n['passive flow curves']}; where both N ran "
+            f"the same state point the N = {n['osp scans']} run is kept (the provenance attribute lists both)")
 
 
 def f_r_for_sigma_star(sigma_star, eta_r, target: float, force_unit: float = 1.0) -> float:
@@ -274,9 +289,6 @@ def build_osp_flow_curves(osp_dirs, passive=None) -> xr.Dataset:
     """
     osp_dirs = list(osp_dirs)
     flow_osp, provenance = _collect_sweeps(osp_dirs, COMMANDS + OSP_COMMANDS)
-    if len(osp_dirs) == 1:      # collect names a lone directory's runs points/<id>/run.nc: say which sweep
-        prefix = Path(osp_dirs[0]).absolute().name + "/"
-        flow_osp["source"] = ("point", np.array([prefix + str(v) for v in flow_osp["source"].values], dtype=object))
     if flow_osp.attrs.get("perturbation_name") != "osp_rate":
         raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
@@ -319,7 +331,7 @@ def build_osp_flow_curves(osp_dirs, passive=None) -> xr.Dataset:
         "created": flow_osp.attrs["created"],
         "provenance": json.dumps(provenance),
         "perturbation_name": "osp_rate",
-        "perturbation_note": OSP_NOTE,
+        "perturbation_note": osp_note(provenance),
     }
     variable_attrs = {"perturbation": dict(flow_osp["perturbation"].attrs)}
     return FLOW_CURVES.build(data, attrs, variable_attrs=variable_attrs)

@@ -204,23 +204,24 @@ def find_runs(inputs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[t
 
     A sweep directory contributes the finished points of its manifests (:func:`sweep_points`:
     every sweep run into it, points whose run.nc still has its recorded checksum), in index
-    order, with the source ``points/<id>/run.nc``; a directory without a manifest contributes
-    every ``**/run.nc`` below it; a file is taken as it is. With several inputs, the sources of
-    a directory start with its name (``flow/points/<id>/run.nc``), so that they say which sweep
-    a point came from.
+    order; a directory without a manifest contributes every ``**/run.nc`` below it. The source
+    of a run in a directory is its path from the directory's parent, so it starts with the
+    directory's name as given (``osp/points/<id>/run.nc`` for ``scratch/osp``, a symbolic
+    link keeping its own name), one input or several: it says which sweep a point came from.
+    A file is taken as it is, its source the path given.
     """
-    items = _inputs(inputs)
-    return [run for item in items for run in _find(item, len(items) > 1)[0]]
+    return [run for item in _inputs(inputs) for run in _find(item)[0]]
 
 
 def _inputs(inputs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str | os.PathLike]:
     return [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
 
 
-def _find(item: str | os.PathLike, prefixed: bool) -> tuple[list[tuple[Path, str]], SweepPoints | None]:
+def _find(item: str | os.PathLike) -> tuple[list[tuple[Path, str]], SweepPoints | None]:
     path = Path(item)
-    prefix = f"{path.resolve().name}/" if prefixed else ""
     if path.is_dir():
+        name = Path(os.path.abspath(path)).name    # ".", "..", "osp/" named; a link by itself, not its target
+        prefix = f"{name}/" if name else ""
         if (path / "manifest.json").exists():
             points = sweep_points(path)
             return [(run, prefix + source) for run, source in points.current], points
@@ -370,7 +371,7 @@ def collect_runs(
     inputs = _inputs(inputs)
     found, sweeps = [], []
     for item in inputs:
-        runs_here, points = _find(item, len(inputs) > 1)
+        runs_here, points = _find(item)
         found += runs_here
         sweeps += [points] if points is not None else []
     if not found:
