@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -37,11 +38,14 @@ CLI = [sys.executable, "-c", "import sys; from scalingrheo.cli import main; sys.
 
 
 def strip(ds: xr.Dataset) -> xr.Dataset:
-    """A flow-curve set without the attributes that name the time and directory it was made in."""
+    """A flow-curve set without what names the time and directory it was made in (the attributes,
+    and the directory's name at the start of every source)."""
     out = ds.copy()
     for key in ("created", "provenance"):
         out.attrs.pop(key, None)
-    return out
+    source = out["source"].values.astype(str)
+    assert len({s.partition("/")[0] for s in source}) == 1, source     # one directory collected
+    return out.assign(source=out["source"].copy(data=np.array([s.partition("/")[2] for s in source], dtype=object)))
 
 
 def states(out_dir: Path) -> dict[str, str]:
