@@ -33,12 +33,20 @@ def le_shift_at(step, dt, shear_rate, box_length):
 
 
 @njit(cache=True)
+def osp_law(amplitude, omega, phase):
+    """The orthogonal superposition at phase omega_osp t: the z strain of the images
+    gamma_osp sin(omega_osp t) and its rate gamma_osp omega_osp cos(omega_osp t). The one place
+    of the law; :func:`osp_at` (from the step) and :func:`osp_strain` (from the strain) give it
+    their phase."""
+    return amplitude * math.sin(phase), amplitude * omega * math.cos(phase)
+
+
+@njit(cache=True)
 def osp_at(step, dt, amplitude, omega, box_length):
-    """Orthogonal superposition after ``step`` steps: the z offset of the image above the box,
-    ((gamma_osp sin(omega_osp t)) mod 1) · L (a), and the rate gamma_dot_z(t) = gamma_osp omega_osp cos(omega_osp t)."""
-    t = step * dt
-    strain_z = amplitude * math.sin(omega * t)
-    return (strain_z - math.floor(strain_z)) * box_length, amplitude * omega * math.cos(omega * t)
+    """Orthogonal superposition after ``step`` steps (t = step · dt): the z offset of the image
+    above the box, (strain_z mod 1) · L (a), and the rate gamma_dot_z(t) (:func:`osp_law`)."""
+    strain_z, rate_z = osp_law(amplitude, omega, omega * (step * dt))
+    return (strain_z - math.floor(strain_z)) * box_length, rate_z
 
 
 def set_osp_state(params: np.ndarray, flags: np.ndarray, step: int) -> None:
@@ -58,9 +66,10 @@ def set_step_offsets(params: np.ndarray, flags: np.ndarray, step: int) -> None:
 
 @njit(cache=True)
 def osp_strain(params, strain):
-    """The z strain of the images, gamma_osp sin(omega_osp t) at t = strain / shear_rate (0 without
+    """The z strain of the images (:func:`osp_law`) at t = strain / shear_rate (0 without
     orthogonal superposition): the z offset of the image n_y boxes up is n_y times it, times L."""
-    return params[0].osp_amplitude * math.sin(params[0].osp_omega * strain / params[0].shear_rate)
+    p = params[0]
+    return osp_law(p.osp_amplitude, p.osp_omega, p.osp_omega * strain / p.shear_rate)[0]
 
 
 @njit(cache=True)
