@@ -1,0 +1,253 @@
+"""CPU time to an eta_r with a 5 % standard error, per numerical setting, against LAMMPS (run on demand).
+
+    python benchmarks/bench_time_to_accuracy.py run [--N 1000] [--strain 2.5] [--scenes inf high low]
+                                                    [--settings st0.1 st0.01 st0.03] [--out scratch/tta]
+    python -m benchmarks.bench_time_to_accuracy lammps [--N 1000] [--strain 0.01] [--out scratch/tta]
+    python benchmarks/bench_time_to_accuracy.py report [--out scratch/tta] [--target 0.05]
+
+The scene is the one of the simulator benchmark against LAMMPS (docs/benchmarks/lammps.md): phi = 0.56,
+radii a and 1.4 a, mu_p = 1, passive, one packing (seed 1). Three stress levels, set by the repulsion
+f_r (sigma* is an outcome of a rate-controlled run; ``report`` prints the sigma* reached):
+
+* ``low``  f_r = 800: the frictionless branch, sigma* ~ 0.04;
+* ``high`` f_r = 90: the thickened branch, sigma* ~ 7;
+* ``inf``  f_r = 0: sigma* = inf.
+
+``run`` shears each (scene, setting) for ``--strain`` from the packing, checkpointed (a killed run
+resumes where it stopped; rerunning skips what is done), and stores the run dataset and the CPU
+seconds of the process that advanced it (``time.process_time``; compilation is taken out by a warm-up
+run first). A setting is a Stokes number and a k_n (``SETTINGS``): at St = 0.01 with the default rules these are
+the package's defaults; a larger St gives a larger step and, through the default stiffness rule,
+softer contacts, so its bias is measured against St = 0.01 on the same scene.
+
+``report`` takes the steady part of each run (MSER-5 transient, blocked standard error, as a
+sweep does; ``scalingrheo.steady``) and derives
+
+* CPU per strain unit;
+* the strain a run needs for a standard error of ``--target`` of eta_r: transient + window
+  (stderr / (target eta_r))^2, since the variance of a mean falls as 1/strain;
+* the CPU time to that error bar;
+* the bias of each setting against St = 0.01 on the same scene, with its combined standard error.
+
+``lammps`` times LAMMPS (``lmp`` from the Debian package, one core) on the sigma* = inf scene for a
+short window at the dt of each setting, and our inertial integrator on the same window, one after the
+other in one process: the cost per strain side by side at equal settings. LAMMPS cannot run the
+finite-sigma* scenes with our repulsion (``yukawa/colloid`` grows into overlap, ours is capped), so
+its cost there is taken from the sigma* = inf scene, which has one pair style fewer and so is a
+lower bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from scalingrheo.steady import steady_state_of_run
+from simulator import SimulationConfig, simulate
+from simulator.checkpoint import load_checkpoint
+
+PHI = 0.56
+SCENES = {"low": 800.0, "high": 90.0, "inf": 0.0}
+"""f_r of each stress level (sigma* ~ 0.04, ~7, inf at phi = 0.56, N >= 500)."""
+K_N_REFERENCE = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0).normal_stiffness
+"""The default k_n at St = 0.01 (4.16e7): the free stiffness of the lubrication-limited step."""
+SETTINGS = {
+    "st0.01": {"stokes_number": 0.01}, "st0.03": {"stokes_number": 0.03}, "st0.1": {"stokes_number": 0.1},
+    "st0.03stiff": {"stokes_number": 0.03, "k_n": K_N_REFERENCE},
+    "st0.1stiff": {"stokes_number": 0.1, "k_n": K_N_REFERENCE},
+    "od": {"integrator": "overdamped", "stokes_number": 0.0},
+}
+"""The numerical settings (SimulationConfig fields) compared. ``st*``: the inertial integrator at that
+Stokes number; without ``k_n`` the package's default rule sets it, which softens the contacts as St
+grows (the free stiffness scales as 1/St) down to the stress rule; the ``stiff`` settings keep the
+St = 0.01 contacts, so that inertia and softness can be told apart. dt follows the default rule (the
+smallest explicit limit). ``od``: the overdamped integrator (St = 0, the limit the inertial runs
+approach), with its default k_n (the same contacts as St = 0.01) and adaptive substeps."""
+REFERENCE = "st0.01"
+"""The package's default, against which the bias of the other settings is measured."""
+
+
+def config_for(scene: str, setting: str, N: int, strain: float, seed: int = 1,
+               sample_every: float = 0.01) -> SimulationConfig:
+    return SimulationConfig(phi=PHI, N=N, f_r=SCENES[scene], mu_p=1.0, seed=seed, strain=strain,
+                            sample_every=sample_every, **SETTINGS[setting],
+                            checkpoint_every=max(0.1, sample_every))
+
+
+def _cpu_of_children() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _warm_up(settings) -> None:
+    """Compile (or load from the cache) the kernels of these settings, so that no timed run pays for it."""
+    for integrator in sorted({SETTINGS[s].get("integrator", "inertial") for s in settings}):
+        for f_r in (0.0, 90.0):
+            simulate(SimulationConfig(phi=0.5, N=40, f_r=f_r, mu_p=1.0, strain=0.01, sample_every=0.01,
+                                      integrator=integrator, stokes_number=0.0 if integrator == "overdamped" else 0.01),
+                     progress=False)
+
+
+def run(args) -> None:
+    args.out.mkdir(parents=True, exist_ok=True)
+    _warm_up(args.settings)
+    for scene in args.scenes:
+        for setting in args.settings:
+            name = f"{scene}_{setting}_N{args.N}"
+            done, ckpt, log = args.out / f"{name}.nc", args.out / f"{name}.ckpt.npz", args.out / f"{name}.cpu.jsonl"
+            if done.exists():
+                print(f"{name}: done already", flush=True)
+                continue
+            config = config_for(scene, setting, args.N, args.strain)
+            start_strain = 0.0
+            if ckpt.exists():
+                _, series = load_checkpoint(ckpt, config)
+                start_strain = len(series["strain"]) * config.sample_every
+            print(f"{name}: dt = {config.time_step:.3g}, k_n = {config.normal_stiffness:.3g}, "
+                  f"from strain {start_strain:g} to {args.strain:g}", flush=True)
+            cpu0, wall0 = time.process_time(), time.perf_counter()
+            ds = simulate(config, checkpoint_path=ckpt, progress=not args.no_progress)
+            record = {"strain_from": start_strain, "strain_to": args.strain, "cpu": time.process_time() - cpu0,
+                      "wall": time.perf_counter() - wall0}
+            with log.open("a") as fh:
+                fh.write(json.dumps(record) + "\n")
+            ds.to_netcdf(done)
+            ckpt.unlink(missing_ok=True)
+            print(f"{name}: {record['cpu'] / (args.strain - start_strain):.1f} CPU s per strain", flush=True)
+
+
+def _cpu_per_strain(log: Path) -> float:
+    """CPU seconds per strain of the invocations that completed (a killed one left no record)."""
+    records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    return sum(r["cpu"] for r in records) / sum(r["strain_to"] - r["strain_from"] for r in records)
+
+
+def summarise(out: Path, target: float) -> list[dict]:
+    rows = []
+    for path in sorted(out.glob("*_N*.nc")):
+        name = path.name[:-len(".nc")]
+        scene, setting, n_label = name.split("_")
+        ds = xr.load_dataset(path)
+        steady = steady_state_of_run(ds, ("eta_r", "n_fc", "sigma_star"), warn=False)
+        eta = steady["eta_r"]
+        window = float(ds.strain.values[-1]) - eta.discard_strain
+        strain_needed = eta.discard_strain + window * (eta.stderr / (target * eta.mean)) ** 2
+        cpu = _cpu_per_strain(out / f"{name}.cpu.jsonl")
+        rows.append({"scene": scene, "setting": setting, "N": int(n_label[1:]), "St": SETTINGS[setting]["stokes_number"],
+                     "dt": float(ds.attrs["dt"]) if ds.attrs.get("integrator") == "inertial" else np.nan, "k_n": float(ds.attrs.get("k_n", np.nan)),
+                     "strain": float(ds.strain.values[-1]), "discard": eta.discard_strain, "eta_r": eta.mean,
+                     "eta_r_err": eta.stderr, "n_blocks": eta.n_blocks, "n_fc": steady["n_fc"].mean,
+                     "n_fc_err": steady["n_fc"].stderr, "sigma_star": steady["sigma_star"].mean,
+                     "cpu_per_strain": cpu, "strain_needed": strain_needed, "cpu_needed": cpu * strain_needed,
+                     "max_overlap": float(np.nanmax(ds["max_overlap"].values)) if "max_overlap" in ds else np.nan})
+    reference = {(r["scene"], r["N"]): r for r in rows if r["setting"] == REFERENCE}
+    for r in rows:
+        ref = reference.get((r["scene"], r["N"]))
+        if ref is None:
+            r["bias"] = r["bias_err"] = np.nan
+            continue
+        r["bias"] = r["eta_r"] / ref["eta_r"] - 1.0
+        r["bias_err"] = float(np.hypot(r["eta_r_err"], ref["eta_r_err"] * r["eta_r"] / ref["eta_r"]) / ref["eta_r"])
+    return rows
+
+
+def report(args) -> None:
+    rows = summarise(args.out, args.target)
+    lammps = [json.loads(line) for line in (args.out / "lammps.jsonl").read_text().splitlines()] \
+        if (args.out / "lammps.jsonl").exists() else []
+    print(f"| scene | setting | N | dt | k_n | strain | sigma* | eta_r | n_fc | max overlap | bias vs St 0.01 | "
+          f"CPU s / strain | strain to {args.target:.0%} | CPU s to {args.target:.0%} |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in sorted(rows, key=lambda r: (r["scene"], r["N"], r["St"], r["setting"])):
+        bias = "reference" if r["setting"] == REFERENCE else (
+            "n/a" if np.isnan(r["bias"]) else f"{r['bias']:+.1%} ± {r['bias_err']:.1%}")
+        print(f"| {r['scene']} | {r['setting']} | {r['N']} | {r['dt']:.3g} | {r['k_n']:.3g} | {r['strain']:g} "
+              f"(transient {r['discard']:.2f}) | {r['sigma_star']:.3g} | {r['eta_r']:.4g} ± {r['eta_r_err']:.2g} "
+              f"({r['n_blocks']} blocks) | {r['n_fc']:.3g} ± {r['n_fc_err']:.2g} | {r['max_overlap']:.3g} | {bias} | "
+              f"{r['cpu_per_strain']:.1f} | {r['strain_needed']:.3g} | {r['cpu_needed']:.3g} |")
+    for entry in lammps:
+        print(f"\nLAMMPS, N = {entry['N']}, St = {entry['St']:g}, dt = {entry['dt']:.3g}, {entry['strain']:g} strain: "
+              f"{entry['lammps_cpu_per_strain']:.1f} CPU s per strain; ours (inertial, same window) "
+              f"{entry['ours_cpu_per_strain']:.1f}: ratio {entry['lammps_cpu_per_strain'] / entry['ours_cpu_per_strain']:.2f}")
+    best_ratios(rows, lammps, args.target)
+
+
+def best_ratios(rows: list[dict], lammps: list[dict], target: float) -> None:
+    """Per scene: the cheapest setting whose bias is below the target error bar, against LAMMPS at St = 0.01."""
+    lammps_ref = {e["N"]: e["lammps_cpu_per_strain"] for e in lammps if e.get("setting", REFERENCE) == REFERENCE}
+    print(f"\nPer scene, the cheapest setting whose |bias| + its standard error stays below {target:.0%}:")
+    for scene in SCENES:
+        for N in sorted({r["N"] for r in rows if r["scene"] == scene}):
+            mine = [r for r in rows if r["scene"] == scene and r["N"] == N]
+            ok = [r for r in mine if r["setting"] == REFERENCE
+                  or (np.isfinite(r["bias"]) and abs(r["bias"]) + r["bias_err"] < target)]
+            if not ok:
+                continue
+            best = min(ok, key=lambda r: r["cpu_needed"])
+            ref = next((r for r in mine if r["setting"] == REFERENCE), None)
+            line = f"  {scene}, N = {N}: {best['setting']} ({best['cpu_needed']:.3g} CPU s to {target:.0%})"
+            if N in lammps_ref and ref is not None:
+                lammps_cpu = lammps_ref[N] * ref["strain_needed"]
+                line += (f"; LAMMPS at St 0.01 for the strain the St 0.01 run needs: {lammps_cpu:.3g} CPU s, "
+                         f"ratio {lammps_cpu / best['cpu_needed']:.1f}")
+            print(line)
+
+
+def run_lammps_side_by_side(args) -> None:
+    """LAMMPS and ours on the sigma* = inf scene, short window, at the dt of each setting."""
+    from benchmarks.lammps.bench_lammps import run_lammps
+    from simulator import make_packing
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    _warm_up(args.settings)
+    for setting in args.settings:
+        if SETTINGS[setting].get("integrator", "inertial") != "inertial":
+            raise SystemExit(f"lammps: {setting} is not an inertial setting; LAMMPS integrates inertial dynamics")
+        config = config_for("inf", setting, args.N, args.strain, sample_every=args.strain / 5)
+        packing = make_packing(config.N, config.phi, seed=config.seed, radius_ratio=config.radius_ratio)
+        steps = config.steps_per_sample * config.n_samples
+        workdir = args.out / f"lammps_{setting}_N{args.N}"
+        workdir.mkdir(parents=True, exist_ok=True)
+        cpu0 = _cpu_of_children()
+        lmp = run_lammps(workdir, config, packing, steps, config.steps_per_sample)
+        lammps_cpu = _cpu_of_children() - cpu0
+        cpu0 = time.process_time()
+        simulate(config, progress=False)
+        ours_cpu = time.process_time() - cpu0
+        entry = {"N": args.N, "St": SETTINGS[setting]["stokes_number"], "setting": setting, "dt": config.time_step, "k_n": config.normal_stiffness,
+                 "strain": args.strain, "steps": steps, "lammps_cpu": lammps_cpu, "lammps_loop": lmp["loop_time"],
+                 "lammps_cpu_per_strain": lammps_cpu / args.strain, "ours_cpu": ours_cpu,
+                 "ours_cpu_per_strain": ours_cpu / args.strain, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+        with (args.out / "lammps.jsonl").open("a") as fh:
+            fh.write(json.dumps(entry) + "\n")
+        print(f"St {entry['St']:g}: LAMMPS {entry['lammps_cpu_per_strain']:.1f}, ours {entry['ours_cpu_per_strain']:.1f} "
+              f"CPU s per strain (ratio {lammps_cpu / ours_cpu:.2f})", flush=True)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in ("run", "lammps", "report"):
+        p = sub.add_parser(name)
+        p.add_argument("--out", type=Path, default=Path("scratch/tta"))
+        p.add_argument("--N", type=int, default=1000)
+        p.add_argument("--settings", nargs="+", default=["st0.1", "st0.01", "st0.03"], choices=list(SETTINGS))
+        p.add_argument("--target", type=float, default=0.05, help="relative standard error aimed at")
+    sub.choices["run"].add_argument("--strain", type=float, default=2.5)
+    sub.choices["run"].add_argument("--scenes", nargs="+", default=["inf", "high", "low"], choices=list(SCENES))
+    sub.choices["run"].add_argument("--no-progress", action="store_true")
+    sub.choices["lammps"].add_argument("--strain", type=float, default=0.01)
+    args = parser.parse_args(argv)
+    {"run": run, "lammps": run_lammps_side_by_side, "report": report}[args.command](args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
