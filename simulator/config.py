@@ -336,6 +336,10 @@ class SimulationConfig:
         * the stress rule, force_scale / (OVERLAP_TARGET a): stiffness scales with the stress;
         * the free stiffness, FREE_STIFFNESS_MARGIN 0.5 m (DT_SPRING / lubrication_time_step)^2:
           the stiffest spring the lubrication-limited explicit step resolves (4e7 at St = 0.01).
+          It scales as 1/St; above St = REFERENCE_STOKES_NUMBER it is held at its value there, so
+          that a larger St buys a larger step but never softer contacts: at phi = 0.56, N = 1000 the
+          1/St rule's softer contacts raised eta_r by 36-46 % at St = 0.03 on the frictional branch,
+          the St = 0.01 contacts at St = 0.03 by 6 +- 10 % (docs/benchmarks/time_to_accuracy.md).
           An overdamped run has no such step and takes the inertial default at
           St = REFERENCE_STOKES_NUMBER, so that both integrators model the same contacts.
         """
@@ -347,6 +351,8 @@ class SimulationConfig:
             # phi = 0.56 and large sigma*, where soft contacts inflate eta_r (docs/validation.md 3.3).
             return self.replace(integrator="inertial", stokes_number=REFERENCE_STOKES_NUMBER).normal_stiffness
         free = FREE_STIFFNESS_MARGIN * 0.5 * self.small_mass * (DT_SPRING / self.lubrication_time_step) ** 2
+        if self.stokes_number > REFERENCE_STOKES_NUMBER:    # never softer than the contacts at St = 0.01
+            free = max(free, self.replace(stokes_number=REFERENCE_STOKES_NUMBER).normal_stiffness)
         return max(self.force_scale / (OVERLAP_TARGET * self.a), free)
 
     @property

@@ -263,6 +263,26 @@ def test_a_time_step_above_the_stability_limit_stops_the_run_early(multiple):
     assert strain < config.sample_every
 
 
+@pytest.mark.parametrize("phi, f_r", [(0.56, 0.0), (0.56, 90.0), (0.45, 800.0)])
+def test_a_larger_stokes_number_buys_a_larger_step_but_never_softer_default_contacts(phi, f_r):
+    # The free stiffness of the explicit step scales as 1/St; above St = 0.01 the default holds the
+    # St = 0.01 contacts, because softer ones inflate eta_r on the frictional branch (+36-46 % at
+    # St = 0.03, N = 1000, docs/benchmarks/time_to_accuracy.md).
+    reference = SimulationConfig(phi=phi, N=100, f_r=f_r, stokes_number=0.01)
+    previous_dt = reference.max_time_step
+    for st in (0.02, 0.03, 0.1, 1.0):
+        config = reference.replace(stokes_number=st)
+        assert config.normal_stiffness >= reference.normal_stiffness
+        assert config.max_time_step > previous_dt          # still cheaper per strain
+        # the spring limit at these contacts now bounds dt: 0.1 sqrt(m_red / k_n)
+        assert config.max_time_step <= 0.1 * math.sqrt(0.5 * config.small_mass / config.normal_stiffness) * (1 + 1e-12)
+        previous_dt = config.max_time_step
+    # below St = 0.01 the free stiffness grows as 1/St (it costs nothing: the lubrication limit binds)
+    small = reference.replace(stokes_number=0.005)
+    assert small.normal_stiffness == pytest.approx(2 * reference.normal_stiffness, rel=1e-9) \
+        or small.normal_stiffness == pytest.approx(small.force_scale / 0.001, rel=1e-9)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_the_default_time_step_does_not_trip_the_instability_check(seed):
     ds = simulate(SimulationConfig(**DENSE, seed=seed), progress=False)
