@@ -180,23 +180,32 @@ def report(args) -> None:
 
 
 def best_ratios(rows: list[dict], lammps: list[dict], target: float) -> None:
-    """Per scene: the cheapest setting whose bias is below the target error bar, against LAMMPS at St = 0.01."""
-    lammps_ref = {e["N"]: e["lammps_cpu_per_strain"] for e in lammps if e.get("setting", REFERENCE) == REFERENCE}
-    print(f"\nPer scene, the cheapest setting whose |bias| + its standard error stays below {target:.0%}:")
+    """Per scene: the cheapest setting whose bias is below the target error bar, against LAMMPS at St = 0.01.
+
+    LAMMPS's CPU per strain is our St = 0.01 run's (long, steady) times the LAMMPS / ours ratio of
+    the side-by-side window at St = 0.01: the window is short and shares the machine with other runs,
+    so its ratio is the measurement, not its absolute seconds.
+    """
+    ratio = {e["N"]: e["lammps_cpu_per_strain"] / e["ours_cpu_per_strain"] for e in lammps
+             if e.get("setting", REFERENCE) == REFERENCE}
+    print(f"\nPer scene, the cheapest setting whose |bias| + its standard error stays below {target:.0%}, and the "
+          f"cheapest of any bias (LAMMPS at St 0.01: our St 0.01 CPU per strain x the side-by-side ratio, for the "
+          f"strain the St 0.01 run needs):")
     for scene in SCENES:
         for N in sorted({r["N"] for r in rows if r["scene"] == scene}):
             mine = [r for r in rows if r["scene"] == scene and r["N"] == N]
-            ok = [r for r in mine if r["setting"] == REFERENCE
-                  or (np.isfinite(r["bias"]) and abs(r["bias"]) + r["bias_err"] < target)]
-            if not ok:
-                continue
-            best = min(ok, key=lambda r: r["cpu_needed"])
             ref = next((r for r in mine if r["setting"] == REFERENCE), None)
+            if ref is None:
+                continue
+            ok = [r for r in mine if r is ref or (np.isfinite(r["bias"]) and abs(r["bias"]) + r["bias_err"] < target)]
+            best = min(ok, key=lambda r: r["cpu_needed"])
+            cheapest = min(mine, key=lambda r: r["cpu_needed"])
             line = f"  {scene}, N = {N}: {best['setting']} ({best['cpu_needed']:.3g} CPU s to {target:.0%})"
-            if N in lammps_ref and ref is not None:
-                lammps_cpu = lammps_ref[N] * ref["strain_needed"]
-                line += (f"; LAMMPS at St 0.01 for the strain the St 0.01 run needs: {lammps_cpu:.3g} CPU s, "
-                         f"ratio {lammps_cpu / best['cpu_needed']:.1f}")
+            if cheapest is not best:
+                line += f"; cheapest {cheapest['setting']} ({cheapest['cpu_needed']:.3g} s, bias {cheapest['bias']:+.0%})"
+            if N in ratio:
+                lammps_cpu = ratio[N] * ref["cpu_per_strain"] * ref["strain_needed"]
+                line += f"; LAMMPS {lammps_cpu:.3g} CPU s, ratio {lammps_cpu / best['cpu_needed']:.1f}"
             print(line)
 
 

@@ -338,8 +338,9 @@ class SimulationConfig:
           the stiffest spring the lubrication-limited explicit step resolves (4e7 at St = 0.01).
           It scales as 1/St; above St = REFERENCE_STOKES_NUMBER it is held at its value there, so
           that a larger St buys a larger step but never softer contacts: at phi = 0.56, N = 1000 the
-          1/St rule's softer contacts raised eta_r by 36-46 % at St = 0.03 on the frictional branch,
-          the St = 0.01 contacts at St = 0.03 by 6 +- 10 % (docs/benchmarks/time_to_accuracy.md).
+          1/St rule's softer contacts raised eta_r by 36-47 % at St = 0.03 on the frictional branch,
+          the St = 0.01 contacts at St = 0.03 by 6 +- 10 % (sigma* = inf) and 16 +- 12 % (sigma* ~ 5)
+          (docs/benchmarks/time_to_accuracy.md).
           An overdamped run has no such step and takes the inertial default at
           St = REFERENCE_STOKES_NUMBER, so that both integrators model the same contacts.
         """

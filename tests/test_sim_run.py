@@ -266,7 +266,7 @@ def test_a_time_step_above_the_stability_limit_stops_the_run_early(multiple):
 @pytest.mark.parametrize("phi, f_r", [(0.56, 0.0), (0.56, 90.0), (0.45, 800.0)])
 def test_a_larger_stokes_number_buys_a_larger_step_but_never_softer_default_contacts(phi, f_r):
     # The free stiffness of the explicit step scales as 1/St; above St = 0.01 the default holds the
-    # St = 0.01 contacts, because softer ones inflate eta_r on the frictional branch (+36-46 % at
+    # St = 0.01 contacts, because softer ones inflate eta_r on the frictional branch (+36-47 % at
     # St = 0.03, N = 1000, docs/benchmarks/time_to_accuracy.md).
     reference = SimulationConfig(phi=phi, N=100, f_r=f_r, stokes_number=0.01)
     previous_dt = reference.max_time_step
