@@ -58,18 +58,27 @@ SCENES = {"low": 800.0, "high": 90.0, "inf": 0.0}
 """f_r of each stress level (sigma* ~ 0.04, ~7, inf at phi = 0.56, N >= 500)."""
 K_N_REFERENCE = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0).normal_stiffness
 """The default k_n at St = 0.01 (4.16e7): the free stiffness of the lubrication-limited step."""
+def _soft_k_n(stokes_number: float) -> float:
+    """k_n of the default rule before 2026-12-17, whose free stiffness fell as 1/St above St = 0.01:
+    max(stress rule, 4.16e7 x 0.01 / St) (1.39e7 at St = 0.03, 1.03e7 at 0.1 for these scenes)."""
+    stress_rule = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0, stokes_number=1.0).force_scale / 0.001
+    return max(stress_rule, K_N_REFERENCE * 0.01 / stokes_number)
+
+
 SETTINGS = {
-    "st0.01": {"stokes_number": 0.01}, "st0.03": {"stokes_number": 0.03}, "st0.1": {"stokes_number": 0.1},
+    "st0.01": {"stokes_number": 0.01}, "st0.03": {"stokes_number": 0.03, "k_n": _soft_k_n(0.03)},
+    "st0.1": {"stokes_number": 0.1, "k_n": _soft_k_n(0.1)},
     "st0.03stiff": {"stokes_number": 0.03, "k_n": K_N_REFERENCE},
     "st0.1stiff": {"stokes_number": 0.1, "k_n": K_N_REFERENCE},
     "od": {"integrator": "overdamped", "stokes_number": 0.0},
 }
 """The numerical settings (SimulationConfig fields) compared. ``st*``: the inertial integrator at that
-Stokes number; without ``k_n`` the package's default rule sets it, which softens the contacts as St
-grows (the free stiffness scales as 1/St) down to the stress rule; the ``stiff`` settings keep the
-St = 0.01 contacts, so that inertia and softness can be told apart. dt follows the default rule (the
-smallest explicit limit). ``od``: the overdamped integrator (St = 0, the limit the inertial runs
-approach), with its default k_n (the same contacts as St = 0.01) and adaptive substeps."""
+Stokes number. ``st0.03`` and ``st0.1`` have the contacts of the default rule as it was (the free
+stiffness fell as 1/St: softer contacts at larger St); the ``stiff`` settings keep the St = 0.01
+contacts, which is what the default rule now does above St = 0.01, so that inertia and softness can
+be told apart. dt follows the default rule (the smallest explicit limit). ``od``: the overdamped
+integrator (St = 0, the limit the inertial runs approach), with its default k_n (the same contacts
+as St = 0.01) and adaptive substeps."""
 REFERENCE = "st0.01"
 """The package's default, against which the bias of the other settings is measured."""
 
