@@ -52,6 +52,7 @@ import xarray as xr
 from scalingrheo.steady import steady_state_of_run
 from simulator import SimulationConfig, simulate
 from simulator.checkpoint import load_checkpoint
+from simulator.config import OVERLAP_TARGET, REFERENCE_STOKES_NUMBER
 
 PHI = 0.56
 SCENES = {"low": 800.0, "high": 90.0, "inf": 0.0}
@@ -61,8 +62,8 @@ K_N_REFERENCE = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0).normal_stiff
 def _soft_k_n(stokes_number: float) -> float:
     """k_n of the default rule before 2026-12-17, whose free stiffness fell as 1/St above St = 0.01:
     max(stress rule, 4.16e7 x 0.01 / St) (1.39e7 at St = 0.03, 1.03e7 at 0.1 for these scenes)."""
-    stress_rule = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0, stokes_number=1.0).force_scale / 0.001
-    return max(stress_rule, K_N_REFERENCE * 0.01 / stokes_number)
+    stress_rule = SimulationConfig(phi=PHI, N=100, f_r=0.0, mu_p=1.0).force_scale / OVERLAP_TARGET
+    return max(stress_rule, K_N_REFERENCE * REFERENCE_STOKES_NUMBER / stokes_number)
 
 
 SETTINGS = {
