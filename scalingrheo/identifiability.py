@@ -542,6 +542,8 @@ class Calibration:
     default_levels : dict
         The levels they replace (:func:`rise_levels`).
     seed : int
+    starts : int
+        Starts of each replicate's free refit besides the generating values (the fit's multistart).
     """
 
     replicates: int
@@ -550,14 +552,17 @@ class Calibration:
     levels_95_range: dict
     default_levels: dict
     seed: int
+    starts: int = 0
 
     def to_json(self) -> dict:
         return {"replicates": self.replicates, "used": self.used, "levels": self.levels,
-                "levels_95_range": self.levels_95_range, "default_levels": self.default_levels, "seed": self.seed}
+                "levels_95_range": self.levels_95_range, "default_levels": self.default_levels, "seed": self.seed,
+                "starts": self.starts}
 
 
 def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: float, names: list[str],
-                     replicates: int, seed: int = 0) -> Calibration:
+                     replicates: int, seed: int = 0,
+                     starts: list[tuple[str, np.ndarray]] | None = None) -> Calibration:
     """Levels of the profile intervals from a parametric bootstrap of the profile statistic.
 
     Each of ``replicates`` synthetic data sets is the best-fit model ``theta`` plus Gaussian noise
@@ -566,6 +571,14 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     with that parameter held at its generating value; the statistic is the rise of the chi-square
     between the two (over the replicate's own reduced chi-square when the scale is estimated, as
     for the data). Its 68.27 % and 95 % quantiles (times ``scale``) are that parameter's levels.
+
+    The free refit of a replicate searches as the fit of the data did: from the generating values
+    and from every start of ``starts`` (the fit's multistart starts and the other minima it found),
+    keeping the lowest; each held refit starts from the generating values and from that lowest
+    free optimum with the held parameter put back at its generating value. A replicate whose
+    lowest minimum lies in another valley than the generating values then counts with the whole
+    rise between the valleys, as a fit of real data that lands in another valley does. Without
+    ``starts`` the refits start at the generating values only (a replicate never leaves their valley).
     For a linear model with Gaussian errors the statistic is exactly chi-square(1) (absolute error
     bars) or F(1, n - p) (estimated scale), the levels of :func:`rise_levels`; a nonlinear fit of
     few curves has a wider distribution, and its intervals then need higher levels to cover.
@@ -581,8 +594,11 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     names : list of str
         Parameters to calibrate.
     replicates : int
-        Synthetic data sets (cost: 1 + len(names) refits each, started at the generating values).
+        Synthetic data sets (cost: 1 + len(names) refits each, started at the generating values;
+        with ``starts`` len(starts) + 2 len(names) more).
     seed : int
+    starts : list of (label, theta), optional
+        Where the free refits of every replicate also start (the multistart of the fit).
 
     Returns
     -------
@@ -598,11 +614,21 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     for k in range(int(replicates)):
         rep = dataclasses.replace(problem, d=dataclasses.replace(d, y=predicted + sd * rng.standard_normal(n_data)))
         t_free, c_free, _ = rep.solve(theta, rep.vary, max_nfev=CALIBRATION_MAX_NFEV, tol=CALIBRATION_TOL)
+        for _, start in starts or ():
+            t, c, _ = rep.solve(start, rep.vary, max_nfev=CALIBRATION_MAX_NFEV, tol=CALIBRATION_TOL)
+            if c < c_free:
+                t_free, c_free = t, c
         held = []
         for j in cols:
             free = rep.vary.copy()
             free[j] = False
             t, c, _ = rep.solve(theta, free, max_nfev=CALIBRATION_MAX_NFEV, tol=CALIBRATION_TOL)
+            if starts:
+                other = t_free.copy()
+                other[j] = theta[j]
+                t2, c2, _ = rep.solve(other, free, max_nfev=CALIBRATION_MAX_NFEV, tol=CALIBRATION_TOL)
+                if c2 < c:
+                    t, c = t2, c2
             held.append((c, t))
         c_held = np.array([c for c, _ in held])
         if c_held.size and np.nanmin(c_held) < c_free:
@@ -627,7 +653,8 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
             levels[n] = {key: float(scale * np.quantile(col, p)) for key, p in q.items()}
             ranks = np.clip(np.round([0.95 * used - half, 0.95 * used + half]).astype(int) - 1, 0, used - 1)
             ranges[n] = [float(scale * col[r]) for r in ranks]
-    return Calibration(int(replicates), used, levels, ranges, rise_levels(scale, problem.dof), int(seed))
+    return Calibration(int(replicates), used, levels, ranges, rise_levels(scale, problem.dof), int(seed),
+                       len(starts or ()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -934,7 +961,8 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
     if calibrate:
         chosen = [n for n in (calibrate_names if calibrate_names is not None else list(profiles))
                   if n in profiles and profiles[n].verdict == "determined"]
-        calibration = calibrate_levels(problem, theta, chi2, scale, chosen, int(calibrate), seed)
+        searched = [(label, t) for label, t in starts] + [(m.start, m.theta) for m in minima[1:]]
+        calibration = calibrate_levels(problem, theta, chi2, scale, chosen, int(calibrate), seed, starts=searched)
         if calibration.levels:
             redo = profile_parameters(problem, theta, chi2, scale, list(calibration.levels), levels=calibration.levels)
             profiles.update(with_branches(redo, calibration.levels))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -489,6 +490,27 @@ def _phase_section(diagram, level: str) -> list[str]:
             _table([level, f"phi_J at sigma* = {top}"] + [f"share: {c}" for c in fractions.columns], rows)]
 
 
+_CROSSOVER_NAMES = {"ramaswamy": "the Ramaswamy crossover", "asymptote": "the near-x_c asymptote",
+                    "wyart_cates": "the Wyart-Cates form"}
+
+
+def _assumed_forms(model, level: str) -> str:
+    """The forms the fit used, in words, from the fit's own pieces (the perturbation named as the data name it)."""
+    pieces = model.pieces
+    crossover = f"{_CROSSOVER_NAMES.get(model.crossover, model.crossover)} ({pieces['crossover'].formula})"
+    if model.anisotropy == "per_phi":
+        anisotropy = "C(phi) free per volume fraction (no parametric form" + (
+            f"; smoothness penalty lambda = {num(model.smoothness)})" if model.smoothness > 0 else ")")
+    else:
+        anisotropy = pieces["anisotropy"].formula
+    if model.perturbation is None:
+        perturbation = "no perturbation fitted (g = 1)"
+    else:
+        formula = re.sub(r"\bsigma_a\b(?![_0-9])", level, pieces["perturbation"].formula)
+        perturbation = re.sub(r"\bP\b", level, formula)
+    return f"{crossover}; {anisotropy}; {pieces['onset'].formula}; {perturbation}"
+
+
 def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, files, base: Path, notes,
                     run=None, run_label=None) -> str:
     """The text of ``report.md``: data, fit table, quality, Cardy, phase diagrams, figures, assumptions.
@@ -520,8 +542,7 @@ def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, 
             caption += f" (run {run_label or run.attrs.get('code_version', '')}: phi = {num(run.attrs['phi'], 4)}, N = {run.attrs['N']})"
         lines += [f"### {caption}", "", f"![{caption}]({Path(path).relative_to(base).as_posix()})", ""]
     lines += ["## What was assumed", "",
-              "* The scaling form of docs/model.md section 4 with the Ramaswamy crossover; C(phi) free per volume fraction "
-              f"(no parametric form); g = exp[-({level}/sigma_a0)^alpha] when the data have a non-zero perturbation.",
+              f"* The scaling form of docs/model.md section 4 as fitted: {_assumed_forms(fit.model, level)}.",
               "* The gauge x_c = 1: C and x are reported relative to the critical scaling variable (multiply by the "
               "paper's x_c to compare with its C = 7.51 phi - 2.85).",
               f"* The selection: invalid and jammed points left out; along each {_scan_kind(level)} scan only the branch where "

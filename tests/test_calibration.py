@@ -82,6 +82,46 @@ def test_calibrated_levels_widen_the_profile_interval_to_the_t_interval():
     assert any("calibrated by 300" in w for w in ident.warnings)
 
 
+# -- replicates whose lowest minimum is in another valley ----------------------------------------------
+class _SineAndBump:
+    """Four points of one value m(p) = sin(p) + 3 exp(-(p - 6)^2), and b fitted to a fifth point. Near p = 1.2
+    m tops out at 1 (p = pi/2); the bump at p = 6 reaches 2.7. A replicate whose mean lies above 1 is fitted
+    exactly only in the bump's valley: a refit started at the generating p stops at the top of the sine."""
+
+    names = ["p", "b"]
+
+    def residual(self, theta, d):
+        p, b = theta
+        m = np.sin(p) + 3.0 * np.exp(-(p - 6.0) ** 2)
+        return np.concatenate([(m - d.y[:4]) / d.s[:4], [(b - d.y[4]) / d.s[4]]])
+
+    def residual_jacobian(self, theta, d):
+        p, _ = theta
+        dm = np.cos(p) - 6.0 * (p - 6.0) * np.exp(-(p - 6.0) ** 2)
+        jac = np.zeros((5, 2))
+        jac[:4, 0] = dm / d.s[:4]
+        jac[4, 1] = 1.0 / d.s[4]
+        return jac
+
+
+def test_calibration_replicates_search_every_valley_the_fit_searched():
+    """With absolute error bars the statistic at the generating p is exactly chi-square(1) when each
+    replicate's free refit finds its lowest minimum (here: also started in the bump's valley). Started at the
+    generating p only, the refit of every replicate whose mean lies above the sine's top stops there, and
+    the statistic (so the calibrated level) comes out too small."""
+    theta = np.array([1.2, 0.0])
+    d = _ValleyDesign(np.concatenate([np.full(4, np.sin(1.2)), [0.0]]), np.ones(5))
+    problem = Problem(_SineAndBump(), d, np.full(2, -np.inf), np.full(2, np.inf), np.ones(2, bool))
+    k = 400
+    local = calibrate_levels(problem, theta, 0.0, 1.0, ["p"], k, seed=2)
+    searched = calibrate_levels(problem, theta, 0.0, 1.0, ["p"], k, seed=2, starts=[("bump", np.array([5.5, 0.0]))])
+    assert local.starts == 0 and searched.starts == 1 and searched.used == k
+    lo, hi = _binomial_band(0.6826894921370859, k)
+    exact = stats.chi2(1)
+    assert exact.ppf(lo) < searched.levels["p"]["68"] < exact.ppf(hi)
+    assert local.levels["p"]["68"] < exact.ppf(lo)
+
+
 # -- a profile with two valleys ---------------------------------------------------------------------
 @dataclass
 class _ValleyDesign:

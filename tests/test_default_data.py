@@ -114,6 +114,48 @@ def test_osp_scans_join_the_passive_points_and_replace_their_twins(tmp_path):
         build_osp_flow_curves([tmp_path / "flow"], passive=path)
 
 
+def test_an_earlier_default_set_keeps_the_osp_points_a_new_sweep_did_not_rerun(tmp_path):
+    # a stage-3 sweep in two sittings whose first directory is gone: the set made after the first
+    # sitting holds its points, and the second build keeps those the second sweep did not rerun
+    stage1 = Sweep(phi=(0.56,), f_r=(30.0, 0.0), N=(20,), strain=(1.0,),
+                   settings={"sample_every": 0.01, "checkpoint_every": 0.5}, base_seed=1, name="stage1")
+    assert run_sweep(stage1, tmp_path / "flow", runner=ar1_runner, progress=False).ok
+    passive = tmp_path / "activity.nc"
+    build_activity_flow_curves([tmp_path / "flow"]).to_netcdf(passive)
+    settings = {"sample_every": 0.005, "checkpoint_every": 0.5, "osp_frequency": 100.0}
+    first = Sweep(phi=(0.56,), f_r=(0.0,), osp_rate=(0.0, 3.0), N=(40,), strain=(1.0,), settings=settings,
+                  base_seed=1, name="osp")
+    assert run_sweep(first, tmp_path / "one" / "osp", runner=ar1_runner, progress=False).ok
+    earlier = build_osp_flow_curves([tmp_path / "one" / "osp"], passive=passive)
+    earlier_path = tmp_path / "default_1.nc"
+    earlier.to_netcdf(earlier_path)
+    # the second sitting reruns Gamma_dot = 3 (same state point id) and adds 10, at phi 0.56 and f_r 30
+    second = Sweep(phi=(0.56,), f_r=(0.0, 30.0), osp_rate=(3.0, 10.0), N=(40,), strain=(1.0,), settings=settings,
+                   base_seed=1, name="osp")
+    assert run_sweep(second, tmp_path / "two" / "osp", runner=ar1_runner, progress=False).ok
+    flow = build_osp_flow_curves([tmp_path / "two" / "osp"], passive=passive, previous=earlier_path)
+    FLOW_CURVES.validate(flow)
+    source = flow["source"].values.astype(str)
+    earlier_source = earlier["source"].values.astype(str)
+    assert len(set(source)) == source.size                       # the rerun point is there once
+    osp = np.char.startswith(source, "osp/")
+    assert osp.sum() == 2 + 4 - 1                                # first sitting's 2, second's 4, one shared
+    prov = json.loads(flow.attrs["provenance"])
+    (kept,) = prov["previous"]["kept"]                           # only the Gamma_dot = 0 point is taken from before
+    k = int(np.flatnonzero(source == kept)[0])
+    assert flow["perturbation"].values[k] == 0 and kept in earlier_source
+    j = int(np.flatnonzero(earlier_source == kept)[0])
+    assert flow["eta_r"].values[k] == earlier["eta_r"].values[j]  # its numbers come over unchanged
+    assert prov["previous"]["file"] == "default_1.nc"
+    assert prov["N_by_stage"]["osp scans"] == [40] and flow.attrs["perturbation_note"] == osp_note(prov)
+    assert prov["cost"]["points"] == 2 + 4
+    # the twin rule still holds: the f_r = 0 passive point of the activity set was replaced in the first build,
+    # and is replaced again by the kept Gamma_dot = 0 run
+    assert len(prov["replaced"]) == 1 and prov["replaced"][0]["kept"] == kept
+    with pytest.raises(ValueError, match="not a default set made by build-osp"):
+        build_osp_flow_curves([tmp_path / "two" / "osp"], passive=passive, previous=passive)
+
+
 def test_shipped_activity_set_is_simulator_output_small_and_complete():
     path = resources.files("scalingrheo.data").joinpath(ACTIVITY_DATA)
     with resources.as_file(path) as real:

@@ -83,6 +83,7 @@ def test_demo_on_shipped_data_writes_every_figure_file_and_the_report(shipped_de
     assert "make_default_data build-osp" in text              # the commands that made the data
     assert "orthogonal superposition (OSP)" in text and "activity thickens" in text   # which perturbation, and why
     assert "g(osp_rate)" in text and "| osp_rate |" in text
+    assert "g = exp[-(osp_rate/sigma_a0)^alpha]" in text     # the assumed g is the fitted form, in the data's name
     # sigma_a* only in the set's own note, which is quoted (it says why the perturbation is not activity)
     notes = text.index("\n## Notes\n")
     assert "sigma_a*" not in text[:notes] and "sigma_a*" not in text[text.index("\n## Files\n"):]
@@ -175,8 +176,11 @@ def test_the_report_names_the_perturbation_as_the_set_does(activity_and_osp_repo
     # note that says why only sigma_a* = 0 is drawn (the activity thickens: no g)
     for words in ("g(sigma_a*)/(phi0 - phi)", "phi_J(sigma* -> inf, sigma_a* = 0)", "| sigma_a* | phi_J at",
                   "### Flow curves eta_r(sigma*) at sigma_a* = 0", "### eta_r against sigma_a* at fixed sigma*",
-                  "along each activity scan", "only the sigma_a* = 0 phase diagram is drawn"):
+                  "along each activity scan", "only the sigma_a* = 0 phase diagram is drawn",
+                  "no perturbation fitted (g = 1)"):
         assert any(words in line for line in activity), words
+    # the assumptions are the fit's own forms: this fit has no g, so no line gives one
+    assert not any("g = exp" in line for line in activity)
     # OSP: the same fit of the same numbers, so every line is the activity line with the name
     # swapped, written so from the start (also the notes the report adds), apart from the time it
     # was made and the data section's variable name; no line says sigma_a*

@@ -267,7 +267,51 @@ def _collect_sweeps(sweep_dirs, commands) -> tuple[xr.Dataset, dict]:
     return flow, provenance
 
 
-def build_osp_flow_curves(osp_dirs, passive=None) -> xr.Dataset:
+def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr.Dataset, dict]:
+    """Add the OSP-sweep points of an earlier default set that the new sweeps did not run again.
+
+    A stage-3 sweep runs over several sittings, and its directories need not outlive them: the
+    default set it made holds every collected point. Its OSP points (the sources under the sweep
+    directories its provenance names) join the new runs, unless a new run has the same source (the
+    same state point id, so the same config and seed: the new run is kept). The provenance records
+    the earlier set (``previous``: file, created, the points kept from it) and joins its N, strains,
+    settings and costs to the new ones.
+    """
+    path = Path(previous)
+    prev = read_dataset(path, kind=FLOW_CURVES.name)
+    prev_prov = json.loads(prev.attrs.get("provenance", "{}"))
+    if prev.attrs.get("perturbation_name") != "osp_rate" or "collect" not in prev_prov:
+        raise ValueError(f"{path}: not a default set made by build-osp (no OSP perturbation or no provenance of its sweeps)")
+    prefixes = tuple(Path(i).name + "/" for i in prev_prov["collect"].get("inputs", []))
+    source = np.asarray(prev["source"].values, dtype=str)
+    new = set(np.asarray(flow_osp["source"].values, dtype=str))
+    take = np.flatnonzero([s.startswith(prefixes) and s not in new for s in source]) if prefixes else np.array([], int)
+    if take.size:
+        names = list(flow_osp.data_vars)
+        missing = [n for n in names if n not in prev]
+        if missing:
+            raise ValueError(f"{path}: its points lack {', '.join(missing)}, which the new runs have")
+        data = {n: np.concatenate([np.asarray(flow_osp[n].values, dtype=object if flow_osp[n].dtype == object else None),
+                                   np.asarray(prev[n].values[take], dtype=object if flow_osp[n].dtype == object else None)])
+                for n in names}
+        flow_osp = xr.Dataset({n: ("point", v, dict(flow_osp[n].attrs)) for n, v in data.items()}, attrs=dict(flow_osp.attrs))
+    for key in ("N", "strain", "integrator", "stokes_number", "k_n", "mu_p", "code_version"):
+        earlier = prev_prov.get("N_by_stage", {}).get("osp scans") if key == "N" else prev_prov.get(key)
+        if take.size and earlier:
+            provenance[key] = sorted(set(provenance[key]) | set(earlier))
+    if take.size:
+        provenance["sweep_files"] = {**prev_prov.get("sweep_files", {}), **provenance["sweep_files"]}
+        costs = [c for c in (provenance.get("cost"), prev_prov.get("cost")) if c]
+        if costs:
+            provenance["cost"] = {"points": sum(c["points"] for c in costs),
+                                  "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
+    provenance["previous"] = {"file": path.name, "created": prev.attrs.get("created", ""),
+                              "kept": [str(s) for s in source[take]], "collect": prev_prov.get("collect", {}),
+                              "previous": prev_prov.get("previous")}
+    return flow_osp, provenance
+
+
+def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     """The default flow-curve set: the passive points of the activity set and the OSP scans (stage 3).
 
     The perturbation of the set is the OSP rate Gamma_dot (0 at the passive points). Where the OSP
@@ -281,6 +325,10 @@ def build_osp_flow_curves(osp_dirs, passive=None) -> xr.Dataset:
         Stage-3 sweep directories (runs with orthogonal superposition, no activity).
     passive : path-like, optional
         The activity set (default: the shipped ``flow_curves_activity.nc``).
+    previous : path-like, optional
+        An earlier default set made by this function: its OSP-sweep points that the sweeps given
+        here did not run again are kept (:func:`_join_previous`), so that a sweep run over several
+        sittings, whose directories were not kept, can grow the set.
 
     Raises
     ------
@@ -291,6 +339,8 @@ def build_osp_flow_curves(osp_dirs, passive=None) -> xr.Dataset:
     flow_osp, provenance = _collect_sweeps(osp_dirs, COMMANDS + OSP_COMMANDS)
     if flow_osp.attrs.get("perturbation_name") != "osp_rate":
         raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
+    if previous is not None:
+        flow_osp, provenance = _join_previous(flow_osp, provenance, previous)
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
     base = read_dataset(passive_path, kind=FLOW_CURVES.name)
     base = base.isel(point=np.flatnonzero(np.asarray(base["sigma_a_star"].values, float) == 0))
@@ -353,6 +403,9 @@ def main(argv: list[str] | None = None) -> int:
     osp.add_argument("sweeps", nargs="+", help="stage-3 sweep directories (orthogonal superposition)")
     osp.add_argument("--passive", default=str(HERE / ACTIVITY_FILENAME),
                      help=f"the set whose passive points join the scans (default scalingrheo/data/{ACTIVITY_FILENAME})")
+    osp.add_argument("--previous", default=None,
+                     help="an earlier default set: keep its OSP points that these sweeps did not run again "
+                          "(to grow the set from a sweep run over several sittings)")
     osp.add_argument("-o", "--output", default=str(HERE / FILENAME), help=f"where to write (default scalingrheo/data/{FILENAME})")
     args = parser.parse_args(argv)
     if args.step == "plan-activity":
@@ -360,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {args.output}")
         return 0
     if args.step == "build-osp":
-        flow = build_osp_flow_curves(args.sweeps, args.passive)
+        flow = build_osp_flow_curves(args.sweeps, args.passive, args.previous)
         for r in json.loads(flow.attrs["provenance"])["replaced"]:
             print(f"phi = {r['phi']:g}, gamma_dot* = {r['gamma_dot_star']:g}: the OSP sweep's run ({r['kept']}, eta_r = "
                   f"{r['eta_r_kept']:.4g} +- {r['eta_r_err_kept']:.2g}) replaces {r['removed']} (eta_r = "
