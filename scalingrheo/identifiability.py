@@ -571,6 +571,9 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     with that parameter held at its generating value; the statistic is the rise of the chi-square
     between the two (over the replicate's own reduced chi-square when the scale is estimated, as
     for the data). Its 68.27 % and 95 % quantiles (times ``scale``) are that parameter's levels.
+    For a linear model with Gaussian errors the statistic is exactly chi-square(1) (absolute error
+    bars) or F(1, n - p) (estimated scale), the levels of :func:`rise_levels`; a nonlinear fit of
+    few curves has a wider distribution, and its intervals then need higher levels to cover.
 
     The free refit of a replicate searches as the fit of the data did: from the generating values
     and from every start of ``starts`` (the fit's multistart starts and the other minima it found),
@@ -579,9 +582,6 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     lowest minimum lies in another valley than the generating values then counts with the whole
     rise between the valleys, as a fit of real data that lands in another valley does. Without
     ``starts`` the refits start at the generating values only (a replicate never leaves their valley).
-    For a linear model with Gaussian errors the statistic is exactly chi-square(1) (absolute error
-    bars) or F(1, n - p) (estimated scale), the levels of :func:`rise_levels`; a nonlinear fit of
-    few curves has a wider distribution, and its intervals then need higher levels to cover.
 
     Parameters
     ----------

@@ -154,6 +154,15 @@ def test_an_earlier_default_set_keeps_the_osp_points_a_new_sweep_did_not_rerun(t
     assert len(prov["replaced"]) == 1 and prov["replaced"][0]["kept"] == kept
     with pytest.raises(ValueError, match="not a default set made by build-osp"):
         build_osp_flow_curves([tmp_path / "two" / "osp"], passive=passive, previous=passive)
+    # a sitting that ran only Gamma_dot = 0 points (collected without a perturbation variable) joins too
+    third = Sweep(phi=(0.56,), f_r=(30.0,), osp_rate=(0.0,), N=(40,), strain=(1.0,), settings=settings,
+                  base_seed=1, name="osp")
+    assert run_sweep(third, tmp_path / "three" / "osp", runner=ar1_runner, progress=False).ok
+    again = build_osp_flow_curves([tmp_path / "three" / "osp"], passive=passive, previous=earlier_path)
+    assert again.attrs["perturbation_name"] == "osp_rate" and "sigma_a_star" not in again
+    assert np.char.startswith(again["source"].values.astype(str), "osp/").sum() == 2 + 1
+    with pytest.raises(ValueError, match="no run with orthogonal superposition"):
+        build_osp_flow_curves([tmp_path / "three" / "osp"], passive=passive)
 
 
 def test_shipped_activity_set_is_simulator_output_small_and_complete():

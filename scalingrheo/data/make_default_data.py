@@ -282,6 +282,14 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
     prev_prov = json.loads(prev.attrs.get("provenance", "{}"))
     if prev.attrs.get("perturbation_name") != "osp_rate" or "collect" not in prev_prov:
         raise ValueError(f"{path}: not a default set made by build-osp (no OSP perturbation or no provenance of its sweeps)")
+    if "perturbation" not in flow_osp:
+        # the new sweeps ran only Gamma_dot = 0 points: collect names their (zero) perturbation sigma_a_star
+        active = np.asarray(flow_osp["sigma_a_star"].values, float) if "sigma_a_star" in flow_osp else np.zeros(0)
+        if np.any(active != 0):
+            raise ValueError("the new sweeps hold runs with activity: not a stage-3 (OSP) sweep")
+        flow_osp = flow_osp.drop_vars("sigma_a_star", errors="ignore")
+        flow_osp["perturbation"] = ("point", np.zeros(flow_osp.sizes["point"]), dict(prev["perturbation"].attrs))
+        flow_osp.attrs["perturbation_name"] = "osp_rate"
     prefixes = tuple(Path(i).name + "/" for i in prev_prov["collect"].get("inputs", []))
     source = np.asarray(prev["source"].values, dtype=str)
     new = set(np.asarray(flow_osp["source"].values, dtype=str))
@@ -337,10 +345,10 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     """
     osp_dirs = list(osp_dirs)
     flow_osp, provenance = _collect_sweeps(osp_dirs, COMMANDS + OSP_COMMANDS)
-    if flow_osp.attrs.get("perturbation_name") != "osp_rate":
-        raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     if previous is not None:
         flow_osp, provenance = _join_previous(flow_osp, provenance, previous)
+    if flow_osp.attrs.get("perturbation_name") != "osp_rate":
+        raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
     base = read_dataset(passive_path, kind=FLOW_CURVES.name)
     base = base.isel(point=np.flatnonzero(np.asarray(base["sigma_a_star"].values, float) == 0))

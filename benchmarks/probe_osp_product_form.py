@@ -1,0 +1,122 @@
+"""Does one g(Gamma_dot) act at every stress? The f·g product form tested on OSP scans at finite sigma*.
+
+The scaling form (docs/model.md section 4) lets the perturbation enter only through the product
+f(sigma) g(Gamma_dot): the g that the sigma* = inf scans fix must also describe the scans at a finite
+stress. This script fits the collapse without the finite-sigma* OSP points (every other point of the
+set: the passive flow curves and the sigma* = inf scans), predicts the held-out points from that fit
+with a band from its profile ensemble, and fits again with every point to compare g's parameters.
+It prints a table per held-out point and draws the figure of docs/validation.md section 6.2:
+
+    python benchmarks/probe_osp_product_form.py                      # the shipped default set
+    python benchmarks/probe_osp_product_form.py --data FLOW.nc --out FIG.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import warnings
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from data_schema import read_dataset  # noqa: E402
+from scalingrheo.collapse import fit_collapse  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+G_PARAMETERS = ("sigma_a0", "alpha")
+
+
+def _fit(flow, keep: np.ndarray, seed: int):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_collapse(flow.isel(point=np.flatnonzero(keep)), seed=seed)
+
+
+def _interval(fit, name: str) -> str:
+    lo, hi = fit.identifiability.interval_95[name]
+    show = lambda v: "open" if v is None else f"{v:.3g}"  # noqa: E731
+    return f"{fit.params[name]:.3g} [{show(lo)}, {show(hi)}] ({fit.verdict(name)})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default=str(ROOT / "scalingrheo/data/flow_curves_default.nc"))
+    parser.add_argument("--source", default="osp/", help="the OSP sweep's points: sources that start with this")
+    parser.add_argument("--out", default=str(ROOT / "docs/figures/validation_osp_product_form.png"))
+    parser.add_argument("--draws", type=int, default=200, help="parameter sets of the prediction band")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    flow = read_dataset(args.data, kind="flow_curves")
+    if flow.attrs.get("perturbation_name") != "osp_rate":
+        raise SystemExit(f"{args.data}: not a set of OSP scans (perturbation_name is not osp_rate)")
+    source = np.asarray(flow["source"].values, dtype=str)
+    rate = np.asarray(flow["perturbation"].values, float)
+    control = np.asarray(flow["gamma_dot_star"].values, float)
+    held = np.char.startswith(source, args.source) & np.isfinite(control) & (rate > 0)
+    valid = np.asarray(flow["valid"].values, bool)
+    held &= valid
+    if not held.any():
+        raise SystemExit(f"{args.data}: no OSP point at a finite sigma* (f_r > 0) with Gamma_dot > 0 to hold out")
+    without = _fit(flow, ~held, args.seed)
+    everything = _fit(flow, np.ones(rate.size, bool), args.seed)
+
+    phi = np.asarray(flow["phi"].values, float)
+    sigma = np.asarray(flow["sigma_star"].values, float)
+    eta = np.asarray(flow["eta_r"].values, float)
+    err = np.asarray(flow["eta_r_err"].values, float)
+    idx = np.flatnonzero(held)
+    predicted = without.predict(phi[idx], sigma[idx], rate[idx])
+    draws = without.ensemble(args.draws, seed=args.seed, source="profile")
+    band = np.array([without.model.eta_r(dict(row), phi[idx], sigma[idx], rate[idx])
+                     for _, row in draws.iterrows()])
+    lo, hi = np.nanpercentile(np.where(np.isfinite(band), band, np.nan), [2.5, 97.5], axis=0)
+    # the same stresses without the perturbation: how much of the fall the product form puts on g
+    passive = without.predict(phi[idx], sigma[idx], np.zeros(idx.size))
+
+    print(f"data: {args.data}; {idx.size} held-out points (OSP, finite sigma*, Gamma_dot > 0)")
+    print(f"fit without them: reduced chi-square {without.redchi:.3g}; with them: {everything.redchi:.3g}")
+    for name in G_PARAMETERS:
+        if name in without.params:
+            print(f"{name}: without {_interval(without, name)}; with every point {_interval(everything, name)}")
+    print("\n| phi | f_r | Gamma_dot | sigma* | eta_r (data) | predicted (95 % band) | g = 1 at that sigma* | "
+          "ln(data/predicted) / error |")
+    print("|---|---|---|---|---|---|---|---|")
+    z = np.log(eta[idx] / predicted) / (err[idx] / eta[idx])
+    for j, k in enumerate(idx):
+        f_r = 6 * math.pi / control[k]
+        print(f"| {phi[k]:g} | {f_r:.3g} | {rate[k]:g} | {sigma[k]:.3g} | {eta[k]:.4g} ± {err[k]:.2g} | "
+              f"{predicted[j]:.4g} [{lo[j]:.4g}, {hi[j]:.4g}] | {passive[j]:.4g} | {z[j]:+.1f} |")
+    print(f"\nmedian data/predicted: {np.exp(np.median(np.log(eta[idx] / predicted))):.3g}; "
+          f"inside the 95 % band: {int(np.sum((eta[idx] >= lo) & (eta[idx] <= hi)))} of {idx.size}")
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    scans = sorted({(phi[k], control[k]) for k in idx})
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(1, len(scans))))
+    for (p, g), colour in zip(scans, colours):
+        scan = np.flatnonzero(np.char.startswith(source, args.source) & (phi == p) & (control == g) & valid)
+        scan = scan[np.argsort(rate[scan])]
+        shown = np.where(rate[scan] > 0, rate[scan], 0.3)
+        ax.errorbar(shown, eta[scan], yerr=err[scan], fmt="o", color=colour, capsize=2,
+                    label=f"φ = {p:g}, f_r = {6 * math.pi / g:.3g}: data")
+        mine = [j for j, k in enumerate(idx) if phi[k] == p and control[k] == g]
+        order = np.argsort(rate[idx][mine])
+        pick = np.asarray(mine)[order]
+        ax.plot(rate[idx][pick], predicted[pick], "-", color=colour, label="predicted from the other points")
+        ax.fill_between(rate[idx][pick], lo[pick], hi[pick], color=colour, alpha=0.2, lw=0)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("Γ̇ = γ_osp ω_osp / γ̇ (Γ̇ = 0 drawn at 0.3)")
+    ax.set_ylabel("η_r")
+    ax.set_title("OSP at finite σ*: held out, predicted by f(σ*)·g(Γ̇)", fontsize=10)
+    ax.legend(fontsize=7)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
