@@ -535,7 +535,10 @@ class Calibration:
         Replicates whose refits all ended at a finite chi-square (the quantiles are over these).
     levels : dict
         name -> ``{"68": rise, "95": rise}``: the chi-square rises that define that parameter's
-        intervals (in the data's chi-square, i.e. times the scale where it is estimated).
+        intervals (in the data's chi-square, i.e. times the scale where it is estimated): the
+        larger of the bootstrap quantile and the standard level (:func:`calibrate_levels`).
+    quantiles : dict
+        name -> ``{"68": rise, "95": rise}``: the bootstrap quantiles themselves.
     levels_95_range : dict
         name -> [lower, upper]: the 95 % level at the order statistics one binomial standard
         deviation either side of its rank (how far the level itself is uncertain with ``used``).
@@ -553,11 +556,17 @@ class Calibration:
     default_levels: dict
     seed: int
     starts: int = 0
+    quantiles: dict = field(default_factory=dict)
+
+    @property
+    def raised(self) -> list[str]:
+        """The parameters whose calibrated level is above the standard one at 68 % or 95 %."""
+        return [n for n, lv in self.levels.items() if any(lv[k] > self.default_levels[k] for k in ("68", "95"))]
 
     def to_json(self) -> dict:
-        return {"replicates": self.replicates, "used": self.used, "levels": self.levels,
-                "levels_95_range": self.levels_95_range, "default_levels": self.default_levels, "seed": self.seed,
-                "starts": self.starts}
+        return {"replicates": self.replicates, "used": self.used, "levels": self.levels, "quantiles": self.quantiles,
+                "raised": self.raised, "levels_95_range": self.levels_95_range, "default_levels": self.default_levels,
+                "seed": self.seed, "starts": self.starts}
 
 
 def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: float, names: list[str],
@@ -574,6 +583,10 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
     For a linear model with Gaussian errors the statistic is exactly chi-square(1) (absolute error
     bars) or F(1, n - p) (estimated scale), the levels of :func:`rise_levels`; a nonlinear fit of
     few curves has a wider distribution, and its intervals then need higher levels to cover.
+
+    A calibrated level never goes below the standard one: the quantile of K statistics is itself
+    uncertain, and in the calibration benchmark (docs/benchmarks/calibration.md) the standard
+    intervals cover less than nominal, never more, so a lower level would only lose coverage.
 
     The free refit of a replicate searches as the fit of the data did: from the generating values
     and from every start of ``starts`` (the fit's multistart starts and the other minima it found),
@@ -644,17 +657,18 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
         stats[k] = rise
     ok = stats[np.all(np.isfinite(stats), axis=1)]
     used = int(ok.shape[0])
-    levels, ranges = {}, {}
+    levels, quantiles, ranges = {}, {}, {}
+    standard = rise_levels(scale, problem.dof)
     if used:
         q = {key: LEVEL_PROBABILITY[key] for key in ("68", "95")}
         half = np.sqrt(used * 0.95 * 0.05)
         for i, n in enumerate(names):
             col = np.sort(ok[:, i])
-            levels[n] = {key: float(scale * np.quantile(col, p)) for key, p in q.items()}
+            quantiles[n] = {key: float(scale * np.quantile(col, p)) for key, p in q.items()}
+            levels[n] = {key: max(quantiles[n][key], standard[key]) for key in q}
             ranks = np.clip(np.round([0.95 * used - half, 0.95 * used + half]).astype(int) - 1, 0, used - 1)
             ranges[n] = [float(scale * col[r]) for r in ranks]
-    return Calibration(int(replicates), used, levels, ranges, rise_levels(scale, problem.dof), int(seed),
-                       len(starts or ()))
+    return Calibration(int(replicates), used, levels, ranges, standard, int(seed), len(starts or ()), quantiles)
 
 
 # --------------------------------------------------------------------------------------------
@@ -963,9 +977,10 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
                   if n in profiles and profiles[n].verdict == "determined"]
         searched = [(label, t) for label, t in starts] + [(m.start, m.theta) for m in minima[1:]]
         calibration = calibrate_levels(problem, theta, chi2, scale, chosen, int(calibrate), seed, starts=searched)
-        if calibration.levels:
-            redo = profile_parameters(problem, theta, chi2, scale, list(calibration.levels), levels=calibration.levels)
-            profiles.update(with_branches(redo, calibration.levels))
+        raised = {n: calibration.levels[n] for n in calibration.raised}
+        if raised:
+            redo = profile_parameters(problem, theta, chi2, scale, list(raised), levels=raised)
+            profiles.update(with_branches(redo, raised))
         notes.extend(calibration_sentences(calibration))
     log_coord = _positive(problem, theta)
     idx, cov, cond = covariance(problem, theta, scale, log_coord)
@@ -1061,9 +1076,15 @@ def calibration_sentences(cal: Calibration) -> list[str]:
     """Plain sentences on a calibration: the levels used, and when they are not stable."""
     out = []
     if cal.levels:
-        said = ", ".join(f"{n} {lv['95']:.3g}" for n, lv in cal.levels.items())
-        out.append(f"intervals of {', '.join(cal.levels)} from levels calibrated by {cal.used} parametric-bootstrap "
-                   f"replicates: 95 % rise {said} (in place of {cal.default_levels['95']:.3g}).")
+        raised = cal.raised
+        kept = [n for n in cal.levels if n not in raised]
+        if raised:
+            said = ", ".join(f"{n} {cal.levels[n]['95']:.3g}" for n in raised)
+            out.append(f"intervals of {', '.join(raised)} from levels calibrated by {cal.used} parametric-bootstrap "
+                       f"replicates: 95 % rise {said} (in place of {cal.default_levels['95']:.3g}).")
+        if kept:
+            out.append(f"calibration: the bootstrap quantiles of {', '.join(kept)} lie below the standard levels, "
+                       "which are kept (a calibrated level never narrows an interval).")
     else:
         out.append("calibration: no determined profiled parameter to calibrate (or no replicate converged); "
                    "the standard levels are used.")

@@ -46,9 +46,11 @@ def test_calibrated_level_of_a_linear_model_is_the_exact_one(estimated):
         for key, p in (("68", 0.6826894921370859), ("95", 0.95)):
             # the empirical quantile of k exact draws: within 3 binomial standard deviations of its rank
             lo, hi = _binomial_band(p, k)
-            level = cal.levels[name][key] / scale
+            level = cal.quantiles[name][key] / scale
             assert exact.ppf(lo) < level < exact.ppf(hi), (name, key, level, exact.ppf(p))
-        assert cal.levels_95_range[name][0] <= cal.levels[name]["95"] <= cal.levels_95_range[name][1]
+            # the level used is never below the standard one (the exact one here with an estimated scale)
+            assert cal.levels[name][key] == max(cal.quantiles[name][key], cal.default_levels[key])
+        assert cal.levels_95_range[name][0] <= cal.quantiles[name]["95"] <= cal.levels_95_range[name][1]
     if estimated:
         # the asymptotic level is outside that band: the test tells the two apart
         assert stats.chi2(1).ppf(0.95) < exact.ppf(_binomial_band(0.95, k)[0])
@@ -79,7 +81,10 @@ def test_calibrated_levels_widen_the_profile_interval_to_the_t_interval():
         band = [np.sqrt(stats.f(1, dof).ppf(p) * cov[j, j]) for p in (p_lo, p_hi)]
         assert band[0] < 0.5 * (hi - lo) < band[1]
         assert ident.profiles[name].levels["95"] == pytest.approx(ident.calibration.levels[name]["95"], rel=1e-12)
-    assert any("calibrated by 300" in w for w in ident.warnings)
+    # each parameter is named in the sentence that says what its calibration did: raised, or kept
+    raised, kept = ident.calibration.raised, [n for n in ("a", "b") if n not in ident.calibration.raised]
+    assert all(any("calibrated by 300" in w and n in w for w in ident.warnings) for n in raised)
+    assert all(any("are kept" in w and n in w for w in ident.warnings) for n in kept)
 
 
 # -- replicates whose lowest minimum is in another valley ----------------------------------------------
@@ -118,8 +123,11 @@ def test_calibration_replicates_search_every_valley_the_fit_searched():
     assert local.starts == 0 and searched.starts == 1 and searched.used == k
     lo, hi = _binomial_band(0.6826894921370859, k)
     exact = stats.chi2(1)
-    assert exact.ppf(lo) < searched.levels["p"]["68"] < exact.ppf(hi)
-    assert local.levels["p"]["68"] < exact.ppf(lo)
+    assert exact.ppf(lo) < searched.quantiles["p"]["68"] < exact.ppf(hi)
+    assert local.quantiles["p"]["68"] < exact.ppf(lo)
+    # the too-small quantile does not narrow the interval: the standard chi-square(1) level is kept
+    assert local.levels["p"]["68"] == local.default_levels["68"] == pytest.approx(exact.ppf(0.6826894921370859))
+    assert "p" not in local.raised
 
 
 # -- a profile with two valleys ---------------------------------------------------------------------
@@ -184,6 +192,7 @@ def test_cli_calibrate_writes_the_calibration_block(tmp_path, capsys):
     payload = json.loads(out.with_suffix(".json").read_text())
     cal = payload["calibration"]
     assert cal["replicates"] == 8 and 0 < cal["used"] <= 8
+    assert cal["starts"] >= 1          # the replicates refit from the fit's own starts too (the data-derived guess)
     shared = {n for n, e in payload["parameters"].items() if e["vary"] and not n.startswith("C_")}
     assert cal["levels"] and set(cal["levels"]) <= shared      # the shared parameters only, not the per-phi C
     for name, lv in cal["levels"].items():

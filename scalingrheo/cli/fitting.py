@@ -243,7 +243,8 @@ def parameter_lines(fit) -> str:
 def calibration_lines(ident) -> str:
     """The calibrated levels that ``scalingrheo fit --calibrate K`` used, one line per parameter."""
     cal = ident.calibration
-    lines = [f"calibrated levels ({cal.used} of {cal.replicates} parametric-bootstrap replicates; standard levels "
+    lines = [f"calibrated levels ({cal.used} of {cal.replicates} parametric-bootstrap replicates, each refitted from "
+             f"the generating values and the fit's {cal.starts} other starts; standard levels "
              f"68 % {cal.default_levels['68']:.3g}, 95 % {cal.default_levels['95']:.3g}):"]
     for n, lv in cal.levels.items():
         lo, hi = cal.levels_95_range[n]
