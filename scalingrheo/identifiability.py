@@ -36,6 +36,12 @@ VERDICTS = ("determined", "lower_bound_only", "upper_bound_only", "not_determine
 DELTA_CHI2 = {"68": 1.0, "95": 3.841458820694124}
 #: Probability content of the two levels.
 LEVEL_PROBABILITY = {"68": 0.6826894921370859, "95": 0.95}
+#: How often the stated intervals covered the truth in the calibration benchmark
+#: (docs/benchmarks/calibration.md; pooled over the onset, perturbation, phi0 and F0 where `determined`).
+MEASURED_COVERAGE = {
+    "standard": {"sets": 200, "95": 0.875, "68": 0.60, "measured": "2026-12-17"},
+    "calibrated": {"sets": 48, "95": 0.917, "68": 0.70, "K": 40, "measured": "2026-12-24"},
+}
 #: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
 PROFILE_STEPS = (1.0, 2.0, 3.5, 6.0, 10.0)
 #: How far a profile walks at most: a factor of this in log coordinates (positive parameters).
@@ -1070,6 +1076,16 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
 def _end(v) -> str:
     """An interval end as text ('-' where open)."""
     return "-" if v is None else f"{v:.4g}"
+
+
+def coverage_sentence(calibrated: bool = False) -> str:
+    """How far the stated intervals can be trusted: their measured coverage (:data:`MEASURED_COVERAGE`), one sentence."""
+    m = MEASURED_COVERAGE["calibrated" if calibrated else "standard"]
+    how = (f"with calibrated levels (K = {m['K']}), over {m['sets']} synthetic sets" if calibrated
+           else f"over {m['sets']} synthetic sets")
+    return (f"How far to trust the intervals: {how} with known truths (docs/benchmarks/calibration.md, "
+            f"{m['measured']}) the stated 95 % intervals of determined parameters covered the truth "
+            f"{100 * m['95']:.0f} % of the time and the 68 % intervals {100 * m['68']:.0f} %; read them as that much.")
 
 
 def calibration_sentences(cal: Calibration) -> list[str]:

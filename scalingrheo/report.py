@@ -23,6 +23,7 @@ import numpy as np
 import xarray as xr
 
 from data_schema import FLOW_CURVES, atomic_write_bytes, perturbation_label, perturbation_name
+from scalingrheo.identifiability import coverage_sentence
 from scalingrheo.results import (cardy_figure, close_figure, point_counts, write_cardy_files, write_fit_files,
                                  write_phase_files)
 
@@ -402,6 +403,7 @@ def _fit_section(fit, quality, level: str, truth: dict[str, float] | None = None
         lines += [f"* Intervals: where the profile chi-square (minimised over all other parameters) rises by {num(rise, 3)}; "
                   f"{ident.scale_note}. '-': the data do not bound the parameter on that side. Precision: upper/lower "
                   "end of the 95 % interval ('loosely': more than a factor of 10, an order of magnitude only).",
+                  f"* {coverage_sentence(calibrated=bool(ident.calibration and ident.calibration.raised))}",
                   f"* Minima within chi-square {num(ident.margin, 3)} of the best: {len(ident.minima)}"]
         cal = ident.calibration
         if cal is not None and cal.levels:

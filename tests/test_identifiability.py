@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ import pytest
 from data_schema import write_dataset
 from scalingrheo.cli import main
 from scalingrheo.collapse import CollapseFitError, IdentifiabilityWarning, fit_collapse
-from scalingrheo.identifiability import DELTA_CHI2, LOOSE_DECADES, VERDICTS, Problem, profile_parameters, rise_levels
+from scalingrheo.identifiability import (DELTA_CHI2, LOOSE_DECADES, MEASURED_COVERAGE, VERDICTS, Problem,
+                                         profile_parameters, rise_levels)
 from scalingrheo.models import ScalingModel
 from scalingrheo.data import load_flow_curves
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
@@ -333,11 +335,23 @@ def test_fit_json_contract(passive, tmp_path, capsys):
     assert payload["parameters"]["w"]["verdict"] == "fixed" and payload["parameters"]["w"]["precision"] is None
     assert "calibration" not in payload        # the calibrated levels are opt-in (--calibrate K)
     assert "factor" in captured.out and "precision" in captured.out
+    # how far to trust the intervals: their measured coverage, said with every fit
+    assert "How far to trust the intervals" in captured.out and "docs/benchmarks/calibration.md" in captured.out
+    m = MEASURED_COVERAGE["standard"]
+    assert f"covered the truth {100 * m['95']:.0f} % of the time" in captured.out
     # a failing fit leaves no stale FIT.json beside the old FIT.nc
     assert main(["fit", str(data), "-o", str(out), "--fix", "phi0=0.3", "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert "phi0 = 0.3" in err and len(err.strip().splitlines()) == 1
     assert not out.with_suffix(".json").exists()
+
+
+def test_the_coverage_the_fit_states_is_the_one_the_benchmark_page_measured():
+    # the sentence printed with every fit quotes docs/benchmarks/calibration.md: the two must agree
+    page = (Path(__file__).parents[1] / "docs" / "benchmarks" / "calibration.md").read_text()
+    for entry in MEASURED_COVERAGE.values():
+        assert f"{entry['95']:.3f} (95 %) and {entry['68']:.2f} (68 %)" in page, entry
+        assert entry["measured"] in page
 
 
 def test_mcmc_reports_autocorrelation_and_convergence(passive):

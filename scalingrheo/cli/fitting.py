@@ -80,8 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="extra spread starting points of the multistart search (default 4)")
     f.add_argument("--calibrate", type=options.integer(0), default=0, metavar="K",
                    help="calibrate the profile levels of the determined shared parameters by K parametric-bootstrap "
-                        "replicates of the profile statistic (costs K x (1 + their number) refits; at least 100 for a "
-                        "stable 95 %% level; default 0: chi-square(1) or F(1, n - p) levels)")
+                        "replicates of the profile statistic, each refitted from the fit's own starts too; a level never "
+                        "goes below the standard one; at least 100 for a stable 95 %% level; default 0: chi-square(1) "
+                        "or F(1, n - p) levels)")
     f.add_argument("--no-identify", action="store_true",
                    help="skip the profiles, multistart and verdicts (faster; intervals and verdicts are then not assessed)")
     f.add_argument("--loss", default="linear", choices=("linear", "soft_l1", "huber", "cauchy"), help="least-squares loss")
@@ -286,6 +287,7 @@ def run_fit(args: argparse.Namespace) -> int:
 
     from data_schema import read_dataset
     from scalingrheo.collapse import ErrorModel, fit_collapse
+    from scalingrheo.identifiability import coverage_sentence
     from scalingrheo.results import fit_figures, write_fit_files
     from scalingrheo.selection import Selection
 
@@ -319,6 +321,8 @@ def run_fit(args: argparse.Namespace) -> int:
     print(left_out_line(fit))
     print(parameter_lines(fit))
     print("(values in the x_c = 1 gauge" + (f"; intervals: {fit.identifiability.scale_note})" if fit.identifiability else ")"))
+    if fit.identifiability is not None:
+        print(coverage_sentence(calibrated=bool(fit.identifiability.calibration and fit.identifiability.calibration.raised)))
     if args.x_c is not None:
         gauge = fit.parameters_in_gauge(args.x_c)
         changed = [n for n in fit.parameter_names if not np.isclose(gauge[n], fit.params[n], rtol=0, atol=0)]
