@@ -4,7 +4,7 @@ The scaling form (docs/model.md section 4) lets the perturbation enter only thro
 f(sigma) g(Gamma_dot): the g that the sigma* = inf scans fix must also describe the scans at a finite
 stress. This script fits the collapse without the finite-sigma* OSP points (every other point of the
 set: the passive flow curves and the sigma* = inf scans), predicts the held-out points from that fit
-with a band from its profile ensemble, and fits again with every point to compare g's parameters.
+with a band from a bootstrap of that fit over whole phi curves, and fits again with every point to compare g's parameters.
 It prints a table per held-out point and draws the figure of docs/validation.md section 6.2:
 
     python benchmarks/probe_osp_product_form.py                      # the shipped default set
@@ -31,10 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 G_PARAMETERS = ("sigma_a0", "alpha")
 
 
-def _fit(flow, keep: np.ndarray, seed: int):
+def _fit(flow, keep: np.ndarray, seed: int, bootstrap: int = 0):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fit_collapse(flow.isel(point=np.flatnonzero(keep)), seed=seed)
+        return fit_collapse(flow.isel(point=np.flatnonzero(keep)), seed=seed, bootstrap=bootstrap)
 
 
 def _interval(fit, name: str) -> str:
@@ -48,7 +48,8 @@ def main() -> None:
     parser.add_argument("--data", default=str(ROOT / "scalingrheo/data/flow_curves_default.nc"))
     parser.add_argument("--source", default="osp/", help="the OSP sweep's points: sources that start with this")
     parser.add_argument("--out", default=str(ROOT / "docs/figures/validation_osp_product_form.png"))
-    parser.add_argument("--draws", type=int, default=200, help="parameter sets of the prediction band")
+    parser.add_argument("--bootstrap", type=int, default=100,
+                        help="bootstrap replicates (over whole phi curves) of the fit that predicts: its band")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     flow = read_dataset(args.data, kind="flow_curves")
@@ -62,7 +63,7 @@ def main() -> None:
     held &= valid
     if not held.any():
         raise SystemExit(f"{args.data}: no OSP point at a finite sigma* (f_r > 0) with Gamma_dot > 0 to hold out")
-    without = _fit(flow, ~held, args.seed)
+    without = _fit(flow, ~held, args.seed, args.bootstrap)
     everything = _fit(flow, np.ones(rate.size, bool), args.seed)
 
     phi = np.asarray(flow["phi"].values, float)
@@ -71,7 +72,7 @@ def main() -> None:
     err = np.asarray(flow["eta_r_err"].values, float)
     idx = np.flatnonzero(held)
     predicted = without.predict(phi[idx], sigma[idx], rate[idx])
-    draws = without.ensemble(args.draws, seed=args.seed, source="profile")
+    draws = without.ensemble(args.bootstrap, seed=args.seed, source="bootstrap")
     band = np.array([without.model.eta_r(dict(row), phi[idx], sigma[idx], rate[idx])
                      for _, row in draws.iterrows()])
     lo, hi = np.nanpercentile(np.where(np.isfinite(band), band, np.nan), [2.5, 97.5], axis=0)
@@ -106,13 +107,13 @@ def main() -> None:
         mine = [j for j, k in enumerate(idx) if phi[k] == p and control[k] == g]
         order = np.argsort(rate[idx][mine])
         pick = np.asarray(mine)[order]
-        ax.plot(rate[idx][pick], predicted[pick], "-", color=colour, label="predicted from the other points")
+        ax.plot(rate[idx][pick], predicted[pick], "-", color=colour, label=f"φ = {p:g}: predicted from the other points (95 % band)")
         ax.fill_between(rate[idx][pick], lo[pick], hi[pick], color=colour, alpha=0.2, lw=0)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("Γ̇ = γ_osp ω_osp / γ̇ (Γ̇ = 0 drawn at 0.3)")
+    ax.set_xlabel(r"$\dot\Gamma = \gamma_{osp}\,\omega_{osp}/\dot\gamma$  ($\dot\Gamma$ = 0 drawn at 0.3)")
     ax.set_ylabel("η_r")
-    ax.set_title("OSP at finite σ*: held out, predicted by f(σ*)·g(Γ̇)", fontsize=10)
+    ax.set_title(r"OSP at finite $\sigma^*$: held out, predicted by $f(\sigma^*)\,g(\dot\Gamma)$", fontsize=10)
     ax.legend(fontsize=7)
     fig.savefig(args.out, dpi=120)
     print(f"wrote {args.out}")

@@ -1084,8 +1084,9 @@ def coverage_sentence(calibrated: bool = False) -> str:
     how = (f"with calibrated levels (K = {m['K']}), over {m['sets']} synthetic sets" if calibrated
            else f"over {m['sets']} synthetic sets")
     return (f"How far to trust the intervals: {how} with known truths (docs/benchmarks/calibration.md, "
-            f"{m['measured']}) the stated 95 % intervals of determined parameters covered the truth "
-            f"{100 * m['95']:.0f} % of the time and the 68 % intervals {100 * m['68']:.0f} %; read them as that much.")
+            f"{m['measured']}) the stated 95 % intervals of the onset, the perturbation, phi0 and F0, where determined, "
+            f"covered the truth {100 * m['95']:.0f} % of the time and the 68 % intervals {100 * m['68']:.0f} % "
+            "(those of the crossover's A and delta less often); read them as that much.")
 
 
 def calibration_sentences(cal: Calibration) -> list[str]:
