@@ -30,6 +30,12 @@ runs from the repository root):
 
        python -m scalingrheo.data.make_default_data build-osp scratch/default_sweep/osp
 
+   A sweep run over several sittings whose earlier directories were not kept grows the set from
+   the set itself (its OSP points that the new directories did not run again are kept, and the
+   provenance says which)::
+
+       python -m scalingrheo.data.make_default_data build-osp NEW_SWEEP_DIR --previous scalingrheo/data/flow_curves_default.nc
+
 Deterministic: the simulator reproduces every run from its seed, so the commands remake the files
 (apart from their ``created`` attribute) on any machine with the same code.
 """
@@ -290,7 +296,11 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
         flow_osp = flow_osp.drop_vars("sigma_a_star", errors="ignore")
         flow_osp["perturbation"] = ("point", np.zeros(flow_osp.sizes["point"]), dict(prev["perturbation"].attrs))
         flow_osp.attrs["perturbation_name"] = "osp_rate"
-    prefixes = tuple(Path(i).name + "/" for i in prev_prov["collect"].get("inputs", []))
+    inputs, earlier_build = [], prev_prov
+    while earlier_build:              # the sweep directories of that set and of the sets it grew from
+        inputs += earlier_build.get("collect", {}).get("inputs", [])
+        earlier_build = earlier_build.get("previous")
+    prefixes = tuple(sorted({Path(i).name + "/" for i in inputs}))
     source = np.asarray(prev["source"].values, dtype=str)
     new = set(np.asarray(flow_osp["source"].values, dtype=str))
     take = np.flatnonzero([s.startswith(prefixes) and s not in new for s in source]) if prefixes else np.array([], int)
