@@ -71,6 +71,7 @@ def main() -> None:
     eta = np.asarray(flow["eta_r"].values, float)
     err = np.asarray(flow["eta_r_err"].values, float)
     idx = np.flatnonzero(held)
+    idx = idx[np.lexsort((rate[idx], np.asarray(flow["phi"].values, float)[idx]))]   # by phi, then Gamma_dot
     predicted = without.predict(phi[idx], sigma[idx], rate[idx])
     draws = without.ensemble(args.bootstrap, seed=args.seed, source="bootstrap")
     band = np.array([without.model.eta_r(dict(row), phi[idx], sigma[idx], rate[idx])
@@ -109,6 +110,7 @@ def main() -> None:
         pick = np.asarray(mine)[order]
         ax.plot(rate[idx][pick], predicted[pick], "-", color=colour, label=f"φ = {p:g}: predicted from the other points (95 % band)")
         ax.fill_between(rate[idx][pick], lo[pick], hi[pick], color=colour, alpha=0.2, lw=0)
+        ax.plot(rate[idx][pick], passive[pick], ":", color=colour, label=f"φ = {p:g}: the same fit with g = 1")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"$\dot\Gamma = \gamma_{osp}\,\omega_{osp}/\dot\gamma$  ($\dot\Gamma$ = 0 drawn at 0.3)")

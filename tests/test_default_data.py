@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from importlib import resources
 
 import numpy as np
@@ -221,3 +222,31 @@ def test_shipped_default_set_has_osp_scans_that_dethicken():
         assert n_fc[b] - n_fc[t] > 2 * math.hypot(n_fc_err[b], n_fc_err[t]), (p, g, n_fc[b], n_fc[t])
         long_scans += np.unique(pert[here]).size >= 3
     assert long_scans >= 2
+
+
+def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
+    """The scaling form lets OSP act only through f(sigma*) g(Gamma_dot): the g that the rest of the set fixes
+    (the passive curves and the sigma* = inf scans) must predict the scans at f_r = 30, which the fit never saw
+    (benchmarks/probe_osp_product_form.py; docs/validation.md section 6.2)."""
+    from scalingrheo.collapse import fit_collapse
+
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)) as real:
+        flow = read_dataset(real, "flow_curves")
+    source = flow["source"].values.astype(str)
+    phi, gds, pert = (np.asarray(flow[n].values, float) for n in ("phi", "gamma_dot_star", "perturbation"))
+    held = np.char.startswith(source, "osp/") & np.isfinite(gds) & (pert > 0) & flow["valid"].values.astype(bool)
+    assert np.unique(phi[held]).size >= 2 and held.sum() >= 6       # two or more phi, a scan of >= 3 levels each
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_collapse(flow.isel(point=np.flatnonzero(~held)))
+    assert fit.model.perturbation is not None
+    eta, sigma = flow["eta_r"].values[held], flow["sigma_star"].values[held]
+    with_g = fit.predict(phi[held], sigma, pert[held])
+    without_g = fit.predict(phi[held], sigma, np.zeros(held.sum()))
+    miss_g, miss_1 = np.abs(np.log(eta / with_g)), np.abs(np.log(eta / without_g))
+    # every held-out point lies nearer the prediction with g than the one without, and within a factor 1.5
+    # of it, while OSP has lowered eta_r below the g = 1 prediction by more than a factor 1.5 at the largest level
+    assert np.all(miss_g < miss_1), (eta, with_g, without_g)
+    assert np.all(miss_g < np.log(1.5)), (eta, with_g)
+    top = pert[held] == pert[held].max()
+    assert np.all(miss_1[top] > np.log(1.5)), (eta[top], without_g[top])
