@@ -500,6 +500,8 @@ summary = {
     "paper_phi_mu": float(paper.phi_mu),
     "paper_phi0": float(paper.phi0),
     "fit_phi_mu": float(fitted.phi_mu),
+    "fit_phi0": float(fitted.phi0),
+    "largest_phi": float(np.max(flow["phi"].values)),
     "phi_mu_paper": [float(v) for v in phi_mu_paper["phi_mu, paper"]],
     "phi_mu_fit": [float(v) for v in phi_mu_fit["phi_mu, fit"]],
     "fit_has_g": fit_model.perturbation is not None,

@@ -480,16 +480,38 @@ def _cardy_section(cardy) -> list[str]:
     return lines
 
 
-def _phase_section(diagram, level: str) -> list[str]:
+def _phase_section(diagram, level: str, x_max: float | None = None) -> list[str]:
     fractions = diagram.fractions()
     phi_J = diagram.lines["phi_J"].values[:, -1]
-    rows = [[num(sa, 4), num(pj, 4)] + [num(fractions.loc[sa, c], 3) for c in fractions.columns]
-            for sa, pj in zip(diagram.sigma_a_star, phi_J)]
+
+    def band_of(k: int) -> str:          # phi_J at the largest stress over the fit's ensemble (95 %)
+        if "phi_J_band" not in diagram.lines:
+            return "—"
+        b = diagram.lines["phi_J_band"]
+        q = {round(float(v), 3): i for i, v in enumerate(b["quantile"].values)}
+        lo, hi = (float(b.values[q[key], k, -1]) for key in (0.025, 0.975))
+        return f"{num(lo, 4)}-{num(hi, 4)}" if np.isfinite(lo) and np.isfinite(hi) else "not determined"
+
+    rows = [[num(sa, 4), num(pj, 4), band_of(k)] + [num(fractions.loc[sa, c], 3) for c in fractions.columns]
+            for k, (sa, pj) in enumerate(zip(diagram.sigma_a_star, phi_J))]
     top = num(diagram.stress.max(), 3)
+    mu = f"phi_mu = phi_J(sigma* -> inf, {level} = 0) = {num(diagram.phi_mu, 4)}"
+    band = diagram.lines["phi_mu_band"] if "phi_mu_band" in diagram.lines else None
+    if band is not None:
+        q = {round(float(k), 3): float(v) for k, v in zip(band["quantile"].values, band.values)}
+        lo, hi = q.get(0.025, math.nan), q.get(0.975, math.nan)
+        mu += (f" (95 % of the fit's ensemble: {num(lo, 4)}-{num(hi, 4)})" if np.isfinite(lo) and np.isfinite(hi) else
+               " (not determined: fewer than 95 % of the fit's ensemble reach x_c)")
+    reach = ""
+    if x_max is not None and np.isfinite(x_max) and x_max < 0.9 * diagram.x_c:
+        reach = (f" The data reach x = {num(x_max, 3)} at most (x_c = {num(diagram.x_c, 4)}): phi_mu and phi_J at large "
+                 "stress are extrapolations of the fitted form beyond the data, and the band holds only the fit's own "
+                 "spread, not the error of that extrapolation.")
     return ["## Phase diagrams", "",
-            f"phi0 = {num(diagram.phi0, 4)}, phi_mu = phi_J(sigma* -> inf, {level} = 0) = {num(diagram.phi_mu, 4)}, "
-            f"x_c = {num(diagram.x_c, 4)}. {diagram.crossover_note}; {diagram.anisotropy_note}.", "",
-            _table([level, f"phi_J at sigma* = {top}"] + [f"share: {c}" for c in fractions.columns], rows)]
+            f"phi0 = {num(diagram.phi0, 4)}, {mu}, "
+            f"x_c = {num(diagram.x_c, 4)}. {diagram.crossover_note}; {diagram.anisotropy_note}.{reach}", "",
+            _table([level, f"phi_J at sigma* = {top}", "95 % of the ensemble"] + [f"share: {c}" for c in fractions.columns],
+                   rows)]
 
 
 _CROSSOVER_NAMES = {"ramaswamy": "the Ramaswamy crossover", "asymptote": "the near-x_c asymptote",
@@ -535,7 +557,8 @@ def report_markdown(*, fit, quality, cardy, diagram, flow, data_label, figures, 
         lines += ["The last column holds the parameters the synthetic data were made from (the file's provenance), "
                   "for comparison; they did not enter the fit.", ""]
     lines += _cardy_section(cardy) + [""]
-    lines += _phase_section(diagram, level) + [""]
+    finite_x = np.asarray(cardy.x, float)[np.isfinite(cardy.x)]
+    lines += _phase_section(diagram, level, float(finite_x.max()) if finite_x.size else None) + [""]
     lines += ["## Figures", ""]
     for path in figures:
         stem = Path(path).stem

@@ -101,7 +101,10 @@ def check_phase_diagrams(result: dict) -> None:
     # so phi_J(inf, Gamma_dot) starts at the fit's own phi_mu and rises with Gamma_dot
     fit_values = result["phi_mu_fit"]
     assert result["fit_has_g"] is True
-    assert fit_values[0] == pytest.approx(result["fit_phi_mu"], abs=1e-9) and 0.55 < fit_values[0] < 0.59
+    # phi_mu lies beyond the data and below phi0; where exactly rests on the fitted form beyond the data (the
+    # report gives its band: docs/validation.md 6.2 compares it with the direct divergence of eta_r(phi))
+    assert fit_values[0] == pytest.approx(result["fit_phi_mu"], abs=1e-9)
+    assert result["largest_phi"] < fit_values[0] < result["fit_phi0"], (fit_values[0], result["fit_phi0"])
     assert all(b >= a - 1e-12 for a, b in zip(fit_values, fit_values[1:])) and fit_values[-1] > fit_values[0], fit_values
     area = result["dst_area_vs_sigma_a"]
     assert area[0] > 0 and area[-1] < area[0]

@@ -84,6 +84,8 @@ def test_demo_on_shipped_data_writes_every_figure_file_and_the_report(shipped_de
     assert "orthogonal superposition (OSP)" in text and "activity thickens" in text   # which perturbation, and why
     assert "g(osp_rate)" in text and "| osp_rate |" in text
     assert "g = exp[-(osp_rate/sigma_a0)^alpha]" in text     # the assumed g is the fitted form, in the data's name
+    # the shipped data stop near x = 0.5: the phase section says its phi_mu is an extrapolation
+    assert "extrapolations of the fitted form beyond the data" in text.split("## Phase diagrams")[1]
     # sigma_a* only in the set's own note, which is quoted (it says why the perturbation is not activity)
     notes = text.index("\n## Notes\n")
     assert "sigma_a*" not in text[:notes] and "sigma_a*" not in text[text.index("\n## Files\n"):]
@@ -154,6 +156,10 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, reques
         assert sorted(float(k) for k in levels) == [0.0, 150.0]
     for level, cells in levels.items():
         assert float(cells[0]) == pytest.approx(phase["phi_J_at_largest_stress"][str(float(level))], rel=1e-3)
+        # with the spread of the fit's ensemble beside it: a phase line is never a bare number
+        lo, hi = (float(v) for v in cells[1].split("-"))
+        assert 0 < lo < hi < 1
+    assert "95 % of the fit's ensemble" in text.split("## Phase diagrams")[1].split("\n\n")[1]
 
 
 @pytest.fixture(scope="module")
