@@ -157,8 +157,9 @@ def test_report_numbers_are_those_of_the_fit_cardy_and_phase_files(which, reques
     for level, cells in levels.items():
         assert float(cells[0]) == pytest.approx(phase["phi_J_at_largest_stress"][str(float(level))], rel=1e-3)
         # with the spread of the fit's ensemble beside it: a phase line is never a bare number
-        lo, hi = (float(v) for v in cells[1].split("-"))
-        assert 0 < lo < hi < 1
+        if cells[1] != "not determined":       # fewer than 95 % of the ensemble reach x_c: said in words
+            lo, hi = (float(v) for v in cells[1].split("-"))
+            assert 0 < lo < hi < 1
     assert "95 % of the fit's ensemble" in text.split("## Phase diagrams")[1].split("\n\n")[1]
 
 
