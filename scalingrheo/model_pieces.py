@@ -30,6 +30,7 @@ Gradients are for one parameter set (floats) and are returned as ``{name: array 
 from __future__ import annotations
 
 import functools
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -240,6 +241,11 @@ class Perturbation(Piece):
     kind = "perturbation"
     #: True for the additive onset forms (sigma*_total = sigma0 + sigma_a(P)).
     additive: ClassVar[bool] = False
+
+    def formula_for(self, level: str) -> str:
+        """:attr:`formula` with the perturbation written as the data name it (``level``, e.g. ``osp_rate``)."""
+        name = lambda _: level  # noqa: E731  (a function: the level may hold backslashes, e.g. mathtext)
+        return re.sub(r"\bP\b", name, re.sub(r"\bsigma_a\b(?![_0-9])", name, self.formula))
 
     def log_g(self, p: Mapping, sigma_a):
         return 0.0

@@ -556,11 +556,12 @@ def _levels(source) -> np.ndarray | None:
 
 
 def _form_text(model: ScalingModel, params: Mapping[str, float], err: Mapping[str, float], most: int = 3,
-               width: int = 48) -> str:
-    """The perturbation form's formula (from its piece) and its fitted parameters, wrapped for a legend."""
+               width: int = 48, level: str | None = None) -> str:
+    """The perturbation form's formula (from its piece, the perturbation named ``level`` as the data name it)
+    and its fitted parameters, wrapped for a legend."""
     piece = model.pieces["perturbation"]
     names = piece.parameter_names
-    formula = piece.formula
+    formula = piece.formula_for(level) if level else piece.formula
     if model.perturbation == "additive_user":   # the user's function is known by its label
         formula += f" '{piece.transform.label}'"
     if model.perturbation == "onset_per_level":  # one value per level: drawn on the onset figure, counted here
@@ -607,7 +608,7 @@ def plot_onset(source, ax=None, *, sigma_range: tuple[float, float] | None = Non
         for i, lv in enumerate(levels):
             ax.plot(sigma, np.exp(model.log_f(params, sigma, lv)), lw=1.5, ls=("-", "--", ":", "-.")[i % 4],
                     label=names.level(lv))
-        ax.plot([], [], " ", label=f"{label}\n{_form_text(model, params, err)}")
+        ax.plot([], [], " ", label=f"{label}\n{_form_text(model, params, err, level=names.level_symbol)}")
     else:
         ax.plot(sigma, np.exp(model.log_f(params, sigma)), color="#0072B2", lw=1.8, label=label)
     if isinstance(source, xr.Dataset):
@@ -717,7 +718,7 @@ def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | N
         else:
             ax.plot(P, params["sigma0"] + piece.shift(params, P), color="#0072B2", lw=1.8,
                     label=(_value_text("sigma0", params["sigma0"], err.get("sigma0"), r"$\sigma_0$") + "; "
-                           + _form_text(model, params, err)))
+                           + _form_text(model, params, err, level=names.level_symbol)))
         if per_level is not None:
             _onset_points(ax, per_level, names)
         units = f" [{names.stress_units}]" if names.stress_units else ""
@@ -730,7 +731,7 @@ def plot_perturbation(source, ax=None, *, sigma_a_range: tuple[float, float] | N
         if model.perturbation == "stretched_exp":
             label = (_value_text("sigma_a0", params["sigma_a0"], err.get("sigma_a0"), r"$\sigma_{a0}$") + ",\n"
                      + _value_text("alpha", params["alpha"], err.get("alpha"), r"$\alpha$"))
-            ax.plot(P, np.exp(model.log_g(params, P)), color="#0072B2", lw=1.8, label=f"{piece.formula}:\n{label}")
+            ax.plot(P, np.exp(model.log_g(params, P)), color="#0072B2", lw=1.8, label=f"{piece.formula_for(names.level_symbol)}:\n{label}")
             levels = _levels(source)
             if levels is not None:
                 ax.plot(levels, np.exp(model.log_g(params, levels)), "o", color="k", ms=4, label="levels in the data")

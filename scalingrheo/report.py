@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -530,8 +529,7 @@ def _assumed_forms(model, level: str) -> str:
     if model.perturbation is None:
         perturbation = "no perturbation fitted (g = 1)"
     else:
-        formula = re.sub(r"\bsigma_a\b(?![_0-9])", level, pieces["perturbation"].formula)
-        perturbation = re.sub(r"\bP\b", level, formula)
+        perturbation = pieces["perturbation"].formula_for(level)
     return f"{crossover}; {anisotropy}; {pieces['onset'].formula}; {perturbation}"
 
 

@@ -302,7 +302,8 @@ def test_dimensionless_labels_keep_sigma_star(active_result):
     assert ax.get_xlabel() == r"$\sigma^*$" and ax.get_ylabel() == r"$\eta_r$"
     ax = plotting.plot_perturbation(active_result)
     assert ax.get_xlabel() == r"$\sigma_a^*$" and ax.get_ylabel() == r"$g(\sigma_a^*)$"
-    assert ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=(0.5,)).pieces["perturbation"].formula in ax.lines[0].get_label()
+    g = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=(0.5,)).pieces["perturbation"]
+    assert g.formula_for(r"$\sigma_a^*$") in ax.lines[0].get_label()          # the formula in the axis' own symbol
     ax = plotting.plot_collapse(active_result)
     assert ax.get_xlabel() == r"$x = f(\sigma^*)\,C(\phi)\,g(\sigma_a^*)\,/\,(\phi_0-\phi)$"
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
@@ -369,7 +370,7 @@ def test_onset_figure_of_each_additive_form(form, extra, shift):
     ax = plotting.plot_perturbation((model, params), sigma_a_range=(0.0, 4.0))
     P = ax.lines[0].get_xdata()
     np.testing.assert_allclose(ax.lines[0].get_ydata(), 2.0 + shift(P), rtol=1e-12)
-    assert model.pieces["perturbation"].formula in ax.lines[0].get_label()
+    assert model.pieces["perturbation"].formula_for("P") in ax.lines[0].get_label()     # written with the axis' name
     assert ax.get_xlabel() == "P" and ax.get_ylabel().startswith(r"onset $\sigma^*_{total}")   # no data: sigma*, P
 
 
