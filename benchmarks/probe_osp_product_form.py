@@ -57,6 +57,7 @@ def main() -> None:
         raise SystemExit(f"{args.data}: not a set of OSP scans (perturbation_name is not osp_rate)")
     source = np.asarray(flow["source"].values, dtype=str)
     rate = np.asarray(flow["perturbation"].values, float)
+    phi = np.asarray(flow["phi"].values, float)
     control = np.asarray(flow["gamma_dot_star"].values, float)
     held = np.char.startswith(source, args.source) & np.isfinite(control) & (rate > 0)
     valid = np.asarray(flow["valid"].values, bool)
@@ -66,12 +67,11 @@ def main() -> None:
     without = _fit(flow, ~held, args.seed, args.bootstrap)
     everything = _fit(flow, np.ones(rate.size, bool), args.seed)
 
-    phi = np.asarray(flow["phi"].values, float)
     sigma = np.asarray(flow["sigma_star"].values, float)
     eta = np.asarray(flow["eta_r"].values, float)
     err = np.asarray(flow["eta_r_err"].values, float)
     idx = np.flatnonzero(held)
-    idx = idx[np.lexsort((rate[idx], np.asarray(flow["phi"].values, float)[idx]))]   # by phi, then Gamma_dot
+    idx = idx[np.lexsort((rate[idx], phi[idx]))]   # by phi, then Gamma_dot
     predicted = without.predict(phi[idx], sigma[idx], rate[idx])
     draws = without.ensemble(args.bootstrap, seed=args.seed, source="bootstrap")
     band = np.array([without.model.eta_r(dict(row), phi[idx], sigma[idx], rate[idx])

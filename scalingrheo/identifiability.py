@@ -1078,8 +1078,10 @@ def _end(v) -> str:
     return "-" if v is None else f"{v:.4g}"
 
 
-def coverage_sentence(calibrated: bool = False) -> str:
-    """How far the stated intervals can be trusted: their measured coverage (:data:`MEASURED_COVERAGE`), one sentence."""
+def coverage_sentence(ident: "Identifiability | None" = None) -> str:
+    """How far the stated intervals of ``ident`` can be trusted: their measured coverage (:data:`MEASURED_COVERAGE`,
+    the calibrated entry where a calibration raised a level), one sentence."""
+    calibrated = ident is not None and ident.calibration is not None and bool(ident.calibration.raised)
     m = MEASURED_COVERAGE["calibrated" if calibrated else "standard"]
     how = (f"with calibrated levels (K = {m['K']}), over {m['sets']} synthetic sets" if calibrated
            else f"over {m['sets']} synthetic sets")

@@ -556,12 +556,12 @@ def _levels(source) -> np.ndarray | None:
 
 
 def _form_text(model: ScalingModel, params: Mapping[str, float], err: Mapping[str, float], most: int = 3,
-               width: int = 48, level: str | None = None) -> str:
+               width: int = 48, *, level: str) -> str:
     """The perturbation form's formula (from its piece, the perturbation named ``level`` as the data name it)
     and its fitted parameters, wrapped for a legend."""
     piece = model.pieces["perturbation"]
     names = piece.parameter_names
-    formula = piece.formula_for(level) if level else piece.formula
+    formula = piece.formula_for(level)
     if model.perturbation == "additive_user":   # the user's function is known by its label
         formula += f" '{piece.transform.label}'"
     if model.perturbation == "onset_per_level":  # one value per level: drawn on the onset figure, counted here

@@ -402,7 +402,7 @@ def _fit_section(fit, quality, level: str, truth: dict[str, float] | None = None
         lines += [f"* Intervals: where the profile chi-square (minimised over all other parameters) rises by {num(rise, 3)}; "
                   f"{ident.scale_note}. '-': the data do not bound the parameter on that side. Precision: upper/lower "
                   "end of the 95 % interval ('loosely': more than a factor of 10, an order of magnitude only).",
-                  f"* {coverage_sentence(calibrated=bool(ident.calibration and ident.calibration.raised))}",
+                  f"* {coverage_sentence(ident)}",
                   f"* Minima within chi-square {num(ident.margin, 3)} of the best: {len(ident.minima)}"]
         cal = ident.calibration
         if cal is not None and cal.levels:
@@ -483,22 +483,22 @@ def _phase_section(diagram, level: str, x_max: float | None = None) -> list[str]
     fractions = diagram.fractions()
     phi_J = diagram.lines["phi_J"].values[:, -1]
 
+    def band_95(band: xr.DataArray) -> tuple[float, float]:    # the 2.5 and 97.5 % quantiles of a band
+        lo, hi = (float(band.sel(quantile=q, method="nearest")) for q in (0.025, 0.975))
+        return lo, hi
+
     def band_of(k: int) -> str:          # phi_J at the largest stress over the fit's ensemble (95 %)
         if "phi_J_band" not in diagram.lines:
             return "—"
-        b = diagram.lines["phi_J_band"]
-        q = {round(float(v), 3): i for i, v in enumerate(b["quantile"].values)}
-        lo, hi = (float(b.values[q[key], k, -1]) for key in (0.025, 0.975))
+        lo, hi = band_95(diagram.lines["phi_J_band"][:, k, -1])    # (quantile, level, stress)
         return f"{num(lo, 4)}-{num(hi, 4)}" if np.isfinite(lo) and np.isfinite(hi) else "not determined"
 
     rows = [[num(sa, 4), num(pj, 4), band_of(k)] + [num(fractions.loc[sa, c], 3) for c in fractions.columns]
             for k, (sa, pj) in enumerate(zip(diagram.sigma_a_star, phi_J))]
     top = num(diagram.stress.max(), 3)
     mu = f"phi_mu = phi_J(sigma* -> inf, {level} = 0) = {num(diagram.phi_mu, 4)}"
-    band = diagram.lines["phi_mu_band"] if "phi_mu_band" in diagram.lines else None
-    if band is not None:
-        q = {round(float(k), 3): float(v) for k, v in zip(band["quantile"].values, band.values)}
-        lo, hi = q.get(0.025, math.nan), q.get(0.975, math.nan)
+    if "phi_mu_band" in diagram.lines:
+        lo, hi = band_95(diagram.lines["phi_mu_band"])
         mu += (f" (95 % of the fit's ensemble: {num(lo, 4)}-{num(hi, 4)})" if np.isfinite(lo) and np.isfinite(hi) else
                " (not determined: fewer than 95 % of the fit's ensemble reach x_c)")
     reach = ""

@@ -322,7 +322,7 @@ def run_fit(args: argparse.Namespace) -> int:
     print(parameter_lines(fit))
     print("(values in the x_c = 1 gauge" + (f"; intervals: {fit.identifiability.scale_note})" if fit.identifiability else ")"))
     if fit.identifiability is not None:
-        print(coverage_sentence(calibrated=bool(fit.identifiability.calibration and fit.identifiability.calibration.raised)))
+        print(coverage_sentence(fit.identifiability))
     if args.x_c is not None:
         gauge = fit.parameters_in_gauge(args.x_c)
         changed = [n for n in fit.parameter_names if not np.isclose(gauge[n], fit.params[n], rtol=0, atol=0)]
