@@ -11,6 +11,7 @@ Run (from the repository root)::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_calibration.py --n 200 --jobs 2
 
+``--no-screening`` switches the multistart's screening search off (for a side-by-side run).
 ``--calibrate K`` fits with ``fit_collapse(..., calibrate=K)``: the determined shared parameters get
 levels calibrated by K parametric-bootstrap replicates of their profile statistic (about K x 0.5 s
 more CPU per set); the levels used are recorded per parameter.
@@ -63,10 +64,19 @@ def draw_truth(rng: np.random.Generator):
     return model, p, {"n_phi": n_phi, "perturbed": perturbed, "x_top": x_top}
 
 
-def one(seed: int, calibrate: int = 0) -> dict:
-    """Draw, make, fit and score one set (with ``calibrate`` replicates of the calibrated levels)."""
+def one(seed: int, calibrate: int = 0, screening: bool = True) -> dict:
+    """Draw, make, fit and score one set (with ``calibrate`` replicates of the calibrated levels).
+
+    ``screening=False`` switches off the screening search of the multistart (``SCREEN_STARTS = 0``),
+    for a side-by-side run. Each record also holds the chi-square of a fit started at the truth
+    (``identify=False``): a default fit that ends above it has missed the truth's valley.
+    """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import scalingrheo.collapse as collapse
     from scalingrheo.collapse import CollapseFitError, fit_collapse
+
+    if not screening:
+        collapse.SCREEN_STARTS = 0
     from scalingrheo.synthetic import make_flow_curves, ragged_stress_grid
 
     rng = np.random.default_rng(seed)
@@ -83,9 +93,13 @@ def one(seed: int, calibrate: int = 0) -> dict:
         except CollapseFitError as err:
             return {"seed": seed, **design, "error": str(err)}
     cpu = time.process_time() - t
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from_truth = fit_collapse(flow, seed=seed, initial={k: v for k, v in p.items() if k in fit.params}, identify=False)
     ident = fit.identifiability
     cal = ident.calibration
     out = {"seed": seed, **design, "n_points": fit.n_data, "n_varys": fit.n_varys, "scale": ident.scale, "cpu_s": cpu,
+           "chisqr": float(fit.chisqr), "chisqr_from_truth": float(from_truth.chisqr), "screening": screening,
            "minima": len(ident.minima), "delta_chisqr_minima": [m["delta_chisqr"] for m in ident.minima],
            "levels": ident.levels, "calibration": None if cal is None else cal.to_json(),
            "regions_95": ident.regions_95(), "params": {}}
@@ -159,6 +173,10 @@ def table(records: list[dict]) -> str:
     rows.append(f"{len(ok)} sets fitted ({failed} refused by the fit); CPU per fit: median {np.median(cpu):.2f} s, "
                 f"max {np.max(cpu):.2f} s; sets with more than one minimum within the margin: "
                 f"{sum(r['minima'] > 1 for r in ok)}")
+    above = [r for r in ok if "chisqr_from_truth" in r and r["chisqr"] > r["chisqr_from_truth"] + 1.0]
+    if any("chisqr_from_truth" in r for r in ok):
+        rows.append(f"sets whose fit ended more than 1 above the chi-square of a fit started at the truth: {len(above)}"
+                    + (f" (seeds {', '.join(str(r['seed']) for r in above)})" if above else ""))
     return "\n".join(rows)
 
 
@@ -168,6 +186,8 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--out", default="scratch/calibration", help="directory of the raw records")
+    parser.add_argument("--no-screening", action="store_true",
+                        help="switch off the screening search of the multistart (for a side-by-side run)")
     parser.add_argument("--calibrate", type=int, default=0, metavar="K",
                         help="calibrate the profile levels with K parametric-bootstrap replicates per set (default 0: off)")
     args = parser.parse_args()
@@ -178,7 +198,7 @@ def main() -> None:
     todo = [s for s in range(args.first_seed, args.first_seed + args.n) if s not in records]
     t = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for rec in pool.map(functools.partial(one, calibrate=args.calibrate), todo):
+        for rec in pool.map(functools.partial(one, calibrate=args.calibrate, screening=not args.no_screening), todo):
             records[rec["seed"]] = rec
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(list(records.values()), default=float))

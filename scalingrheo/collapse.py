@@ -50,7 +50,7 @@ import xarray as xr
 
 from data_schema import COLLAPSE_RESULT, FLOW_CURVES, perturbation_name, stress_name, viscosity_name
 from scalingrheo.model_pieces import X_JAM_EPS, GuessContext, OneHot  # noqa: F401  (X_JAM_EPS: see the module notes)
-from scalingrheo.identifiability import Identifiability, Problem, assess, at_bound, spread_starts
+from scalingrheo.identifiability import Identifiability, Problem, assess, at_bound, multistart, spread_starts
 from scalingrheo.models import ScalingModel, to_gauge
 from scalingrheo.selection import Selection, scan_labels
 
@@ -71,6 +71,17 @@ MAX_NFEV = 1000
 RETRIES = 4
 #: Starting values of delta for the final stage when delta is neither given nor fixed.
 DELTA_STARTS = (1.2, 1.6, 2.5)
+
+#: Parameter sets drawn by the screening search of the multistart (:func:`_screened_starts`).
+SCREEN_SAMPLES = 512
+#: Of those, the cheapest distinct ones that become starts of the multistart.
+SCREEN_STARTS = 12
+#: Refinements of the per-curve grid search of C in the screening (each narrows the step five-fold).
+SCREEN_REFINE = 2
+#: Rounds of the screening that draw again around its best sets, in a box a quarter as wide each time.
+SCREEN_ZOOMS = 2
+#: Each positive shared parameter is drawn log-uniformly within this factor of its data-derived guess.
+SCREEN_FACTOR = 5.0
 
 WORKFLOWS = ("staged", "joint")
 
@@ -255,8 +266,8 @@ class _Evaluator:
     def _C(self, p, d: _Design):
         return self.anisotropy.C(p, d.phi, d.index)
 
-    def log_eta(self, theta: np.ndarray, d: _Design) -> np.ndarray:
-        p = self._params(theta)
+    def log_x_parts(self, p: Mapping, d: _Design) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ln f + ln g, ln C and ln(phi0 - phi): ln x is their sum minus the last, unclipped."""
         with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
             sigma0 = p["sigma0"]
             log_g = 0.0
@@ -266,7 +277,13 @@ class _Evaluator:
             log_f = self.onset.log_f(p, d.log_sigma, sigma0)
             log_C = np.log(np.maximum(self._C(p, d), 1e-300))
             log_gap = self._log_gap(p["phi0"] - d.phi)
-            lx = log_f + log_g + log_C - log_gap
+            return log_f + log_g, log_C, log_gap
+
+    def log_eta(self, theta: np.ndarray, d: _Design) -> np.ndarray:
+        p = self._params(theta)
+        log_fg, log_C, log_gap = self.log_x_parts(p, d)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+            lx = log_fg + log_C - log_gap
             lx = np.where(np.isnan(lx), LOG_X_MIN, np.maximum(lx, LOG_X_MIN))
             log_F = self.crossover.log_F(p, lx)
         return log_F - 2.0 * log_gap
@@ -412,6 +429,138 @@ def _guess_C(d: _Design, curves, phi0: float, F0: float, log_fg: np.ndarray) -> 
     C = np.where(has_top, C, 0.1 * median_gap)
     total = float(np.sum(cost[best, np.arange(nphi)][has_top]))
     return C, total
+
+
+def _screened_starts(ev: _Evaluator, d: _Design, phis: np.ndarray, centre: Mapping[str, float],
+                     bounds: Mapping[str, tuple[float, float]], fixed: Mapping[str, float], seed: int,
+                     samples: int = SCREEN_SAMPLES, keep: int = SCREEN_STARTS) -> list[tuple[str, np.ndarray]]:
+    """Starts for the multistart from a global screening of the shared parameters, C profiled out.
+
+    Every local pass of the fit starts from the data-derived guess or near an optimum already
+    found. Where those lie in a wrong valley (C_i run to 0 or into jamming, delta or sigma0 to a
+    bound) no pass leaves it: in the calibration benchmark 23 of 166 default fits ended tens to
+    hundreds of chi-square units above the minimum that a fit started at the truth reached
+    (docs/benchmarks/calibration.md). So the shared parameters (every free one but the anisotropy
+    coefficients) are screened on a box: phi0 from 0.02 below to 0.03 above ``centre`` (and above
+    the data), sigma0 log-uniform over the measured stresses (a factor 3 beyond them), every other
+    positive parameter log-uniform within a factor :data:`SCREEN_FACTOR` of ``centre``. ``samples``
+    sets are drawn from a scrambled Sobol sequence, then :data:`SCREEN_ZOOMS` rounds draw half as
+    many around the best eight so far, in a box a quarter as wide each round. A set costs the sum
+    over curves of the best chi-square over that curve's C_i, by a grid search with the full model
+    (41 values putting x at the curve's most thickened point from 1e-3 to 1 - 1e-4, then
+    :data:`SCREEN_REFINE` grids five times finer around the best). The ``keep`` cheapest sets that
+    differ from each other (by more than 0.05 in the unit cube of the box), with their C fitted
+    to the anisotropy form when that is not per-phi, are returned as ``(label, theta)``.
+    """
+    from scipy.stats import qmc
+
+    model, names = ev.model, ev.names
+    anis = set(model.anisotropy_names)
+    values = {n: float(fixed.get(n, centre[n])) for n in names}
+    finite_sigma = np.exp(d.log_sigma[np.isfinite(d.log_sigma)])
+    box = {}                                  # name -> (low, high, log-uniform)
+    for n in names:
+        if n in fixed or n in anis:
+            continue
+        lo, hi = bounds[n]
+        v = values[n]
+        if n == "phi0":
+            box[n] = (max(lo, float(phis.max()) + 10 * GAP_MIN, v - 0.02), min(hi, v + 0.03), False)
+        elif n == "sigma0" and finite_sigma.size:
+            q_lo, q_hi = np.quantile(finite_sigma, [0.05, 0.95])
+            box[n] = (max(q_lo / 3, lo, 1e-300), min(q_hi * 3, hi), True)
+        elif v > 0 and lo >= 0:
+            box[n] = (max(v / SCREEN_FACTOR, lo, 1e-300), min(v * SCREEN_FACTOR, hi), True)
+    drawn = [n for n in box if box[n][1] > box[n][0]]
+    if not drawn or samples < 1 or keep < 1:
+        return []
+    columns = [names.index(n) for n in drawn]
+
+    def to_theta(unit):
+        theta = np.tile(np.array([values[n] for n in names]), (unit.shape[0], 1))
+        for j, n in enumerate(drawn):
+            a, b, log = box[n]
+            theta[:, columns[j]] = np.exp(np.log(a) + unit[:, j] * np.log(b / a)) if log else a + unit[:, j] * (b - a)
+        return theta
+
+    fractions = np.log(np.concatenate([np.geomspace(1e-3, 0.9, 30), 1.0 - np.geomspace(0.1, 1e-4, 11)]))
+    nphi = phis.size
+    onehot = np.zeros((d.phi.size, nphi))
+    onehot[np.arange(d.phi.size), d.index] = 1.0
+    chunk = max(1, int(4e6 // (fractions.size * max(d.phi.size, 1))))    # about 32 MB per temporary
+
+    def screen(theta):
+        """Each set's chi-square with every C_i at its best, and those ln C_i."""
+        cost, log_C = np.empty(theta.shape[0]), np.empty((theta.shape[0], nphi))
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+            for start in range(0, theta.shape[0], chunk):
+                rows = slice(start, start + chunk)
+                p = ev._params(theta[rows])
+                log_fg, _, log_gap = ev.log_x_parts(p, d)
+                base = np.broadcast_to(np.nan_to_num(log_fg - log_gap, nan=LOG_X_MIN, posinf=-LOG_X_MIN),
+                                       (theta[rows].shape[0], d.phi.size))
+                top = np.full((base.shape[0], nphi), -np.inf)
+                for i in range(nphi):
+                    top[:, i] = base[:, d.index == i].max(axis=1)
+                top = np.where(np.isfinite(top), top, 0.0)
+                shifted = (base - top[:, d.index])[None]
+
+                def curve_cost(log_frac):                 # (trial, set, curve) -> chi-square of each curve
+                    lx = np.maximum(log_frac[:, :, d.index] + shifted, LOG_X_MIN)
+                    r2 = ((d.y - ev.crossover.log_F(p, lx) + 2.0 * log_gap) / d.s) ** 2
+                    return np.nan_to_num(r2, nan=RESIDUAL_GUARD, posinf=RESIDUAL_GUARD) @ onehot
+
+                log_frac = np.broadcast_to(fractions[:, None, None], (fractions.size, *top.shape))
+                step = np.max(np.abs(np.diff(fractions)))
+                for _ in range(1 + SCREEN_REFINE):
+                    per_curve = curve_cost(log_frac)
+                    best = np.argmin(per_curve, axis=0)
+                    at_best = np.take_along_axis(log_frac, best[None], axis=0)[0]
+                    # the next grid around the best value, never past x = 1 - 1e-4 at the top point
+                    log_frac = np.minimum(at_best[None] + np.linspace(-step, step, 11)[:, None, None], fractions[-1])
+                    step /= 5.0
+                cost[rows] = np.take_along_axis(per_curve, best[None], axis=0)[0].sum(axis=1)
+                log_C[rows] = at_best - top
+        return np.where(np.isfinite(cost), cost, np.inf), log_C
+
+    def distinct_best(unit, cost, n, apart):
+        chosen = []
+        for k in np.argsort(cost):
+            if not np.isfinite(cost[k]) or len(chosen) == n:
+                break
+            if all(np.max(np.abs(unit[k] - unit[c])) > apart for c in chosen):
+                chosen.append(int(k))
+        return chosen
+
+    sobol = qmc.Sobol(len(drawn), scramble=True, seed=seed)
+    unit = sobol.random(int(samples))
+    cost, log_C = screen(to_theta(unit))
+    width = 1.0
+    for _ in range(SCREEN_ZOOMS):
+        width /= 4.0
+        parents = distinct_best(unit, cost, 8, width)
+        if not parents:
+            break
+        draw = sobol.random(max(1, int(samples) // 2))
+        child = np.clip(unit[np.array(parents)][np.arange(draw.shape[0]) % len(parents)] + (draw - 0.5) * width, 0.0, 1.0)
+        c_cost, c_log_C = screen(to_theta(child))
+        unit, cost, log_C = np.vstack([unit, child]), np.concatenate([cost, c_cost]), np.vstack([log_C, c_log_C])
+    theta = to_theta(unit)
+    out = []
+    for rank, k in enumerate(distinct_best(unit, cost, keep, 0.05)):
+        t = theta[k].copy()
+        C = np.exp(log_C[k])
+        if ev.anisotropy.tabulated:
+            coef = dict(zip(model.anisotropy_names, C))
+        else:
+            ctx = GuessContext(phis=phis, sigma_a=d.sigma_a, sigma_a_half=1.0, known={}, values={}, C=C)
+            coef = ev.anisotropy.guess(ctx)
+        for n, v in coef.items():
+            if n in names and n not in fixed:
+                lo, hi = bounds[n]
+                t[names.index(n)] = float(np.clip(v, lo, hi))
+        out.append((f"screened {rank} (chi-square {cost[k]:.4g} with C by grid)", t))
+    return out
 
 
 def _guess_sigma_a0(d: _Design) -> float:
@@ -1143,7 +1292,7 @@ def fit_collapse(
         in ``fit.table()`` and in ``to_dataset()``. False: covariance only, verdicts "not assessed".
     starts : int
         Spread starting points of the multistart, besides the data-derived guesses and the delta
-        starts (default 4).
+        starts (default 4). ``starts=0`` also switches the screening search off.
     profile_all : int
         Profile every parameter, the per-phi C_i too, when there are at most this many free
         parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
@@ -1205,9 +1354,12 @@ def fit_collapse(
     The identifiability analysis refits from the guesses (with each delta start) and from
     ``starts`` spread points; every distinct minimum within chi-square 3.84 x scale of the best is
     kept (scale: the reduced chi-square when the error scale is estimated, ErrorModel.scale_covar,
-    else 1), and the fit moves to the lowest one found (also by a profile). The verdicts come
-    from the profiles of the final optimum, merged with those started from the other minima. The
-    stages are listed at the end of ``uncertainty``.
+    else 1), and the fit moves to the lowest one found (also by a profile). Then a screening
+    search (:func:`_screened_starts`: 1024 sets of the shared parameters over a wide box, each with
+    its C_i profiled out by a grid search) gives :data:`SCREEN_STARTS` more starts; where one of
+    them reaches a lower minimum, the analysis is redone from there and a warning says so. The
+    verdicts come from the profiles of the final optimum, merged with those started from the other
+    minima. The stages are listed at the end of ``uncertainty``.
     """
     FLOW_CURVES.validate(flow)
     if workflow not in WORKFLOWS:
@@ -1331,13 +1483,32 @@ def fit_collapse(
         profile_names = [n for n in names if n not in model.anisotropy_names or n_varys <= profile_all]
         groups = ({"C_scale": [names.index(n) for n in model.anisotropy_names]}
                   if model.anisotropy == "per_phi" and not any(n in fixed for n in model.anisotropy_names) else None)
-        theta1, chi1, ident = assess(problem, theta0, float(res.chisqr), scale, scale_note, more, profile_names,
-                                     scale_groups=groups, calibrate=int(calibrate),
-                                     calibrate_names=[n for n in profile_names if n not in model.anisotropy_names],
-                                     seed=seed)
+        judge = functools.partial(assess, problem, scale_note=scale_note, profile_names=profile_names, scale_groups=groups,
+                                  calibrate_names=[n for n in profile_names if n not in model.anisotropy_names], seed=seed)
+        # the screening box is centred on the guesses, with phi0 and F0 from the lowest stresses (as the staged fit)
+        centre = {**guess, **{k: v for k, v in _low_stress_phi0_F0(d, phis, known).items() if k not in fixed}}
+        if "A" in centre and "A" not in known and "F0" in centre:
+            centre["A"] = centre["F0"]
+        screened = _screened_starts(ev, d, phis, centre, all_bounds, fixed, seed, keep=SCREEN_STARTS if starts else 0)
+        # the multistart and the profiles' walk-on from the fit, then the screened starts as a second
+        # opinion: where one of them reaches a lower minimum, the analysis is redone from there (with
+        # every start), so that the screening can only lower the reported chi-square
+        theta1, chi1, ident = judge(theta0, float(res.chisqr), scale, starts=more, calibrate=0 if screened else int(calibrate))
+        if screened:
+            lower = multistart(problem, screened, np.inf)
+            if lower and lower[0].chisqr < chi1 - 1e-3 * max(chi1 / problem.dof if problem.dof else 1.0, 1e-300):
+                note = (f"the screening search ({lower[0].start}) reached a lower chi-square than the fit's own "
+                        f"multistart and profiles ({lower[0].chisqr:.6g} against {chi1:.6g}); the analysis was redone from there.")
+                chi_s = lower[0].chisqr
+                theta1, chi1, ident = judge(lower[0].theta, float(chi_s), chi_s / problem.dof if problem.dof else 1.0,
+                                            starts=[("fit", theta1)] + more + screened, calibrate=int(calibrate))
+                ident.warnings.insert(0, note)
+            elif calibrate:
+                theta1, chi1, ident = judge(theta1, float(chi1), chi1 / problem.dof if problem.dof else 1.0,
+                                            starts=more + screened, calibrate=int(calibrate))
         if chi1 < res.chisqr:
             res = _least_squares(ev, d, _make_params(names, dict(zip(names, theta1)), all_bounds, fixed), loss, scale_covar)
-            stages.append("moved to a lower minimum found by the multistart or a profile")
+            stages.append("moved to a lower minimum found by the multistart, a profile or the screening search")
             # the polish from there can stall in the same narrow valleys as the first fit did
             res = _retry(ev, d, res, loss, scale_covar, stages)
         messages = list(ident.warnings)

@@ -670,7 +670,10 @@ def calibrate_levels(problem: Problem, theta: np.ndarray, chi2: float, scale: fl
         half = np.sqrt(used * 0.95 * 0.05)
         for i, n in enumerate(names):
             col = np.sort(ok[:, i])
-            quantiles[n] = {key: float(scale * np.quantile(col, p)) for key, p in q.items()}
+            # the p (K + 1)-th of the K sorted statistics ("weibull"): a new draw falls below it with
+            # probability p, where the plain p-quantile (numpy's default) covers (p (K - 1) + 1)/(K + 1),
+            # 0.928 in place of 0.95 at K = 40 (Davison and Hinkley, Bootstrap Methods, 1997, sec. 5.2)
+            quantiles[n] = {key: float(scale * np.quantile(col, p, method="weibull")) for key, p in q.items()}
             levels[n] = {key: max(quantiles[n][key], standard[key]) for key in q}
             ranks = np.clip(np.round([0.95 * used - half, 0.95 * used + half]).astype(int) - 1, 0, used - 1)
             ranges[n] = [float(scale * col[r]) for r in ranks]

@@ -265,6 +265,61 @@ def test_non_monotone_C_is_recovered():
         assert abs(fit.params[f"C_{i}"] - p[f"C_{i}"]) < (hi - lo)
 
 
+# -- the screening search of the multistart ---------------------------------------------------------
+#: A set of the calibration benchmark (benchmarks/bench_calibration.py, seed 0): six curves far from
+#: x_c (x at most 0.57), 9 ragged stresses, 4 % noise. Without the screening every start and every
+#: profile of the fit ended near chi-square 316 (C_i run to 0 and into jamming, sigma0 to 1e-7,
+#: beta to 10), against 14.4 for a fit started at the truth.
+FAR_PHIS = (0.50, 0.505, 0.515, 0.52, 0.53, 0.535)
+FAR_TRUTH = {"sigma0": 0.3695, "beta": 1.1349, "phi0": 0.6574, "F0": 0.8011, "delta": 1.2038, "w": 1.8004,
+             "A": 0.1691, "C_0": 0.0521, "C_1": 0.0546, "C_2": 0.0597, "C_3": 0.0622, "C_4": 0.0673, "C_5": 0.0698}
+
+
+def _far_set(noise=0.04):
+    model = ScalingModel("ramaswamy", "per_phi", None, phis=FAR_PHIS)
+    return model, make_flow_curves(FAR_TRUTH, model, phis=FAR_PHIS, sigma_star=ragged_stress_grid(FAR_PHIS, 9, 1e-2, 1e2, seed=0),
+                                   noise=noise, seed=0)
+
+
+def test_the_screening_profiles_C_out_exactly_where_the_shared_parameters_are_right():
+    """With the box shrunk onto the truth (noise-free data), the grid search of each C_i lands on the truth."""
+    import scalingrheo.collapse as collapse
+
+    model, flow = _far_set(noise=0.0)
+    names = list(model.parameter_names)
+    ev = collapse._Evaluator(model, names)
+    phi = np.asarray(flow["phi"].values, float)
+    d = collapse._Design(phi, np.log(np.asarray(flow["sigma_star"].values, float)), None,
+                         np.log(np.asarray(flow["eta_r"].values, float)), np.full(phi.size, 0.04),
+                         np.searchsorted(np.array(FAR_PHIS), phi), None, None)
+    tight = {n: (FAR_TRUTH[n] * (1 - 1e-9), FAR_TRUTH[n] * (1 + 1e-9)) for n in names}
+    starts = collapse._screened_starts(ev, d, np.array(FAR_PHIS), FAR_TRUTH, tight, {}, seed=0, samples=8, keep=1)
+    assert len(starts) == 1
+    label, theta = starts[0]
+    C = theta[[names.index(f"C_{i}") for i in range(len(FAR_PHIS))]]
+    # the last grid steps by 0.23/25 in ln(x at the top point): C within half a step, 0.5 %
+    np.testing.assert_allclose(C, [FAR_TRUTH[f"C_{i}"] for i in range(len(FAR_PHIS))], rtol=5e-3)
+    assert float(label.split("chi-square ")[1].split()[0]) < 1.0       # noise-free: the profiled chi-square is near 0
+
+
+def test_the_fit_leaves_a_wrong_valley_that_every_local_start_shares():
+    """The hard case above: the fit reaches the valley of the truth, and every truth is covered or flagged."""
+    model, flow = _far_set()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        fit = fit_collapse(flow)
+        from_truth = fit_collapse(flow, initial=FAR_TRUTH, identify=False)
+    assert fit.chisqr < from_truth.chisqr + 1.0
+    assert fit.chisqr < 3.0 * fit.n_data          # not the 316 of the wrong valley (n_data is about 50)
+    ident = fit.identifiability
+    for n, v in FAR_TRUTH.items():
+        if ident.verdicts[n] == "determined":
+            lo, hi = ident.interval_95[n]
+            # a 95 % interval misses 1 time in 20; at twice its half-width, about once in 15000
+            half = 0.5 * (hi - lo)
+            assert lo - half <= v <= hi + half, n
+
+
 def test_no_thickening_and_one_stress_are_refused(passive, tmp_path):
     flow, _, _ = passive
     flat = flow.copy(deep=True)
