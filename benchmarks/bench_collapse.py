@@ -23,6 +23,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from data_schema import atomic_write_bytes
+import scalingrheo.collapse as collapse
 from scalingrheo.collapse import fit_collapse
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
@@ -62,6 +63,12 @@ def timing(args) -> None:
         fit_collapse(ds, identify=False)  # warm-up (imports, caches)
         fit, walls, cpus = _timed(lambda: fit_collapse(ds, identify=False), args.repeat)
         fit_i, walls_i, cpus_i = _timed(lambda: fit_collapse(ds), args.repeat)
+        # the same without the multistart's screening search, side by side
+        keep, collapse.SCREEN_STARTS = collapse.SCREEN_STARTS, 0
+        try:
+            fit_n, walls_n, cpus_n = _timed(lambda: fit_collapse(ds), args.repeat)
+        finally:
+            collapse.SCREEN_STARTS = keep
         t_boot = t_mcmc = float("nan")
         fit_b = fit_m = None
         if args.bootstrap:
@@ -76,6 +83,9 @@ def timing(args) -> None:
         "points": n_points, "parameters": n_par, "fit_s_median": float(np.median(walls)), "fit_s_min": float(np.min(walls)),
         "fit_s_max": float(np.max(walls)), "fit_cpu_s_median": float(np.median(cpus)),
         "fit_identify_s_median": float(np.median(walls_i)), "fit_identify_cpu_s_median": float(np.median(cpus_i)),
+        "fit_identify_no_screening_s_median": float(np.median(walls_n)),
+        "fit_identify_no_screening_cpu_s_median": float(np.median(cpus_n)),
+        "chisqr_identify": fit_i.chisqr, "chisqr_identify_no_screening": fit_n.chisqr,
         "minima": len(fit_i.identifiability.minima), "verdicts": fit_i.identifiability.verdicts,
         "load_average": load, "nfev_final_pass": fit.nfev, "redchi": fit.redchi, "success": fit.success,
         "bootstrap_replicates": args.bootstrap, "bootstrap_s": t_boot, "mcmc_steps": args.mcmc_steps,
@@ -94,6 +104,9 @@ def timing(args) -> None:
           f"{rows['fit_cpu_s_median']:.2f} s | {rows['fit_identify_s_median']:.2f} s | {rows['fit_identify_cpu_s_median']:.2f} s | "
           f"{t_boot:.1f} s | {t_mcmc:.1f} s |")
     print(f"\n1-minute load average at the start: {rows['load_average']:.1f}; minima within the margin: {rows['minima']}")
+    print(f"without the screening search: {rows['fit_identify_no_screening_s_median']:.2f} s wall, "
+          f"{rows['fit_identify_no_screening_cpu_s_median']:.2f} s CPU (chi-square {fit_n.chisqr:.6g}, "
+          f"with it {fit_i.chisqr:.6g}); CPU ratio {rows['fit_identify_cpu_s_median'] / rows['fit_identify_no_screening_cpu_s_median']:.2f}")
     print("\n| parameter | covariance | bootstrap | MCMC |\n|---|---|---|---|")
     for n, (a, b, c) in rows["stderr"].items():
         print(f"| {n} | {a:.3g} | {b:.3g} | {c:.3g} |")

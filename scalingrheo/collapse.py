@@ -76,7 +76,9 @@ DELTA_STARTS = (1.2, 1.6, 2.5)
 SCREEN_SAMPLES = 512
 #: Of those, the cheapest distinct ones that become starts of the multistart.
 SCREEN_STARTS = 12
-#: Refinements of the per-curve grid search of C in the screening (each narrows the step five-fold).
+#: Points per curve the screening evaluates at most (evenly spread over the curve's stresses).
+SCREEN_POINTS_PER_CURVE = 12
+#: Refinements of the per-curve grid search of C in the screening (each narrows the step four-fold).
 SCREEN_REFINE = 2
 #: Rounds of the screening that draw again around its best sets, in a box a quarter as wide each time.
 SCREEN_ZOOMS = 2
@@ -447,8 +449,10 @@ def _screened_starts(ev: _Evaluator, d: _Design, phis: np.ndarray, centre: Mappi
     sets are drawn from a scrambled Sobol sequence, then :data:`SCREEN_ZOOMS` rounds draw half as
     many around the best eight so far, in a box a quarter as wide each round. A set costs the sum
     over curves of the best chi-square over that curve's C_i, by a grid search with the full model
-    (41 values putting x at the curve's most thickened point from 1e-3 to 1 - 1e-4, then
-    :data:`SCREEN_REFINE` grids five times finer around the best). The ``keep`` cheapest sets that
+    (21 values putting x at the curve's most thickened point from 1e-3 to 1 - 1e-4, then
+    :data:`SCREEN_REFINE` grids of 9, each four times finer, around the best: C to 1.5 %), on at most
+    :data:`SCREEN_POINTS_PER_CURVE` points per curve spread over its stresses (a ranking, not the
+    fit: the starts are refitted on every point). The ``keep`` cheapest sets that
     differ from each other (by more than 0.05 in the unit cube of the box), with their C fitted
     to the anisotropy form when that is not per-phi, are returned as ``(label, theta)``.
     """
@@ -483,7 +487,16 @@ def _screened_starts(ev: _Evaluator, d: _Design, phis: np.ndarray, centre: Mappi
             theta[:, columns[j]] = np.exp(np.log(a) + unit[:, j] * np.log(b / a)) if log else a + unit[:, j] * (b - a)
         return theta
 
-    fractions = np.log(np.concatenate([np.geomspace(1e-3, 0.9, 30), 1.0 - np.geomspace(0.1, 1e-4, 11)]))
+    # at most SCREEN_POINTS_PER_CURVE points per curve, evenly spread over its stresses (and levels)
+    rows_kept = []
+    for i in range(phis.size):
+        c = np.flatnonzero(d.index == i)
+        c = c[np.lexsort((d.sigma_a[c] if d.sigma_a is not None else np.zeros(c.size), d.log_sigma[c]))]
+        if c.size > SCREEN_POINTS_PER_CURVE:
+            c = c[np.unique(np.round(np.linspace(0, c.size - 1, SCREEN_POINTS_PER_CURVE)).astype(int))]
+        rows_kept.append(c)
+    d = d.subset(np.sort(np.concatenate(rows_kept)))
+    fractions = np.log(np.concatenate([np.geomspace(1e-3, 0.9, 15), 1.0 - np.geomspace(0.1, 1e-4, 6)]))
     nphi = phis.size
     onehot = np.zeros((d.phi.size, nphi))
     onehot[np.arange(d.phi.size), d.index] = 1.0
@@ -517,8 +530,8 @@ def _screened_starts(ev: _Evaluator, d: _Design, phis: np.ndarray, centre: Mappi
                     best = np.argmin(per_curve, axis=0)
                     at_best = np.take_along_axis(log_frac, best[None], axis=0)[0]
                     # the next grid around the best value, never past x = 1 - 1e-4 at the top point
-                    log_frac = np.minimum(at_best[None] + np.linspace(-step, step, 11)[:, None, None], fractions[-1])
-                    step /= 5.0
+                    log_frac = np.minimum(at_best[None] + np.linspace(-step, step, 9)[:, None, None], fractions[-1])
+                    step /= 4.0
                 cost[rows] = np.take_along_axis(per_curve, best[None], axis=0)[0].sum(axis=1)
                 log_C[rows] = at_best - top
         return np.where(np.isfinite(cost), cost, np.inf), log_C

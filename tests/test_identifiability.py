@@ -297,8 +297,8 @@ def test_the_screening_profiles_C_out_exactly_where_the_shared_parameters_are_ri
     assert len(starts) == 1
     label, theta = starts[0]
     C = theta[[names.index(f"C_{i}") for i in range(len(FAR_PHIS))]]
-    # the last grid steps by 0.23/25 in ln(x at the top point): C within half a step, 0.5 %
-    np.testing.assert_allclose(C, [FAR_TRUTH[f"C_{i}"] for i in range(len(FAR_PHIS))], rtol=5e-3)
+    # the last grid steps by 0.03 in ln(x at the top point): C within half a step, 1.5 %
+    np.testing.assert_allclose(C, [FAR_TRUTH[f"C_{i}"] for i in range(len(FAR_PHIS))], rtol=0.016)
     assert float(label.split("chi-square ")[1].split()[0]) < 1.0       # noise-free: the profiled chi-square is near 0
 
 
