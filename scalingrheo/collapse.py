@@ -440,7 +440,7 @@ def _screened_starts(ev: _Evaluator, d: _Design, phis: np.ndarray, centre: Mappi
 
     Every local pass of the fit starts from the data-derived guess or near an optimum already
     found. Where those lie in a wrong valley (C_i run to 0 or into jamming, delta or sigma0 to a
-    bound) no pass leaves it: in the calibration benchmark 23 of 166 default fits ended tens to
+    bound) no pass leaves it: in the calibration benchmark 24 of 200 default fits ended up to
     hundreds of chi-square units above the minimum that a fit started at the truth reached
     (docs/benchmarks/calibration.md). So the shared parameters (every free one but the anisotropy
     coefficients) are screened on a box: phi0 from 0.02 below to 0.03 above ``centre`` (and above

@@ -39,7 +39,7 @@ LEVEL_PROBABILITY = {"68": 0.6826894921370859, "95": 0.95}
 #: How often the stated intervals covered the truth in the calibration benchmark
 #: (docs/benchmarks/calibration.md; pooled over the onset, perturbation, phi0 and F0 where `determined`).
 MEASURED_COVERAGE = {
-    "standard": {"sets": 200, "95": 0.875, "68": 0.60, "measured": "2026-12-17"},
+    "standard": {"sets": 200, "95": 0.883, "68": 0.61, "measured": "2026-12-24"},
     "calibrated": {"sets": 166, "95": 0.901, "68": 0.65, "K": 40, "measured": "2026-12-24"},
 }
 #: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
