@@ -211,12 +211,14 @@ def test_shipped_default_set_has_osp_scans_that_dethicken():
     phi, gds, pert = (np.asarray(flow[n].values, float) for n in ("phi", "gamma_dot_star", "perturbation"))
     eta, eta_err, n_fc, n_fc_err = (np.asarray(flow[n].values, float) for n in ("eta_r", "eta_r_err", "n_fc", "n_fc_err"))
     osp = np.char.startswith(source, "osp/")
-    scans = {(p, g) for p, g in zip(phi[osp & (pert > 0)], gds[osp & (pert > 0)])}
+    replica = np.asarray(flow["replica"].values, int)
+    scans = {(p, g, r) for p, g, r in zip(phi[osp & (pert > 0)], gds[osp & (pert > 0)], replica[osp & (pert > 0)])}
+    assert len({r for _, _, r in scans}) >= 2                   # the scans ran with two seeds or more
     long_scans = 0
-    for p, g in scans:
-        here = osp & (phi == p) & (gds == g)
+    for p, g, r in scans:                                          # each seed's scan on its own
+        here = osp & (phi == p) & (gds == g) & (replica == r)
         base, top = np.flatnonzero(here & (pert == 0)), np.flatnonzero(here & (pert == pert[here].max()))
-        assert base.size == 1 and top.size == 1, (p, g)
+        assert base.size == 1 and top.size == 1, (p, g, r)
         (b,), (t,) = base, top
         assert eta[b] - eta[t] > 2 * math.hypot(eta_err[b], eta_err[t]), (p, g, eta[b], eta[t])
         assert n_fc[b] - n_fc[t] > 2 * math.hypot(n_fc_err[b], n_fc_err[t]), (p, g, n_fc[b], n_fc[t])
