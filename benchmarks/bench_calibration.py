@@ -74,10 +74,10 @@ def one(seed: int, calibrate: int = 0, screening: bool = True) -> dict:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import scalingrheo.collapse as collapse
     from scalingrheo.collapse import CollapseFitError, fit_collapse
+    from scalingrheo.synthetic import make_flow_curves, ragged_stress_grid
 
     if not screening:
         collapse.SCREEN_STARTS = 0
-    from scalingrheo.synthetic import make_flow_curves, ragged_stress_grid
 
     rng = np.random.default_rng(seed)
     model, p, design = draw_truth(rng)

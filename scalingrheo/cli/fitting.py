@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="staged (default): phi0 and F0 from the lowest stresses, then the onset, then C and the crossover, "
                         "then a joint polish; joint: every parameter free at once")
     f.add_argument("--starts", type=options.integer(0), default=4, metavar="N",
-                   help="extra spread starting points of the multistart search (default 4)")
+                   help="extra spread starting points of the multistart search (default 4; 0 also switches the screening search off)")
     f.add_argument("--calibrate", type=options.integer(0), default=0, metavar="K",
                    help="calibrate the profile levels of the determined shared parameters by K parametric-bootstrap "
                         "replicates of the profile statistic, each refitted from the fit's own starts too; a level never "
