@@ -1184,6 +1184,11 @@ def _low_stress_phi0_F0(d: _Design, phis: np.ndarray, known: Mapping[str, float]
     return {"phi0": float(phi0), "F0": float(F0)}
 
 
+def _low_stress_start(d: _Design, phis: np.ndarray, known: Mapping[str, float]) -> dict[str, float]:
+    """phi0 and F0 from the low-stress divergence (:func:`_low_stress_phi0_F0`), those the user did not give."""
+    return {k: v for k, v in _low_stress_phi0_F0(d, phis, known).items() if k not in known}
+
+
 def _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale_covar):
     """The staged workflow (``workflow="staged"``): the parameters in the order the data fix them.
 
@@ -1195,14 +1200,13 @@ def _staged_fit(ev, d, model, phis, guess, all_bounds, fixed, known, loss, scale
     names = ev.names
     stages = []
     values = dict(guess)
-    low = _low_stress_phi0_F0(d, phis, known)
+    low = _low_stress_start(d, phis, known)
     if low:
-        values.update({k: v for k, v in low.items() if k not in known})
-        if "A" not in known and "F0" in names:
-            values["A"] = values["F0"]
+        values.update(low)
         stages.append(f"phi0 {values['phi0']:.4g} and F0 from the lowest stresses")
+        # the guesses again from that phi0 and F0 (the crossover's A starts at F0)
         values.update(_initial_guess(d, model, phis, {**known, "phi0": values["phi0"], "F0": values.get("F0", guess.get("F0", 1.0))}))
-        values.update({k: v for k, v in low.items() if k not in known})
+        values.update(low)
         values.update(known)
     crossover = [n for n in ("F0", "A", "delta", "w") if n in names]
     hold = {n: values[n] for n in ["phi0", *crossover] if n not in fixed}
@@ -1499,7 +1503,7 @@ def fit_collapse(
         judge = functools.partial(assess, problem, scale_note=scale_note, profile_names=profile_names, scale_groups=groups,
                                   calibrate_names=[n for n in profile_names if n not in model.anisotropy_names], seed=seed)
         # the screening box is centred on the guesses, with phi0 and F0 from the lowest stresses (as the staged fit)
-        centre = {**guess, **{k: v for k, v in _low_stress_phi0_F0(d, phis, known).items() if k not in fixed}}
+        centre = {**guess, **_low_stress_start(d, phis, known)}
         if "A" in centre and "A" not in known and "F0" in centre:
             centre["A"] = centre["F0"]
         screened = _screened_starts(ev, d, phis, centre, all_bounds, fixed, seed, keep=SCREEN_STARTS if starts else 0)
