@@ -48,6 +48,11 @@ from simulator.run import initial_system
 
 VARIANTS = {
     "DILU + deflation, adaptive set-up (default)": dict(),
+    "sliding contacts explicit in the whole tangent plane (before 2026-12-24)": dict(sliding_tangent=False),
+    "max_displacement 1e-3": dict(max_displacement=1e-3),
+    "max_displacement 2e-3": dict(max_displacement=2e-3),
+    "restick tolerance 0.3": dict(restick_tolerance=0.3),
+    "max_displacement 2e-3, restick tolerance 0.3": dict(max_displacement=2e-3, restick_tolerance=0.3),
     "DILU coupling every pair (strong = 0)": dict(strong=0.0),
     "DILU set up at a coefficient change of 2x": dict(refresh_change=2.0),
 }

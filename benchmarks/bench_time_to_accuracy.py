@@ -3,7 +3,8 @@
     python benchmarks/bench_time_to_accuracy.py run [--N 1000] [--strain 2.5] [--scenes inf high low]
                                                     [--settings st0.1 st0.01 st0.03] [--out scratch/tta]
     python -m benchmarks.bench_time_to_accuracy lammps [--N 1000] [--strain 0.01] [--out scratch/tta]
-    python benchmarks/bench_time_to_accuracy.py report [--out scratch/tta] [--target 0.05]
+                                                       [--settings st0.01] [--also od od2e-3]
+    python benchmarks/bench_time_to_accuracy.py report [--out scratch/tta] [--target 0.05] [--reference st0.01]
 
 The scene is the one of the simulator benchmark against LAMMPS (docs/benchmarks/lammps.md): phi = 0.56,
 radii a and 1.4 a, mu_p = 1, passive, one packing (seed 1). Three stress levels, set by the repulsion
@@ -31,7 +32,8 @@ sweep does; ``scalingrheo.steady``) and derives
 
 ``lammps`` times LAMMPS (``lmp`` from the Debian package, one core) on the sigma* = inf scene for a
 short window at the dt of each setting, and our inertial integrator on the same window, one after the
-other in one process: the cost per strain side by side at equal settings. LAMMPS cannot run the
+other in one process: the cost per strain side by side at equal settings; ``--also`` times our
+overdamped settings on the same window right after (LAMMPS has no overdamped integrator). LAMMPS cannot run the
 finite-sigma* scenes with our repulsion (``yukawa/colloid`` grows into overlap, ours is capped), so
 its cost there is taken from the sigma* = inf scene, which has one pair style fewer and so is a
 lower bound.
@@ -40,6 +42,7 @@ lower bound.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import resource
 import sys
@@ -72,6 +75,8 @@ SETTINGS = {
     "st0.03stiff": {"stokes_number": 0.03, "k_n": K_N_REFERENCE},
     "st0.1stiff": {"stokes_number": 0.1, "k_n": K_N_REFERENCE},
     "od": {"integrator": "overdamped", "stokes_number": 0.0},
+    "od1e-3": {"integrator": "overdamped", "stokes_number": 0.0},
+    "od2e-3": {"integrator": "overdamped", "stokes_number": 0.0},
 }
 """The numerical settings (SimulationConfig fields) compared. ``st*``: the inertial integrator at that
 Stokes number. ``st0.03`` and ``st0.1`` have the contacts of the default rule as it was (the free
@@ -79,7 +84,12 @@ stiffness fell as 1/St: softer contacts at larger St); the ``stiff`` settings ke
 contacts, which is what the default rule now does above St = 0.01, so that inertia and softness can
 be told apart. dt follows the default rule (the smallest explicit limit). ``od``: the overdamped
 integrator (St = 0, the limit the inertial runs approach), with its default k_n (the same contacts
-as St = 0.01) and adaptive substeps."""
+as St = 0.01) and adaptive substeps; ``od1e-3`` and ``od2e-3`` the same with substeps of at most 1e-3
+and 2e-3 a of relative displacement (:data:`INTEGRATOR_OPTIONS`)."""
+
+INTEGRATOR_OPTIONS = {"od1e-3": {"max_displacement": 1e-3}, "od2e-3": {"max_displacement": 2e-3}}
+"""Integrator options of a setting (not configuration fields: ``simulate`` builds its integrator with
+the defaults, so :func:`run` hands these to it while that setting runs)."""
 REFERENCE = "st0.01"
 """The package's default, against which the bias of the other settings is measured."""
 
@@ -105,6 +115,25 @@ def _warm_up(settings) -> None:
                      progress=False)
 
 
+@contextlib.contextmanager
+def _integrator_options(options: dict):
+    """While active, ``simulate`` builds its integrator with these options (e.g. max_displacement)."""
+    import simulator.run as run_module
+    from simulator.integrators import integrator_class
+
+    plain = run_module.integrator_for
+    if options:
+        def with_options(name, threads=1):
+            integrator = integrator_class(name)(**options)
+            integrator.threads = threads
+            return integrator
+        run_module.integrator_for = with_options
+    try:
+        yield
+    finally:
+        run_module.integrator_for = plain
+
+
 def run(args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     _warm_up(args.settings)
@@ -123,7 +152,8 @@ def run(args) -> None:
             print(f"{name}: dt = {config.time_step:.3g}, k_n = {config.normal_stiffness:.3g}, "
                   f"from strain {start_strain:g} to {args.strain:g}", flush=True)
             cpu0, wall0 = time.process_time(), time.perf_counter()
-            ds = simulate(config, checkpoint_path=ckpt, progress=not args.no_progress)
+            with _integrator_options(INTEGRATOR_OPTIONS.get(setting, {})):
+                ds = simulate(config, checkpoint_path=ckpt, progress=not args.no_progress)
             record = {"strain_from": start_strain, "strain_to": args.strain, "cpu": time.process_time() - cpu0,
                       "wall": time.perf_counter() - wall0}
             with log.open("a") as fh:
@@ -139,7 +169,7 @@ def _cpu_per_strain(log: Path) -> float:
     return sum(r["cpu"] for r in records) / sum(r["strain_to"] - r["strain_from"] for r in records)
 
 
-def summarise(out: Path, target: float) -> list[dict]:
+def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> list[dict]:
     rows = []
     for path in sorted(out.glob("*_N*.nc")):
         name = path.name[:-len(".nc")]
@@ -157,7 +187,7 @@ def summarise(out: Path, target: float) -> list[dict]:
                      "n_fc_err": steady["n_fc"].stderr, "sigma_star": steady["sigma_star"].mean,
                      "cpu_per_strain": cpu, "strain_needed": strain_needed, "cpu_needed": cpu * strain_needed,
                      "max_overlap": float(np.nanmax(ds["max_overlap"].values)) if "max_overlap" in ds else np.nan})
-    reference = {(r["scene"], r["N"]): r for r in rows if r["setting"] == REFERENCE}
+    reference = {(r["scene"], r["N"]): r for r in rows if r["setting"] == reference_setting}
     for r in rows:
         ref = reference.get((r["scene"], r["N"]))
         if ref is None:
@@ -169,20 +199,24 @@ def summarise(out: Path, target: float) -> list[dict]:
 
 
 def report(args) -> None:
-    rows = summarise(args.out, args.target)
+    rows = summarise(args.out, args.target, args.reference)
     lammps = [json.loads(line) for line in (args.out / "lammps.jsonl").read_text().splitlines()] \
         if (args.out / "lammps.jsonl").exists() else []
-    print(f"| scene | setting | N | dt | k_n | strain | sigma* | eta_r | n_fc | max overlap | bias vs St 0.01 | "
+    print(f"| scene | setting | N | dt | k_n | strain | sigma* | eta_r | n_fc | max overlap | bias vs {args.reference} | "
           f"CPU s / strain | strain to {args.target:.0%} | CPU s to {args.target:.0%} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["scene"], r["N"], r["St"], r["setting"])):
-        bias = "reference" if r["setting"] == REFERENCE else (
+        bias = "reference" if r["setting"] == args.reference else (
             "n/a" if np.isnan(r["bias"]) else f"{r['bias']:+.1%} ± {r['bias_err']:.1%}")
         print(f"| {r['scene']} | {r['setting']} | {r['N']} | {r['dt']:.3g} | {r['k_n']:.3g} | {r['strain']:g} "
               f"(transient {r['discard']:.2f}) | {r['sigma_star']:.3g} | {r['eta_r']:.4g} ± {r['eta_r_err']:.2g} "
               f"({r['n_blocks']} blocks) | {r['n_fc']:.3g} ± {r['n_fc_err']:.2g} | {r['max_overlap']:.3g} | {bias} | "
               f"{r['cpu_per_strain']:.1f} | {r['strain_needed']:.3g} | {r['cpu_needed']:.3g} |")
     for entry in lammps:
+        if "window_of" in entry:
+            print(f"  ours {entry['setting']} on that window: {entry['ours_cpu_per_strain']:.1f} CPU s per strain; "
+                  f"LAMMPS / ours {entry['lammps_cpu_per_strain'] / entry['ours_cpu_per_strain']:.2f}")
+            continue
         print(f"\nLAMMPS, N = {entry['N']}, St = {entry['St']:g}, dt = {entry['dt']:.3g}, {entry['strain']:g} strain: "
               f"{entry['lammps_cpu_per_strain']:.1f} CPU s per strain; ours (inertial, same window) "
               f"{entry['ours_cpu_per_strain']:.1f}: ratio {entry['lammps_cpu_per_strain'] / entry['ours_cpu_per_strain']:.2f}")
@@ -197,7 +231,7 @@ def best_ratios(rows: list[dict], lammps: list[dict], target: float) -> None:
     so its ratio is the measurement, not its absolute seconds.
     """
     ratio = {e["N"]: e["lammps_cpu_per_strain"] / e["ours_cpu_per_strain"] for e in lammps
-             if e.get("setting", REFERENCE) == REFERENCE}
+             if e.get("setting", REFERENCE) == REFERENCE and "window_of" not in e}
     print(f"\nPer scene, the cheapest setting whose |bias| + its standard error stays below {target:.0%}, and the "
           f"cheapest of any bias (LAMMPS at St 0.01: our St 0.01 CPU per strain x the side-by-side ratio, for the "
           f"strain the St 0.01 run needs):")
@@ -248,6 +282,20 @@ def run_lammps_side_by_side(args) -> None:
             fh.write(json.dumps(entry) + "\n")
         print(f"St {entry['St']:g}: LAMMPS {entry['lammps_cpu_per_strain']:.1f}, ours {entry['ours_cpu_per_strain']:.1f} "
               f"CPU s per strain (ratio {lammps_cpu / ours_cpu:.2f})", flush=True)
+        # our other integrators on the same window, right after (LAMMPS has no overdamped integrator)
+        for other in args.also:
+            other_config = config_for("inf", other, args.N, args.strain, sample_every=args.strain / 5)
+            cpu0 = time.process_time()
+            with _integrator_options(INTEGRATOR_OPTIONS.get(other, {})):
+                simulate(other_config, progress=False)
+            other_cpu = time.process_time() - cpu0
+            extra = {"N": args.N, "setting": other, "window_of": setting, "strain": args.strain,
+                     "ours_cpu_per_strain": other_cpu / args.strain, "lammps_cpu_per_strain": entry["lammps_cpu_per_strain"],
+                     "date": entry["date"]}
+            with (args.out / "lammps.jsonl").open("a") as fh:
+                fh.write(json.dumps(extra) + "\n")
+            print(f"  {other} on the same window: {extra['ours_cpu_per_strain']:.1f} CPU s per strain "
+                  f"(LAMMPS St {entry['St']:g} / {other} = {lammps_cpu / other_cpu:.2f})", flush=True)
 
 
 def main(argv=None) -> int:
@@ -263,6 +311,11 @@ def main(argv=None) -> int:
     sub.choices["run"].add_argument("--scenes", nargs="+", default=["inf", "high", "low"], choices=list(SCENES))
     sub.choices["run"].add_argument("--no-progress", action="store_true")
     sub.choices["lammps"].add_argument("--strain", type=float, default=0.01)
+    sub.choices["lammps"].add_argument("--also", nargs="*", default=[], choices=[k for k, v in SETTINGS.items()
+                                                                              if v.get("integrator") == "overdamped"],
+                                       help="overdamped settings timed on the same window after ours")
+    sub.choices["report"].add_argument("--reference", default=REFERENCE, choices=list(SETTINGS),
+                                       help=f"the setting the biases are measured against (default {REFERENCE})")
     args = parser.parse_args(argv)
     {"run": run, "lammps": run_lammps_side_by_side, "report": report}[args.command](args)
     return 0

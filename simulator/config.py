@@ -119,6 +119,10 @@ class SimulationConfig:
     stokes_number : float
         St = rho shear_rate a^2/eta_f for the inertial integrator.
     integrator : {"inertial", "overdamped"}
+        "inertial" (the default): velocity Verlet at Stokes number ``stokes_number``, the paper's
+        scheme. "overdamped": the St → 0 limit, velocities from the resistance problem each substep;
+        at phi = 0.56 it costs 2-10 times less CPU per strain than inertial St = 0.01 at N = 150-1000
+        (docs/benchmarks/integrators.md), but has no orthogonal superposition or pump couple yet.
     dt : float or None
         Time step; None derives it from the stiffness and lubrication limits (``max_time_step``).
         Either way the step used (``time_step``) is rounded down to divide ``sample_every``.

@@ -54,6 +54,8 @@ def _random_scene(seed):
             nl.sliding, nl.n_pairs, nl.old_i, nl.old_j, nl.old_xi, nl.old_sliding, False)
     m = int(nl.n_pairs[0])
     nl.sliding[:m] = rng.integers(0, 2, m)
+    # histories in any direction (the kernels take their part in the tangent plane); a few zero
+    nl.xi[:m] = rng.normal(size=(m, 3)) * 1e-3 * (rng.random((m, 1)) < 0.9)
     params = _params(box=box, shift=shift, shear=float(rng.uniform(0.5, 2.0)), k_n=float(rng.uniform(1e2, 1e4)),
                      f_r=float(rng.uniform(0, 50)))
     return pos, radius, nl, m, params, rng
@@ -62,12 +64,13 @@ def _random_scene(seed):
 def _coefficients(pos, radius, nl, m, params, flags, dt):
     cap = nl.capacity
     normal = np.zeros((cap, 3))
-    arrays = [np.zeros(cap) for _ in range(7)]
-    distance, zeta_n, zeta_t, stiff_n, stiff_t, coef_n, coef_t = arrays
-    pair_geometry(pos, radius, nl.pair_i, nl.pair_j, m, nl.sliding, params, flags, normal, distance,
-                  zeta_n, zeta_t, stiff_n, stiff_t)
-    pair_coefficients(m, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t)
-    return normal, distance, zeta_n, zeta_t, coef_n, coef_t
+    slide = np.zeros((cap, 4))
+    arrays = [np.zeros(cap) for _ in range(8)]
+    distance, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, coef_n, coef_t = arrays
+    pair_geometry(pos, radius, nl.pair_i, nl.pair_j, m, nl.xi, nl.sliding, params, flags, normal, distance,
+                  zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, slide)
+    pair_coefficients(m, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
+    return normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide
 
 
 def _cross_matrix(n):
@@ -75,8 +78,11 @@ def _cross_matrix(n):
     return np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
 
 
-def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt):
-    """R assembled from docs/model.md section 2 directly, in NumPy: drag + Σ Bᵀ C B, unknowns (u_0, ω_0, u_1, ...)."""
+def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt, xi=None):
+    """R assembled from docs/model.md section 2 directly, in NumPy: drag + Σ Bᵀ C B, unknowns (u_0, ω_0, u_1, ...).
+
+    A sliding contact (``sliding`` and a history ``xi`` with a part e in the tangent plane) has the
+    tangential spring across e only: C −= dt k_t ee."""
     n = len(radius)
     L, shift, eta = params[0].box_length, params[0].shift, params[0].eta_f
     R = np.zeros((6 * n, 6 * n))
@@ -94,6 +100,7 @@ def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt):
             continue
         h_eff = max(h, 0.001 * a_min)
         cn = ct = 0.0
+        e = np.zeros(3)
         if flags[0].lubrication:
             a_hat = a_i * a_j / (a_i + a_j)
             y = 4 / 15 * a_i * a_j * (2 * a_i**2 + a_i * a_j + 2 * a_j**2) / (a_i + a_j) ** 3
@@ -101,11 +108,14 @@ def _dense_resistance(pos, radius, pairs, sliding, params, flags, dt):
             ct += 6 * math.pi * eta * y * math.log((a_i + a_j) / 2 / h_eff)
         if h < 0:
             cn += dt * params[0].k_n
-            if flags[0].friction and sliding[p] == 0:
+            tangent = np.zeros(3) if xi is None else xi[p] - xi[p].dot(nv) * nv
+            if flags[0].friction and (sliding[p] == 0 or np.linalg.norm(tangent) > 0):
                 ct += dt * params[0].k_t
+            if flags[0].friction and sliding[p] != 0 and np.linalg.norm(tangent) > 0:
+                e = math.sqrt(dt * params[0].k_t) * tangent / np.linalg.norm(tangent)
         elif flags[0].repulsion:
             cn += dt * params[0].f_r / params[0].debye_length * math.exp(-h / params[0].debye_length)
-        C = ct * np.eye(3) + (cn - ct) * np.outer(nv, nv)
+        C = ct * np.eye(3) + (cn - ct) * np.outer(nv, nv) - np.outer(e, e)
         B = np.zeros((3, 6 * n))
         N = _cross_matrix(nv)
         B[:, 6 * i:6 * i + 3] = -np.eye(3)
@@ -121,9 +131,9 @@ def test_matrix_free_resistance_equals_dense_assembly_and_is_spd(seed):
     pos, radius, nl, m, params, rng = _random_scene(seed)
     flags = _flags(lubrication=1, friction=int(seed % 3 != 0), repulsion=int(seed % 2))
     dt = float(rng.uniform(0, 1e-3))
-    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, dt)
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide = _coefficients(pos, radius, nl, m, params, flags, dt)
     n = len(radius)
-    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt, nl.xi)
     assert (coef_n[:m] > 0).sum() > n // 2  # a dense scene: many interacting pairs, some in contact
     assert ((distance[:m] < radius[nl.pair_i[:m]] + radius[nl.pair_j[:m]])).any()
     # columns of the matrix-free operator
@@ -133,15 +143,17 @@ def test_matrix_free_resistance_equals_dense_assembly_and_is_spd(seed):
     for col in range(6 * n):
         x[:] = 0.0
         x.flat[col] = 1.0
-        apply_resistance(x, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, out)
+        apply_resistance(x, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, slide, 1.0, out)
         matrix[:, col] = out.ravel()
     scale = np.abs(dense).max()
     np.testing.assert_allclose(matrix, dense, rtol=0, atol=1e-11 * scale)
     np.testing.assert_allclose(matrix, matrix.T, rtol=0, atol=1e-11 * scale)
     assert np.linalg.eigvalsh(matrix).min() > 0
+    if flags[0].friction:  # sliding contacts with a direction e, whose spring is missing along e
+        assert (slide[:m, 3] > 0).any()
     # the diagonal blocks that the DILU pivots start from
     blocks = np.zeros((n, 6, 6))
-    diagonal_blocks(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, blocks)
+    diagonal_blocks(radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, slide, 1.0, blocks)
     for i in range(n):
         np.testing.assert_allclose(blocks[i], dense[6 * i:6 * i + 6, 6 * i:6 * i + 6], rtol=0, atol=1e-11 * scale)
 
@@ -173,9 +185,9 @@ def _dense_preconditioner(dense, kind, coupled=None):
     return (diagonal + lower) @ np.linalg.solve(diagonal, (diagonal + lower).T)
 
 
-def _preconditioner_arrays(n, capacity, radius, nl, m, normal, coef_n, coef_t, strong=0.0):
+def _preconditioner_arrays(n, capacity, radius, nl, m, normal, coef_n, coef_t, slide, strong=0.0):
     factor, start, order, tmp = np.zeros((n, 6, 6)), np.zeros(n + 1, np.int64), np.zeros(capacity, np.int64), np.zeros((16, 6))
-    prepare_preconditioner(True, strong, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t,
+    prepare_preconditioner(True, strong, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, slide,
                            1.0, factor, start, order, tmp)
     return factor, start, order, tmp
 
@@ -185,9 +197,9 @@ def _preconditioner_arrays(n, capacity, radius, nl, m, normal, coef_n, coef_t, s
 def test_the_dilu_preconditioner_applies_the_inverse_of_its_dense_assembly_which_is_spd(seed, strong):
     pos, radius, nl, m, params, rng = _random_scene(300 + seed)
     flags = _flags(friction=int(seed % 3 != 0), repulsion=int(seed % 2))
-    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, 1e-3)
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide = _coefficients(pos, radius, nl, m, params, flags, 1e-3)
     n = len(radius)
-    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, 1e-3)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, 1e-3, nl.xi)
     # the sweeps couple the pairs with max(coef_n, coef_t) >= strong · 6π η_f a'
     pi, pj = nl.pair_i[:m], nl.pair_j[:m]
     resistance = np.maximum(coef_n[:m], coef_t[:m])
@@ -199,13 +211,15 @@ def test_the_dilu_preconditioner_applies_the_inverse_of_its_dense_assembly_which
     shuffle = rng.permutation(m)
     nl.pair_i[:m], nl.pair_j[:m] = pi[shuffle], pj[shuffle]
     normal[:m], coef_n[:m], coef_t[:m] = normal[:m][shuffle], coef_n[:m][shuffle], coef_t[:m][shuffle]
-    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, radius, nl, m, normal, coef_n, coef_t, strong)
+    slide[:m] = slide[:m][shuffle]
+    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, radius, nl, m, normal, coef_n, coef_t, slide,
+                                                       strong)
     inverse = np.zeros((6 * n, 6 * n))
     e, z = np.zeros((n, 6)), np.zeros((n, 6))
     for col in range(6 * n):
         e[:] = 0.0
         e.flat[col] = 1.0
-        precondition(factor, radius, nl.pair_j, start, order, normal, coef_n, coef_t, e, z, tmp)
+        precondition(factor, radius, nl.pair_j, start, order, normal, coef_n, coef_t, slide, e, z, tmp)
         inverse[:, col] = z.ravel()
     M = _dense_preconditioner(dense, "dilu", coupled)
     np.testing.assert_allclose(M @ inverse, np.eye(6 * n), rtol=0, atol=1e-9)
@@ -220,18 +234,18 @@ def test_cg_converges_to_the_dense_solution(seed):
     pos, radius, nl, m, params, rng = _random_scene(100 + seed)
     flags = _flags()
     dt = 1e-3
-    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, dt)
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide = _coefficients(pos, radius, nl, m, params, flags, dt)
     n = len(radius)
-    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt)
+    dense = _dense_resistance(pos, radius, list(zip(nl.pair_i[:m], nl.pair_j[:m])), nl.sliding, params, flags, dt, nl.xi)
     b = rng.normal(size=(n, 6))
     exact = np.linalg.solve(dense, b.ravel()).reshape(n, 6)
     strong = 25.0 if seed % 2 else 0.0
-    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, radius, nl, m, normal, coef_n, coef_t, strong)
+    factor, start, order, tmp = _preconditioner_arrays(n, nl.capacity, radius, nl, m, normal, coef_n, coef_t, slide, strong)
     x = rng.normal(size=(n, 6))  # a poor start
     scratch = [np.zeros((n, 6)) for _ in range(4)]
 
     def solve(tolerance):
-        return solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0,
+        return solve_resistance(x, b, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, slide, 1.0,
                                 factor, start, order, *scratch, tmp, tolerance, 5000)
 
     its = solve(1e-10)  # near the round-off floor of the true residual (~2e-12 here)
@@ -251,7 +265,7 @@ def test_same_forces_as_the_explicit_kernels_and_pair_forces_sum_to_zero(seed):
     """At any velocities U = U∞ + W, drag + lubrication of ``forces`` equal −R W + G(Δv∞)."""
     pos, radius, nl, m, params, rng = _random_scene(200 + seed)
     flags = _flags(lubrication=1, friction=0, repulsion=0)
-    normal, distance, zeta_n, zeta_t, coef_n, coef_t = _coefficients(pos, radius, nl, m, params, flags, 0.0)
+    normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide = _coefficients(pos, radius, nl, m, params, flags, 0.0)
     n = len(radius)
     shear = params[0].shear_rate
     w = rng.normal(size=(n, 6))
@@ -274,9 +288,9 @@ def test_same_forces_as_the_explicit_kernels_and_pair_forces_sum_to_zero(seed):
     force -= contact_force
     torque -= contact_torque
     rw = np.zeros((n, 6))
-    apply_resistance(w, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, 1.0, rw)
+    apply_resistance(w, radius, nl.pair_i, nl.pair_j, m, normal, coef_n, coef_t, slide, 1.0, rw)
     mine = -rw
-    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, shear, mine)
+    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, slide, shear, mine)
     scale = np.abs(mine).max()
     np.testing.assert_allclose(mine[:, :3], force, rtol=0, atol=1e-10 * scale)
     np.testing.assert_allclose(mine[:, 3:], torque, rtol=0, atol=1e-10 * scale)
@@ -285,7 +299,7 @@ def test_same_forces_as_the_explicit_kernels_and_pair_forces_sum_to_zero(seed):
     pair_part = rw - drag
     np.testing.assert_allclose(pair_part[:, :3].sum(axis=0), 0.0, atol=1e-10 * scale)
     bg = np.zeros((n, 6))
-    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, shear, bg)
+    background_forces(radius, nl.pair_i, nl.pair_j, m, normal, distance, coef_n, coef_t, slide, shear, bg)
     np.testing.assert_allclose(bg[:, :3].sum(axis=0), 0.0, atol=1e-10 * scale)
 
 
@@ -422,16 +436,31 @@ def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
     distance = np.array([1.99])           # in contact, along the vorticity axis (no affine slip)
     xi = np.array([[1e-4, 0.0, 0.0]])     # friction on 0 along +x: 1 has been sliding along +x relative to 0
     sliding = np.array([1], np.int8)
-    for slip, expected in ((+1.0, 0), (-1.0, 1)):
-        x = np.zeros((2, 6))
-        x[1, 0] = slip
-        stiff_t = np.zeros(1)
-        assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, 7.0, 1.0) == expected
-        assert stiff_t[0] == (7.0 if expected else 0.0)
+    for stiff_t_sliding in (7.0, 0.0):   # sliding contacts solved across e only, or fully explicit (the old scheme)
+        for slip, expected in ((+1.0, 0), (-1.0, 1)):
+            x = np.zeros((2, 6))
+            x[1, 0] = slip
+            stiff_t, stiff_e = np.array([stiff_t_sliding]), np.array([stiff_t_sliding])
+            assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, stiff_e, 7.0, 1.0) == expected
+            # re-stuck: the full spring in the tangent plane
+            assert (stiff_t[0], stiff_e[0]) == ((7.0, 0.0) if expected else (stiff_t_sliding, stiff_t_sliding))
+    # with a tolerance, a slip back by less than that fraction of the elastic range |ξ| is left sliding
+    x = np.zeros((2, 6))
+    x[1, 0] = -1.0
+    for dt, expected in ((1e-5, 0), (1e-4, 1)):   # back by 0.1 |ξ| and by |ξ|
+        stiff_t, stiff_e = np.array([7.0]), np.array([7.0])
+        assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, stiff_e, 7.0, 1.0,
+                       dt, 0.3) == expected
+    # a sideways slip (across e) is not a reversal
+    x = np.zeros((2, 6))
+    x[1, 1] = -1.0
+    stiff_t, stiff_e = np.array([7.0]), np.array([7.0])
+    assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, stiff_e, 7.0, 1.0) == 0
     # a sticking contact or a pair out of contact is left alone
-    stiff_t = np.zeros(1)
-    assert restick(x, radius, pair_i, pair_j, 1, normal, np.array([2.01]), xi, sliding, stiff_t, 7.0, 1.0) == 0
-    assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, np.array([0], np.int8), stiff_t, 7.0, 1.0) == 0
+    x[1, 0] = -1.0
+    assert restick(x, radius, pair_i, pair_j, 1, normal, np.array([2.01]), xi, sliding, stiff_t, stiff_e, 7.0, 1.0) == 0
+    assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, np.array([0], np.int8), stiff_t, stiff_e, 7.0,
+                   1.0) == 0
 
 
 def test_the_default_solve_gives_the_tightly_converged_trajectory_within_the_solver_tolerance():
@@ -459,14 +488,54 @@ def test_the_default_solve_gives_the_tightly_converged_trajectory_within_the_sol
 
 def test_the_preconditioner_is_set_up_again_when_a_coefficient_changes_by_the_factor():
     coef_n, coef_t = np.array([10.0, 0.0, 5.0]), np.array([1.0, 2.0, 0.0])
-    assert not coefficients_changed(3, coef_n, coef_t, coef_n.copy(), coef_t.copy(), 2.0)
-    for which, p, value, changed in (("n", 0, 19.9, False), ("n", 0, 20.1, True), ("n", 0, 4.9, True),
-                                     ("t", 1, 1.01, False), ("t", 1, 0.99, True), ("t", 2, 1e-9, True),
-                                     ("n", 1, 1e-9, True)):
-        now_n, now_t = coef_n.copy(), coef_t.copy()
-        (now_n if which == "n" else now_t)[p] = value
-        assert coefficients_changed(3, now_n, now_t, coef_n, coef_t, 2.0) == changed, (which, p, value)
+    slide = np.zeros((3, 4))
+    slide[1, 3] = 1.5   # pair 1 slides: its tangential coefficient along e is 2.0 - 1.5
+    along = coef_t - slide[:, 3]
+
+    def changed(n_pairs, now_n, now_t, now_slide):
+        return coefficients_changed(n_pairs, now_n, now_t, now_slide, coef_n, coef_t, along, 2.0)
+
+    assert not changed(3, coef_n, coef_t, slide)
+    for which, p, value, expected in (("n", 0, 19.9, False), ("n", 0, 20.1, True), ("n", 0, 4.9, True),
+                                      ("t", 1, 2.02, False), ("t", 1, 4.1, True), ("t", 2, 1e-9, True),
+                                      ("n", 1, 1e-9, True), ("e", 1, 1.3, False), ("e", 1, 0.0, True),
+                                      ("e", 0, 0.6, True)):
+        now_n, now_t, now_slide = coef_n.copy(), coef_t.copy(), slide.copy()
+        if which == "e":
+            now_slide[p, 3] = value     # a contact that starts or stops sliding changes only this
+        else:
+            (now_n if which == "n" else now_t)[p] = value
+        assert changed(3, now_n, now_t, now_slide) == expected, (which, p, value)
     # only the first n_pairs count
     now_t = coef_t.copy()
     now_t[2] = 1.0
-    assert not coefficients_changed(2, coef_n, now_t, coef_n, coef_t, 2.0)
+    assert not changed(2, coef_n, now_t, slide)
+
+def test_sliding_contacts_solved_across_their_direction_neither_chatter_nor_move_the_trajectory():
+    """A sliding contact is linearised across its sliding direction (the consistent tangent of the
+    return to the Coulomb cap). Solved fully explicit in the tangent plane instead, a sideways slip
+    came out several times too large, was taken for a reversal, and nearly every substep solved
+    twice with many more CG iterations; both schemes converge to the same small-step trajectory."""
+    from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
+
+    config = SimulationConfig(phi=0.56, N=60, f_r=2.0, mu_p=1.0, seed=3, sample_every=0.002, stokes_number=0.0,
+                              integrator="overdamped")
+    strain = 0.02
+    runs = {}
+    for label, integrator in (("reference", OverdampedImplicit(max_displacement=5e-5, tolerance=1e-8)),
+                              ("default", OverdampedImplicit()),
+                              ("explicit sliding", OverdampedImplicit(sliding_tangent=False))):
+        eta, _ = _eta_series(integrator, config, strain)
+        w = integrator.work
+        runs[label] = eta, w[W_RESTICKS] / w[W_SUBSTEPS], w[W_ITERATIONS] / w[W_SUBSTEPS]
+    reference = runs["reference"][0]
+    assert reference.mean() > 20     # frictional contacts that stick and slide
+    for label in ("default", "explicit sliding"):
+        eta = runs[label][0]
+        assert np.all(np.abs(eta - reference) < 0.03 * reference), label
+        assert abs(eta.mean() - reference.mean()) < 0.01 * reference.mean(), label
+    _, resolves, iterations = runs["default"]
+    _, resolves_old, iterations_old = runs["explicit sliding"]
+    assert resolves_old > 0.3                    # the chatter of the old scheme on this scene
+    assert resolves < 0.5 * resolves_old
+    assert iterations < 0.5 * iterations_old

@@ -47,9 +47,9 @@ def _dot(x, y):
 
 
 @njit(cache=True)
-def _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp):
+def _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, slide, eta_f, r, z, tmp):
     """z = M⁻¹ r, then z −= Z (Zᵀ R Z)⁻¹ (R Z)ᵀ z: R-orthogonal to the uniform translations Z."""
-    precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp)
+    precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, slide, r, z, tmp)
     ux, uy, uz = _mean_translation(radius, eta_f, z, True)
     for i in range(z.shape[0]):
         z[i, 0] -= ux
@@ -58,7 +58,7 @@ def _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef
 
 
 @njit(cache=True)
-def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f,
+def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f,
                      factor, start, order, r, z, p, q, tmp, tolerance, max_iterations):
     """Solve R x = b by DILU-preconditioned, deflated CG, starting from the given x.
 
@@ -77,7 +77,7 @@ def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef
     if b_norm == 0.0:
         x[:, :] = 0.0
         return 0
-    apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, q)
+    apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f, q)
     n = x.shape[0]
     for i in range(n):
         for c in range(6):
@@ -95,13 +95,13 @@ def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef
     target = tolerance * b_norm
     if math.sqrt(_dot(r, r)) <= target:
         return 0
-    _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp)
+    _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, slide, eta_f, r, z, tmp)
     for i in range(n):
         for c in range(6):
             p[i, c] = z[i, c]
     rz = _dot(r, z)
     for it in range(max_iterations):
-        apply_resistance(p, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, q)
+        apply_resistance(p, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f, q)
         alpha = rz / _dot(p, q)
         rr = 0.0
         for i in range(n):
@@ -111,7 +111,7 @@ def solve_resistance(x, b, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef
                 rr += r[i, c] * r[i, c]
         if math.sqrt(rr) <= target:
             return it + 1
-        _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, eta_f, r, z, tmp)
+        _search_direction(factor, radius, pair_j, start, order, normal, coef_n, coef_t, slide, eta_f, r, z, tmp)
         rz_new = _dot(r, z)
         beta = rz_new / rz
         rz = rz_new

@@ -29,12 +29,23 @@ from simulator.integrators.overdamped.resistance import slip_force
 # so each pair's lower index is pair_i). The pair blocks follow from B_s = [s I, a [n]×] (s = −1 at
 # pair_i, +1 at pair_j; [n]× w = n × w) and C = ζ_n nn + ζ_t (I − nn), using C [n]× = ζ_t [n]× and
 # [n]×ᵀ C [n]× = ζ_t (I − nn): B_rᵀ C B_c = [[s_r s_c C, s_r a_c ζ_t [n]×], [−a_r s_c ζ_t [n]×, a_r a_c ζ_t (I − nn)]].
+# A sliding contact adds −c_e ee (e ⊥ n): with m = n × e, eᵀ[n]× = −mᵀ and [n]×ᵀ e = −m, so its block gains
+# [[−s_r s_c c_e eeᵀ, s_r a_c c_e e mᵀ], [a_r s_c c_e m eᵀ, −a_r a_c c_e m mᵀ]].
 
 
 @njit(cache=True)
-def _add_pair_block(block, i, s_r, a_r, s_c, a_c, cn, ct, nx, ny, nz):
+def _add_pair_block(block, i, s_r, a_r, s_c, a_c, cn, ct, ce, ex, ey, ez, nx, ny, nz):
     """block[i] += B_rᵀ C B_c (6 × 6): rows for the pair end r, columns for the end c (r = c: its diagonal part)."""
     nv = (nx, ny, nz)
+    if ce != 0.0:
+        ev = (ex, ey, ez)
+        mv = (ny * ez - nz * ey, nz * ex - nx * ez, nx * ey - ny * ex)
+        for u in range(3):
+            for v in range(3):
+                block[i, u, v] -= s_r * s_c * ce * ev[u] * ev[v]
+                block[i, u, 3 + v] += s_r * a_c * ce * ev[u] * mv[v]
+                block[i, 3 + u, v] += a_r * s_c * ce * mv[u] * ev[v]
+                block[i, 3 + u, 3 + v] -= a_r * a_c * ce * mv[u] * mv[v]
     d = cn - ct
     for u in range(3):
         for v in range(3):
@@ -102,7 +113,7 @@ def _block_apply(m, i, v, k):
 
 
 @njit(cache=True)
-def diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, block):
+def diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f, block):
     """The 6 × 6 diagonal blocks of R, one per particle: drag plus B_sᵀ C B_s of each pair end."""
     n = radius.shape[0]
     for i in range(n):
@@ -121,8 +132,9 @@ def diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta
         i = pair_i[p]
         j = pair_j[p]
         nx, ny, nz = normal[p, 0], normal[p, 1], normal[p, 2]
-        _add_pair_block(block, i, -1.0, radius[i], -1.0, radius[i], cn, ct, nx, ny, nz)
-        _add_pair_block(block, j, 1.0, radius[j], 1.0, radius[j], cn, ct, nx, ny, nz)
+        ce, ex, ey, ez = slide[p, 3], slide[p, 0], slide[p, 1], slide[p, 2]
+        _add_pair_block(block, i, -1.0, radius[i], -1.0, radius[i], cn, ct, ce, ex, ey, ez, nx, ny, nz)
+        _add_pair_block(block, j, 1.0, radius[j], 1.0, radius[j], cn, ct, ce, ex, ey, ez, nx, ny, nz)
 
 
 @njit(cache=True)
@@ -156,7 +168,7 @@ def _is_strong(radius, pair_i, pair_j, p, coef_n, coef_t, eta_f, strong):
 
 
 @njit(cache=True)
-def _add_coupling(out, row, sign, x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx, ny, nz):
+def _add_coupling(out, row, sign, x, src, s_src, a_src, s_dst, a_dst, cn, ct, slide, p, nx, ny, nz):
     """out[row] += sign · B_dstᵀ C B_src x[src]: one pair's off-diagonal block applied to its source end."""
     wx = x[src, 3]
     wy = x[src, 4]
@@ -165,7 +177,8 @@ def _add_coupling(out, row, sign, x, src, s_src, a_src, s_dst, a_dst, cn, ct, nx
     sx = s_src * x[src, 0] + a_src * (ny * wz - nz * wy)
     sy = s_src * x[src, 1] + a_src * (nz * wx - nx * wz)
     sz = s_src * x[src, 2] + a_src * (nx * wy - ny * wx)
-    fx, fy, fz, tx, ty, tz = slip_force(cn, ct, nx, ny, nz, sx, sy, sz)
+    fx, fy, fz, tx, ty, tz = slip_force(cn, ct, slide[p, 3], slide[p, 0], slide[p, 1], slide[p, 2], nx, ny, nz,
+                                        sx, sy, sz)
     # B_dstᵀ F = (s F, a [n]×ᵀ F) = (s F, −a n × F_t)
     f = sign * s_dst
     m = -sign * a_dst
@@ -190,7 +203,7 @@ def _b_rows(tmp, s, a, nx, ny, nz):
 
 
 @njit(cache=True)
-def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, tmp):
+def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, slide, factor, tmp):
     """Block DILU in place: ``factor`` holds the diagonal blocks D on entry and the inverses of the pivots
     D̃_k = D_k − Σ_(i<k, pair (i, k)) A_ki D̃_i⁻¹ A_ik on exit (particles in index order, over the
     pairs of the incidence ``start``/``order``).
@@ -227,16 +240,22 @@ def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, t
                         s += tmp[u, e] * tmp[3 + v, e]
                     tmp[6 + u, v] = s
             d = cn - ct
+            ce = slide[p, 3]
+            ex = slide[p, 0]
+            ey = slide[p, 1]
+            ez = slide[p, 2]
             for v in range(3):
                 nxv = nx * tmp[6, v] + ny * tmp[7, v] + nz * tmp[8, v]
-                tmp[9, v] = ct * tmp[6, v] + d * nx * nxv
-                tmp[10, v] = ct * tmp[7, v] + d * ny * nxv
-                tmp[11, v] = ct * tmp[8, v] + d * nz * nxv
+                exv = ce * (ex * tmp[6, v] + ey * tmp[7, v] + ez * tmp[8, v])
+                tmp[9, v] = ct * tmp[6, v] + d * nx * nxv - exv * ex
+                tmp[10, v] = ct * tmp[7, v] + d * ny * nxv - exv * ey
+                tmp[11, v] = ct * tmp[8, v] + d * nz * nxv - exv * ez
             for u in range(3):
                 cxn = tmp[9 + u, 0] * nx + tmp[9 + u, 1] * ny + tmp[9 + u, 2] * nz
-                tmp[12 + u, 0] = ct * tmp[9 + u, 0] + d * cxn * nx
-                tmp[12 + u, 1] = ct * tmp[9 + u, 1] + d * cxn * ny
-                tmp[12 + u, 2] = ct * tmp[9 + u, 2] + d * cxn * nz
+                cxe = ce * (tmp[9 + u, 0] * ex + tmp[9 + u, 1] * ey + tmp[9 + u, 2] * ez)
+                tmp[12 + u, 0] = ct * tmp[9 + u, 0] + d * cxn * nx - cxe * ex
+                tmp[12 + u, 1] = ct * tmp[9 + u, 1] + d * cxn * ny - cxe * ey
+                tmp[12 + u, 2] = ct * tmp[9 + u, 2] + d * cxn * nz - cxe * ez
             # D̃_k −= B_kᵀ S B_k: (B_kᵀ S B_k)[e1, e2] = Σ_uv B_k[u, e1] S[u, v] B_k[v, e2], S B_k in tmp[3:6]
             _b_rows(tmp, 1.0, a_k, nx, ny, nz)
             for u in range(3):
@@ -248,10 +267,14 @@ def _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, t
 
 
 @njit(cache=True)
-def coefficients_changed(n_pairs, coef_n, coef_t, refresh_n, refresh_t, factor):
+def coefficients_changed(n_pairs, coef_n, coef_t, slide, refresh_n, refresh_t, refresh_e, factor):
     """Whether any pair's coefficient differs from its value at the last set-up (``refresh_n``,
-    ``refresh_t``) by more than ``factor`` either way (zero against nonzero counts as a change)."""
+    ``refresh_t``, ``refresh_e``: the tangential coefficient along a sliding contact's direction,
+    coef_t − ce) by more than ``factor`` either way (zero against nonzero counts as a change)."""
     for p in range(n_pairs):
+        along = coef_t[p] - slide[p, 3]
+        if along > factor * refresh_e[p] or refresh_e[p] > factor * along:
+            return True
         if coef_n[p] > factor * refresh_n[p] or refresh_n[p] > factor * coef_n[p]:
             return True
         if coef_t[p] > factor * refresh_t[p] or refresh_t[p] > factor * coef_t[p]:
@@ -260,7 +283,7 @@ def coefficients_changed(n_pairs, coef_n, coef_t, refresh_n, refresh_t, factor):
 
 
 @njit(cache=True)
-def prepare_preconditioner(refresh, strong, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f,
+def prepare_preconditioner(refresh, strong, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f,
                            factor, start, order, tmp):
     """Set up the DILU preconditioner for the current coefficients.
 
@@ -271,12 +294,12 @@ def prepare_preconditioner(refresh, strong, radius, pair_i, pair_j, n_pairs, nor
     pair_incidence(radius, pair_i, pair_j, n_pairs, coef_n, coef_t, eta_f, strong, start, order)
     if not refresh:
         return
-    diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, factor)
-    _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, factor, tmp)
+    diagonal_blocks(radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f, factor)
+    _dilu_factor(radius, pair_j, start, order, normal, coef_n, coef_t, slide, factor, tmp)
 
 
 @njit(cache=True)
-def precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r, z, tmp):
+def precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, slide, r, z, tmp):
     """z = M⁻¹ r, M = (D̃ + L_s) D̃⁻¹ (D̃ + L_s)ᵀ: a forward and a backward block sweep in particle order.
 
     D̃ are the pivots in ``factor`` (their inverses) and L_s the strictly lower block triangle of R
@@ -293,7 +316,7 @@ def precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r
         for q in range(start[k], start[k + 1]):
             p = order[q]
             j = pair_j[p]
-            _add_coupling(z, j, -1.0, z, k, -1.0, radius[k], 1.0, radius[j], coef_n[p], coef_t[p],
+            _add_coupling(z, j, -1.0, z, k, -1.0, radius[k], 1.0, radius[j], coef_n[p], coef_t[p], slide, p,
                           normal[p, 0], normal[p, 1], normal[p, 2])
     # (D̃ + Lᵀ) z = D̃ y: z_i = y_i − D̃_i⁻¹ Σ_(j>i) A_ij z_j
     for i in range(n - 1, -1, -1):
@@ -302,7 +325,7 @@ def precondition(factor, radius, pair_j, start, order, normal, coef_n, coef_t, r
         for q in range(start[i], start[i + 1]):
             p = order[q]
             j = pair_j[p]
-            _add_coupling(tmp, 0, 1.0, z, j, 1.0, radius[j], -1.0, radius[i], coef_n[p], coef_t[p],
+            _add_coupling(tmp, 0, 1.0, z, j, 1.0, radius[j], -1.0, radius[i], coef_n[p], coef_t[p], slide, p,
                           normal[p, 0], normal[p, 1], normal[p, 2])
         _block_apply(factor, i, tmp, 0)
         for c in range(6):

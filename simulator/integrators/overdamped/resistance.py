@@ -34,15 +34,15 @@ from simulator.box import minimum_image
 
 
 @njit(cache=True)
-def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags, normal, distance, zeta_n, zeta_t,
-                  stiff_n, stiff_t):
+def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, normal, distance, zeta_n, zeta_t,
+                  stiff_n, stiff_t, stiff_e, slide, sliding_tangent=True):
     """Unit vectors, distances, lubrication coefficients and linearised stiffnesses of the listed pairs.
 
     Pairs beyond the interaction range (h >= reach · a') get all coefficients zero.
 
     Parameters
     ----------
-    pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags : as in ``forces.pair_forces``.
+    pos, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags : as in ``forces.pair_forces``.
     normal : (capacity, 3) float array, out
         n = r_ij/|r_ij| (nearest Lees–Edwards image).
     distance : (capacity,) float array, out
@@ -52,8 +52,22 @@ def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags, 
         the lubrication flag.
     stiff_n, stiff_t : (capacity,) float arrays, out
         d|F|/dh of the normal contact spring plus the repulsion (k_n for h < 0, f_r/λ e^(−h/λ) for
-        h > 0) and of the tangential spring (k_t for sticking frictional contacts, else 0), in
+        h > 0) and of the tangential spring (k_t for every frictional contact, else 0), in
         code_force per a.
+    stiff_e : (capacity,) float array, out
+        For a sliding contact, k_t: the tangential spring does not act along its sliding direction
+        e (the Coulomb force there is explicit, at the cap); else 0.
+    slide : (capacity, 4) float array, out
+        Columns 0–2: e = ξ/|ξ| of a sliding contact (0 otherwise); column 3 is left to
+        :func:`pair_coefficients`.
+
+    A sliding contact's friction is the cap μ_p F_n along ξ. Moving by δ Δv_t within a step turns
+    k_t (ξ + δ Δv_t) onto the cap again: to first order the force along e stays μ_p F_n while the
+    part of the slip across e rotates it with the full stiffness k_t (the consistent tangent of the
+    return to the cap, μ_p F_n / |ξ| = k_t). So a sliding contact is solved with k_t across e and
+    none along it, C = ζ_n nn + (ζ_t + δ k_t)(I − nn) − δ k_t ee. With ``sliding_tangent`` False a
+    sliding contact has no tangential stiffness at all (the scheme before 2026-12-24, kept for
+    side-by-side benchmarks).
 
     """
     box_length = params[0].box_length
@@ -85,6 +99,10 @@ def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags, 
         zeta_t[p] = 0.0
         stiff_n[p] = 0.0
         stiff_t[p] = 0.0
+        stiff_e[p] = 0.0
+        slide[p, 0] = 0.0
+        slide[p, 1] = 0.0
+        slide[p, 2] = 0.0
         if h >= reach * a_min:
             continue
         if use_lubrication:
@@ -93,30 +111,47 @@ def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, sliding, params, flags, 
             zeta_t[p] = zt
         if h < 0.0:
             stiff_n[p] = k_n
-            if use_friction and sliding[p] == 0:
-                stiff_t[p] = k_t
+            if use_friction:
+                if sliding[p] == 0:
+                    stiff_t[p] = k_t
+                elif sliding_tangent:
+                    # ξ lies in the tangent plane of the last move; e is its part in the current one
+                    along = xi[p, 0] * normal[p, 0] + xi[p, 1] * normal[p, 1] + xi[p, 2] * normal[p, 2]
+                    ex = xi[p, 0] - along * normal[p, 0]
+                    ey = xi[p, 1] - along * normal[p, 1]
+                    ez = xi[p, 2] - along * normal[p, 2]
+                    length = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    if length > 0.0:
+                        stiff_t[p] = k_t
+                        stiff_e[p] = k_t
+                        slide[p, 0] = ex / length
+                        slide[p, 1] = ey / length
+                        slide[p, 2] = ez / length
         elif use_repulsion:
             stiff_n[p] = f_r / debye * math.exp(-h / debye)
 
 
 @njit(cache=True)
-def pair_coefficients(n_pairs, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t):
-    """Pair resistance of the solve: ζ + dt · k (dt = 0: the lubrication alone)."""
+def pair_coefficients(n_pairs, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide):
+    """Pair resistance of the solve: ζ + dt · k (dt = 0: the lubrication alone), and dt · stiff_e,
+    the part of coef_t missing along a sliding contact's direction e, into ``slide[:, 3]``."""
     for p in range(n_pairs):
         coef_n[p] = zeta_n[p] + dt * stiff_n[p]
         coef_t[p] = zeta_t[p] + dt * stiff_t[p]
+        slide[p, 3] = dt * stiff_e[p]
 
 
 # ---------------------------------------------------------------------------------------------
 # the resistance operator
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
-def slip_force(cn, ct, nx, ny, nz, sx, sy, sz):
-    """F_i = cn (Δv·n) n + ct (I − nn) Δv and its tangential part."""
+def slip_force(cn, ct, ce, ex, ey, ez, nx, ny, nz, sx, sy, sz):
+    """F_i = C Δv, C = cn nn + ct (I − nn) − ce ee (e ⊥ n a unit vector or 0), and its tangential part."""
     s_n = sx * nx + sy * ny + sz * nz
-    tx = ct * (sx - s_n * nx)
-    ty = ct * (sy - s_n * ny)
-    tz = ct * (sz - s_n * nz)
+    s_e = ce * (sx * ex + sy * ey + sz * ez)
+    tx = ct * (sx - s_n * nx) - s_e * ex
+    ty = ct * (sy - s_n * ny) - s_e * ey
+    tz = ct * (sz - s_n * nz) - s_e * ez
     return cn * s_n * nx + tx, cn * s_n * ny + ty, cn * s_n * nz + tz, tx, ty, tz
 
 
@@ -143,10 +178,11 @@ def lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate):
 
 
 @njit(cache=True)
-def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, eta_f, out):
+def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t, slide, eta_f, out):
     """out = R · x for a 6N vector x stored as (N, 6): velocities [:, :3], spins [:, 3:].
 
-    R = diag(6π η_f a_i, 8π η_f a_i³) + Σ_pairs Bᵀ C B: the pair force on i for a motion x is
+    R = diag(6π η_f a_i, 8π η_f a_i³) + Σ_pairs Bᵀ C B (C as in :func:`slip_force`, with ``slide``
+    holding e and ce): the pair force on i for a motion x is
     F_i = C Δv with Δv = x_j − x_i − (a_i ω_i + a_j ω_j) × n, and R x holds minus the pair forces
     and torques (−F_i, +F_i, −a_i n × F_i^t, −a_j n × F_i^t) (code_force, code_force · a).
     """
@@ -170,7 +206,8 @@ def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t,
         sx = x[j, 0] - x[i, 0] - (wy * nz - wz * ny)
         sy = x[j, 1] - x[i, 1] - (wz * nx - wx * nz)
         sz = x[j, 2] - x[i, 2] - (wx * ny - wy * nx)
-        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, nx, ny, nz, sx, sy, sz)
+        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, slide[p, 3], slide[p, 0], slide[p, 1], slide[p, 2], nx, ny, nz,
+                                            sx, sy, sz)
         mx = ny * tz - nz * ty
         my = nz * tx - nx * tz
         mz = nx * ty - ny * tx
@@ -178,7 +215,7 @@ def apply_resistance(x, radius, pair_i, pair_j, n_pairs, normal, coef_n, coef_t,
 
 
 @njit(cache=True)
-def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n, coef_t, shear_rate, out):
+def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n, coef_t, slide, shear_rate, out):
     """Add the pair forces and torques of the affine motion (U∞, Ω∞) to ``out`` (N, 6).
 
     Δv∞ = shear_rate dy x̂ − (a_i + a_j) Ω∞ × n with Ω∞ = −shear_rate/2 ẑ and dy the y component of
@@ -195,7 +232,8 @@ def background_forces(radius, pair_i, pair_j, n_pairs, normal, distance, coef_n,
         sx = shear_rate * distance[p] * ny - half * ny
         sy = half * nx
         sz = 0.0
-        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, nx, ny, nz, sx, sy, sz)
+        fx, fy, fz, tx, ty, tz = slip_force(cn, ct, slide[p, 3], slide[p, 0], slide[p, 1], slide[p, 2], nx, ny, nz,
+                                            sx, sy, sz)
         mx = ny * tz - nz * ty
         my = nz * tx - nx * tz
         mz = nx * ty - ny * tx

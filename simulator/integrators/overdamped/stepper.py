@@ -13,9 +13,16 @@ Contacts and repulsion are stiff. They are linearised over
 the step (linearly implicit Euler): a contact with normal stiffness k_n and (sticking) tangential
 stiffness k_t exerts at the end of a step of length δ the force k_n (h + δ Δv·n) n + k_t (ξ + δ Δv_t),
 so its stiffness enters R as extra pair resistance (δ k_n, δ k_t) of the same form as lubrication
-(and the repulsion's δ f_r/λ e^(−h/λ) in the normal part). Sliding contacts keep their Coulomb
-force explicit, except that a sliding contact whose solved slip turns back against its friction
-force is made sticking again and the system solved again (:func:`restick`); without that, explicit
+(and the repulsion's δ f_r/λ e^(−h/λ) in the normal part). A sliding contact keeps its Coulomb
+force explicit along its sliding direction e = ξ/|ξ| and is linearised across it: the consistent
+tangent of the return to the cap, k_t (I − ee), since the cap μ_p F_n along e does not change with
+the slip while a slip across e turns the force with stiffness μ_p F_n/|ξ| = k_t (``pair_geometry``;
+pair resistance ζ_t + δ k_t in the tangent plane less δ k_t ee). Before, sliding contacts were
+explicit in the whole tangent plane: a slip across e then came out up to 7 times too large, the contact
+was judged to reverse and re-stuck, and 93 % of the substeps solved twice, with 5 times the CG
+iterations (docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction").
+A sliding contact whose solved slip turns back against its friction force is made sticking
+again and the system solved again (:func:`restick`); without that, explicit
 Coulomb forces chatter between ± the cap once δ k_t exceeds the pair's tangential resistance, which
 biased eta_r by up to −75 % at phi = 0.56 (docs/benchmarks/integrators.md). Then the step is limited only by
 the displacement per step. (The linearised stiffnesses act on the whole relative motion, so G(Δv∞)
@@ -99,6 +106,11 @@ W_RESTICKS = 4
 W_REFRESHES = 5
 N_WORK = 6
 
+RESTICK_TOLERANCE = 0.0
+"""Default of :func:`restick`'s tolerance: every sliding contact whose slip turns back is re-stuck and
+solved again (0); a contact whose slip back over the substep is at most this fraction of its elastic
+range |ξ| is left to stick from the next substep instead."""
+
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
 
@@ -123,7 +135,7 @@ def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zet
         i, j, a_i, a_j, nx, ny, nz = pair_frame(p, pair_i, pair_j, radius, normal)
         d = distance[p]
         sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
-        fx, fy, fz, tx, ty, tz = slip_force(zn, zt, nx, ny, nz, sx, sy, sz)
+        fx, fy, fz, tx, ty, tz = slip_force(zn, zt, 0.0, 0.0, 0.0, 0.0, nx, ny, nz, sx, sy, sz)
         dx = d * nx
         dy = d * ny
         dz = d * nz
@@ -137,18 +149,25 @@ def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zet
 
 
 @njit(cache=True)
-def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, stiff_t, k_t, shear_rate):
-    """Give back the tangential stiffness k_t to sliding contacts whose solved slip reverses.
+def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, stiff_t, stiff_e, k_t, shear_rate,
+            dt=0.0, tolerance=0.0):
+    """Give back the tangential stiffness along e to sliding contacts whose solved slip reverses.
 
-    A sliding contact keeps its Coulomb force k_t ξ (at the cap) explicit in the solve. If the solved
-    slip Δv_t of the pair (affine plus disturbance) points against ξ, the contact is unloading and
-    should stick: kept explicit, it would slide back by δ |Δv_t|, overshoot its elastic range
-    |ξ| = μ_p |F_n| / k_t whenever δ k_t exceeds the pair's tangential resistance, and chatter
-    between ± the cap. Returns the number of contacts switched (the caller then solves again).
+    A sliding contact keeps its Coulomb force k_t ξ (at the cap) explicit along its direction
+    e = ξ/|ξ| in the solve (``pair_geometry``). If the solved slip Δv_t of the pair (affine plus
+    disturbance) points against ξ, the contact is unloading and should stick: kept explicit, it
+    would slide back by δ |Δv_t|, overshoot its elastic range |ξ| = μ_p |F_n| / k_t whenever δ k_t
+    exceeds the pair's tangential resistance, and chatter between ± the cap. Returns the number of
+    contacts switched (``stiff_t`` = k_t and ``stiff_e`` = 0: sticking; the caller then solves again).
+
+    With ``tolerance`` ε > 0, a contact whose slip back over the substep ``dt`` is at most ε |ξ| is
+    left sliding: it stays inside its elastic range, ``forces.pair_forces`` finds it below the cap
+    after the move and it sticks from the next substep on; for this substep the solve applied at
+    most ε too much friction to it.
     """
     changed = 0
     for p in range(n_pairs):
-        if sliding[p] == 0 or stiff_t[p] != 0.0:
+        if sliding[p] == 0 or (stiff_e[p] == 0.0 and stiff_t[p] != 0.0):
             continue
         i = pair_i[p]
         j = pair_j[p]
@@ -161,9 +180,11 @@ def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, s
         ny = normal[p, 1]
         nz = normal[p, 2]
         sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
-        # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ
-        if sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2] < 0.0:
+        # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ; back by dt (−Δv·ξ)/|ξ| > ε |ξ|
+        along = sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2]
+        if along < 0.0 and -dt * along >= tolerance * (xi[p, 0] * xi[p, 0] + xi[p, 1] * xi[p, 1] + xi[p, 2] * xi[p, 2]):
             stiff_t[p] = k_t
+            stiff_e[p] = 0.0
             changed += 1
     return changed
 
@@ -217,10 +238,13 @@ class SolverScratch(NamedTuple):
     zeta_t: np.ndarray
     stiff_n: np.ndarray
     stiff_t: np.ndarray
+    stiff_e: np.ndarray
+    slide: np.ndarray
     coef_n: np.ndarray
     coef_t: np.ndarray
     refresh_n: np.ndarray
     refresh_t: np.ndarray
+    refresh_e: np.ndarray
     sub_params: np.ndarray
     explicit_flags: np.ndarray
     scratch_stress: np.ndarray
@@ -235,6 +259,8 @@ class SolverSettings(NamedTuple):
     max_displacement: float
     refresh_change: float
     strong: float
+    sliding_tangent: bool
+    restick_tolerance: float
 
 
 @njit(cache=True)
@@ -244,8 +270,9 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
     skin = lists.skin
     params, flags, counters, stress, stats, seed, tumble_steps, max_range, body_stress = run
     (x, previous, b, r, z, p, q, factor, start, order, tmp, normal, distance, zeta_n, zeta_t, stiff_n,
-     stiff_t, coef_n, coef_t, refresh_n, refresh_t, sub_params, explicit_flags, scratch_stress, work) = scratch
-    tolerance, max_iterations, max_displacement, refresh_change, strong = settings
+     stiff_t, stiff_e, slide, coef_n, coef_t, refresh_n, refresh_t, refresh_e, sub_params, explicit_flags,
+     scratch_stress, work) = scratch
+    tolerance, max_iterations, max_displacement, refresh_change, strong, sliding_tangent, restick_tolerance = settings
     n = pos.shape[0]
     big_dt = params[0].dt
     shear_rate = params[0].shear_rate
@@ -281,8 +308,8 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
         builds_at_refresh = counters[C_BUILDS]
         while elapsed < big_dt:
             n_pair = n_pairs[0]
-            pair_geometry(pos, radius, pair_i, pair_j, n_pair, sliding, params, flags, normal, distance,
-                                       zeta_n, zeta_t, stiff_n, stiff_t)
+            pair_geometry(pos, radius, pair_i, pair_j, n_pair, xi, sliding, params, flags, normal, distance,
+                          zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, slide, sliding_tangent)
             # step size from the displacement bound
             # (spins slide surfaces past each other but do not change gaps: they do not enter)
             v_max = 0.0
@@ -299,7 +326,7 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
             dt = remaining / pieces
             if pieces == 1:
                 dt = remaining
-            pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t)
+            pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
             # warm start: the last solution, linearly extrapolated from the one before within an outer step
             # (the outer step starts from the stored velocities alone, so runs do not depend on chunking)
             if have_previous:
@@ -325,20 +352,22 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                 mean_x, mean_y, mean_z = bf.driving_means(orientation, flags)
                 for i in range(n):
                     bf.add_driving_forces(i, orientation, mean_x, mean_y, mean_z, params, flags, b)
-                background_forces(radius, pair_i, pair_j, n_pair, normal, distance, coef_n, coef_t, shear_rate, b)
+                background_forces(radius, pair_i, pair_j, n_pair, normal, distance, coef_n, coef_t, slide, shear_rate, b)
                 refresh = (since_refresh >= REFRESH_EVERY or counters[C_BUILDS] != builds_at_refresh
-                           or coefficients_changed(n_pair, coef_n, coef_t, refresh_n, refresh_t, refresh_change))
+                           or coefficients_changed(n_pair, coef_n, coef_t, slide, refresh_n, refresh_t, refresh_e,
+                                                   refresh_change))
                 if refresh:
                     since_refresh = 0
                     builds_at_refresh = counters[C_BUILDS]
                     for k in range(n_pair):
                         refresh_n[k] = coef_n[k]
                         refresh_t[k] = coef_t[k]
+                        refresh_e[k] = coef_t[k] - slide[k, 3]
                     work[W_REFRESHES] += 1
                 since_refresh += 1
-                prepare_preconditioner(refresh, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
-                                       factor, start, order, tmp)
-                its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, eta_f,
+                prepare_preconditioner(refresh, strong, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, slide,
+                                       eta_f, factor, start, order, tmp)
+                its = solve_resistance(x, b, radius, pair_i, pair_j, n_pair, normal, coef_n, coef_t, slide, eta_f,
                                        factor, start, order, r, z, p, q, tmp,
                                        tolerance, max_iterations)
                 if its < 0:
@@ -349,10 +378,11 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                 if not use_friction or attempt == RESTICK_ROUNDS:
                     break
                 # sliding contacts whose slip turned back against the friction stick again (see restick)
-                if restick(x, radius, pair_i, pair_j, n_pair, normal, distance, xi, sliding, stiff_t, k_t, shear_rate) == 0:
+                if restick(x, radius, pair_i, pair_j, n_pair, normal, distance, xi, sliding, stiff_t, stiff_e, k_t,
+                           shear_rate, dt, restick_tolerance) == 0:
                     break
                 work[W_RESTICKS] += 1
-                pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, dt, coef_n, coef_t)
+                pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
             weight = dt / big_dt
             lubrication_stress(x, radius, pair_i, pair_j, n_pair, normal, distance, zeta_n, zeta_t, shear_rate, weight, stress)
             bf.one_body_stress(pos, x, True, radius, orientation, image, shear_rate * (t0 + elapsed), params, flags, weight,
@@ -424,6 +454,14 @@ class OverdampedImplicit(Integrator):
     strong : float
         The DILU sweeps couple the pairs with max(ζ_n + δ k_n, ζ_t + δ k_t) at least ``strong``
         times 6π η_f a' (0: all pairs); the others enter only through the diagonal blocks.
+    sliding_tangent : bool
+        Solve a sliding contact with the tangential stiffness across its sliding direction (the
+        consistent tangent; module docstring). False: no tangential stiffness for sliding contacts,
+        the scheme before 2026-12-24 (2.5 times dearer at phi = 0.56; kept for side-by-side
+        benchmarks).
+    restick_tolerance : float
+        Re-stick and solve again only the sliding contacts whose slip back over the substep exceeds
+        this fraction of their elastic range (:func:`restick`; 0, the default: every reversal).
 
     Attributes
     ----------
@@ -436,7 +474,8 @@ class OverdampedImplicit(Integrator):
     name = "overdamped"
 
     def __init__(self, tolerance: float = TOLERANCE, max_displacement: float = MAX_DISPLACEMENT,
-                 max_iterations: int = MAX_ITERATIONS, refresh_change: float = REFRESH_CHANGE, strong: float = STRONG):
+                 max_iterations: int = MAX_ITERATIONS, refresh_change: float = REFRESH_CHANGE, strong: float = STRONG,
+                 sliding_tangent: bool = True, restick_tolerance: float = RESTICK_TOLERANCE):
         if not (tolerance > 0 and max_displacement > 0 and max_iterations >= 1):
             raise ValueError(
                 f"OverdampedImplicit: tolerance = {tolerance}, max_displacement = {max_displacement}, "
@@ -447,6 +486,10 @@ class OverdampedImplicit(Integrator):
         if not strong >= 0:
             raise ValueError(f"OverdampedImplicit: strong = {strong}; must be >= 0")
         self.strong = float(strong)
+        self.sliding_tangent = bool(sliding_tangent)
+        if not 0 <= restick_tolerance < 1:
+            raise ValueError(f"OverdampedImplicit: restick_tolerance = {restick_tolerance}; must be in [0, 1)")
+        self.restick_tolerance = float(restick_tolerance)
         self.tolerance = float(tolerance)
         self.max_displacement = float(max_displacement)
         self.max_iterations = int(max_iterations)
@@ -469,8 +512,10 @@ class OverdampedImplicit(Integrator):
             s["capacity"] = -1
         if s["capacity"] != capacity:
             s["normal"] = np.zeros((capacity, 3))
+            s["slide"] = np.zeros((capacity, 4))
             s["order"] = np.zeros(capacity, np.int64)
-            for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "coef_n", "coef_t", "refresh_n", "refresh_t"):
+            for name in ("distance", "zeta_n", "zeta_t", "stiff_n", "stiff_t", "stiff_e", "coef_n", "coef_t", "refresh_n",
+                         "refresh_t", "refresh_e"):
                 s[name] = np.zeros(capacity)
             s["capacity"] = capacity
         self._scratch = s
@@ -504,6 +549,6 @@ class OverdampedImplicit(Integrator):
         s = self._arrays(system)
         scratch = SolverScratch(**{name: s[name] for name in SolverScratch._fields if name != "work"}, work=self.work)
         settings = SolverSettings(self.tolerance, self.max_iterations, self.max_displacement, self.refresh_change,
-                                  self.strong)
+                                  self.strong, self.sliding_tangent, self.restick_tolerance)
         return _advance_overdamped(particles_of(system), list_arrays(nl), run_arrays(system), scratch, settings,
                                    n_steps, overlap_abort)
