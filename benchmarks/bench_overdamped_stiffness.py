@@ -48,11 +48,9 @@ from simulator.run import initial_system
 
 VARIANTS = {
     "DILU + deflation, adaptive set-up (default)": dict(),
-    "sliding contacts explicit in the whole tangent plane (before 2026-12-24)": dict(sliding_tangent=False),
-    "max_displacement 1e-3": dict(max_displacement=1e-3),
-    "max_displacement 2e-3": dict(max_displacement=2e-3),
-    "restick tolerance 0.3": dict(restick_tolerance=0.3),
-    "max_displacement 2e-3, restick tolerance 0.3": dict(max_displacement=2e-3, restick_tolerance=0.3),
+    "sliding contacts linearised across e (sliding_tangent=True)": dict(sliding_tangent=True),
+    "linearised across e, max_displacement 1e-3": dict(sliding_tangent=True, max_displacement=1e-3),
+    "linearised across e, max_displacement 2e-3": dict(sliding_tangent=True, max_displacement=2e-3),
     "DILU coupling every pair (strong = 0)": dict(strong=0.0),
     "DILU set up at a coefficient change of 2x": dict(refresh_change=2.0),
 }

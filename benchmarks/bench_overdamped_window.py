@@ -6,9 +6,10 @@ Run (docs/benchmarks/integrators.md, "Sliding contacts linearised across their d
 
 For each f_r: one state (phi = 0.56, mu_p = 1, seed 3, an inertial St = 0.01 run of ``--warmup``
 strain from the packing), then every variant of :data:`VARIANTS` for ``--window`` strain from a copy
-of it, sampled every ``--every`` strain. The reference is the default scheme at max_displacement 5e-5
-and CG tolerance 1e-7; the old scheme (sliding contacts explicit in the whole tangent plane,
-``sliding_tangent=False``) at those settings shows that both converge to one limit. Printed per
+of it, sampled every ``--every`` strain. The reference is the scheme with sliding contacts linearised
+across their direction (``sliding_tangent=True``) at max_displacement 5e-5 and CG tolerance 1e-7; the
+default scheme (explicit in the whole tangent plane) at those settings shows that both converge to one
+limit. Printed per
 variant: CG iterations and re-solves per substep, the window mean of eta_r, its relative error and
 the largest relative error of a sample against the reference. Over a window this short the
 trajectories of a dense frictional suspension stay close enough for a sample-by-sample comparison
@@ -31,16 +32,15 @@ from simulator.run import initial_system
 from simulator.state import C_STEP
 
 VARIANTS = {
-    "reference (max_displacement 5e-5, tolerance 1e-7)": dict(max_displacement=5e-5, tolerance=1e-7),
-    "old scheme, 5e-5, 1e-7": dict(max_displacement=5e-5, tolerance=1e-7, sliding_tangent=False),
-    "default (5e-4)": dict(),
-    "old scheme (5e-4)": dict(sliding_tangent=False),
-    "max_displacement 1e-3": dict(max_displacement=1e-3),
-    "old scheme, 1e-3": dict(max_displacement=1e-3, sliding_tangent=False),
-    "max_displacement 2e-3": dict(max_displacement=2e-3),
-    "max_displacement 4e-3": dict(max_displacement=4e-3),
-    "restick tolerance 0.3": dict(restick_tolerance=0.3),
-    "max_displacement 2e-3, restick tolerance 0.3": dict(max_displacement=2e-3, restick_tolerance=0.3),
+    "reference: linearised across e, max_displacement 5e-5, tolerance 1e-7":
+        dict(max_displacement=5e-5, tolerance=1e-7, sliding_tangent=True),
+    "explicit (default scheme), 5e-5, 1e-7": dict(max_displacement=5e-5, tolerance=1e-7),
+    "linearised across e, 5e-4": dict(sliding_tangent=True),
+    "explicit (default: 5e-4)": dict(),
+    "linearised across e, 1e-3": dict(sliding_tangent=True, max_displacement=1e-3),
+    "explicit, 1e-3": dict(max_displacement=1e-3),
+    "linearised across e, 2e-3": dict(sliding_tangent=True, max_displacement=2e-3),
+    "linearised across e, 4e-3": dict(sliding_tangent=True, max_displacement=4e-3),
 }
 """Label -> OverdampedImplicit options; the first is the reference."""
 

@@ -75,8 +75,10 @@ SETTINGS = {
     "st0.03stiff": {"stokes_number": 0.03, "k_n": K_N_REFERENCE},
     "st0.1stiff": {"stokes_number": 0.1, "k_n": K_N_REFERENCE},
     "od": {"integrator": "overdamped", "stokes_number": 0.0},
-    "od1e-3": {"integrator": "overdamped", "stokes_number": 0.0},
-    "od2e-3": {"integrator": "overdamped", "stokes_number": 0.0},
+    "odnew": {"integrator": "overdamped", "stokes_number": 0.0},
+    "odnew1e-4": {"integrator": "overdamped", "stokes_number": 0.0},
+    "odnew1e-3": {"integrator": "overdamped", "stokes_number": 0.0},
+    "odnew2e-3": {"integrator": "overdamped", "stokes_number": 0.0},
 }
 """The numerical settings (SimulationConfig fields) compared. ``st*``: the inertial integrator at that
 Stokes number. ``st0.03`` and ``st0.1`` have the contacts of the default rule as it was (the free
@@ -84,10 +86,14 @@ stiffness fell as 1/St: softer contacts at larger St); the ``stiff`` settings ke
 contacts, which is what the default rule now does above St = 0.01, so that inertia and softness can
 be told apart. dt follows the default rule (the smallest explicit limit). ``od``: the overdamped
 integrator (St = 0, the limit the inertial runs approach), with its default k_n (the same contacts
-as St = 0.01) and adaptive substeps; ``od1e-3`` and ``od2e-3`` the same with substeps of at most 1e-3
-and 2e-3 a of relative displacement (:data:`INTEGRATOR_OPTIONS`)."""
+as St = 0.01) and adaptive substeps; ``odnew`` the same with sliding contacts linearised across
+their direction (``sliding_tangent=True``), and ``odnew1e-4`` ... ``odnew2e-3`` that with substeps of
+at most 1e-4 ... 2e-3 a of relative displacement (:data:`INTEGRATOR_OPTIONS`)."""
 
-INTEGRATOR_OPTIONS = {"od1e-3": {"max_displacement": 1e-3}, "od2e-3": {"max_displacement": 2e-3}}
+INTEGRATOR_OPTIONS = {"odnew": {"sliding_tangent": True},
+                      "odnew1e-4": {"sliding_tangent": True, "max_displacement": 1e-4},
+                      "odnew1e-3": {"sliding_tangent": True, "max_displacement": 1e-3},
+                      "odnew2e-3": {"sliding_tangent": True, "max_displacement": 2e-3}}
 """Integrator options of a setting (not configuration fields: ``simulate`` builds its integrator with
 the defaults, so :func:`run` hands these to it while that setting runs)."""
 REFERENCE = "st0.01"

@@ -121,8 +121,9 @@ class SimulationConfig:
     integrator : {"inertial", "overdamped"}
         "inertial" (the default): velocity Verlet at Stokes number ``stokes_number``, the paper's
         scheme. "overdamped": the St → 0 limit, velocities from the resistance problem each substep;
-        at phi = 0.56 it costs 2-10 times less CPU per strain than inertial St = 0.01 at N = 150-1000
-        (docs/benchmarks/integrators.md), but has no orthogonal superposition or pump couple yet.
+        at phi = 0.56, N = 150-500 it costs about what inertial St = 0.01 costs on the frictional
+        branch and 1.6-2.9 times less at low stress (docs/benchmarks/integrators.md); it has no
+        orthogonal superposition or pump couple yet.
     dt : float or None
         Time step; None derives it from the stiffness and lubrication limits (``max_time_step``).
         Either way the step used (``time_step``) is rounded down to divide ``sample_every``.

@@ -444,13 +444,6 @@ def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
             assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, stiff_e, 7.0, 1.0) == expected
             # re-stuck: the full spring in the tangent plane
             assert (stiff_t[0], stiff_e[0]) == ((7.0, 0.0) if expected else (stiff_t_sliding, stiff_t_sliding))
-    # with a tolerance, a slip back by less than that fraction of the elastic range |ξ| is left sliding
-    x = np.zeros((2, 6))
-    x[1, 0] = -1.0
-    for dt, expected in ((1e-5, 0), (1e-4, 1)):   # back by 0.1 |ξ| and by |ξ|
-        stiff_t, stiff_e = np.array([7.0]), np.array([7.0])
-        assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, sliding, stiff_t, stiff_e, 7.0, 1.0,
-                       dt, 0.3) == expected
     # a sideways slip (across e) is not a reversal
     x = np.zeros((2, 6))
     x[1, 1] = -1.0
@@ -461,6 +454,32 @@ def test_a_sliding_contact_sticks_again_when_its_slip_reverses():
     assert restick(x, radius, pair_i, pair_j, 1, normal, np.array([2.01]), xi, sliding, stiff_t, stiff_e, 7.0, 1.0) == 0
     assert restick(x, radius, pair_i, pair_j, 1, normal, distance, xi, np.array([0], np.int8), stiff_t, stiff_e, 7.0,
                    1.0) == 0
+
+
+def test_a_sliding_contact_turns_its_force_with_the_consistent_tangent_of_the_return_to_the_cap():
+    """Across its sliding direction a sliding contact is stiff with μ_p F_n / |t| = k_t |ξ| / |t|, t the
+    trial ξ + δ Δv_t: the full k_t for a slip small against the elastic range, less for a larger one."""
+    from simulator.integrators.overdamped.resistance import return_stiffness
+
+    radius = np.array([1.0, 1.0])
+    pair_i, pair_j = np.array([0]), np.array([1])
+    normal = np.array([[0.0, 0.0, 1.0]])
+    distance = np.array([1.99])
+    xi = np.array([[1e-4, 0.0, 0.0]])
+    dt = 1e-4
+    for slip, ratio in (((1.0, 0.0), 0.5),                    # forward: |t| = 2 |ξ|
+                        ((0.0, 1.0), 1 / math.sqrt(2.0)),       # across: |t| = √2 |ξ|
+                        ((-0.5, 0.0), 1.0),                     # back: inside the cap, the full k_t
+                        ((1e-3, 0.0), 1 / 1.001)):              # a slip small against |ξ|
+        x = np.zeros((2, 6))
+        x[1, 0], x[1, 1] = slip
+        stiff_t, stiff_e = np.array([7.0]), np.array([7.0])
+        return_stiffness(x, radius, pair_i, pair_j, 1, normal, distance, xi, stiff_t, stiff_e, dt, 1.0)
+        np.testing.assert_allclose([stiff_t[0], stiff_e[0]], 7.0 * ratio, rtol=1e-12)
+    # a sticking contact (stiff_e = 0) keeps its k_t whatever its slip
+    stiff_t, stiff_e = np.array([7.0]), np.array([0.0])
+    return_stiffness(x, radius, pair_i, pair_j, 1, normal, distance, xi, stiff_t, stiff_e, dt, 1.0)
+    assert (stiff_t[0], stiff_e[0]) == (7.0, 0.0)
 
 
 def test_the_default_solve_gives_the_tightly_converged_trajectory_within_the_solver_tolerance():
@@ -512,10 +531,12 @@ def test_the_preconditioner_is_set_up_again_when_a_coefficient_changes_by_the_fa
     assert not changed(2, coef_n, now_t, slide)
 
 def test_sliding_contacts_solved_across_their_direction_neither_chatter_nor_move_the_trajectory():
-    """A sliding contact is linearised across its sliding direction (the consistent tangent of the
-    return to the Coulomb cap). Solved fully explicit in the tangent plane instead, a sideways slip
-    came out several times too large, was taken for a reversal, and nearly every substep solved
-    twice with many more CG iterations; both schemes converge to the same small-step trajectory."""
+    """With ``sliding_tangent`` a sliding contact is linearised across its sliding direction (the
+    consistent tangent of the return to the Coulomb cap). Solved fully explicit in the tangent plane
+    (the default), a sideways slip comes out several times too large, is taken for a reversal, and
+    many substeps solve twice with many more CG iterations; both schemes follow the small-step
+    trajectory over a short window. (Over long runs at sigma* = inf the linearised scheme's eta_r is
+    about 30 % higher: docs/benchmarks/time_to_accuracy.md.)"""
     from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
 
     config = SimulationConfig(phi=0.56, N=60, f_r=2.0, mu_p=1.0, seed=3, sample_every=0.002, stokes_number=0.0,
@@ -523,18 +544,18 @@ def test_sliding_contacts_solved_across_their_direction_neither_chatter_nor_move
     strain = 0.02
     runs = {}
     for label, integrator in (("reference", OverdampedImplicit(max_displacement=5e-5, tolerance=1e-8)),
-                              ("default", OverdampedImplicit()),
-                              ("explicit sliding", OverdampedImplicit(sliding_tangent=False))):
+                              ("linearised", OverdampedImplicit(sliding_tangent=True)),
+                              ("explicit sliding", OverdampedImplicit())):
         eta, _ = _eta_series(integrator, config, strain)
         w = integrator.work
         runs[label] = eta, w[W_RESTICKS] / w[W_SUBSTEPS], w[W_ITERATIONS] / w[W_SUBSTEPS]
     reference = runs["reference"][0]
     assert reference.mean() > 20     # frictional contacts that stick and slide
-    for label in ("default", "explicit sliding"):
+    for label in ("linearised", "explicit sliding"):
         eta = runs[label][0]
         assert np.all(np.abs(eta - reference) < 0.03 * reference), label
         assert abs(eta.mean() - reference.mean()) < 0.01 * reference.mean(), label
-    _, resolves, iterations = runs["default"]
+    _, resolves, iterations = runs["linearised"]
     _, resolves_old, iterations_old = runs["explicit sliding"]
     assert resolves_old > 0.3                    # the chatter of the old scheme on this scene
     assert resolves < 0.5 * resolves_old

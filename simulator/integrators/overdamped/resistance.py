@@ -132,6 +132,41 @@ def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, xi, sliding, params, fla
 
 
 @njit(cache=True)
+def return_stiffness(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, stiff_t, stiff_e, dt, shear_rate):
+    """Scale the tangential stiffness of each sliding contact to the consistent tangent at its predicted trial.
+
+    The return to the cap, F = μ_p F_n t/|t| with the trial t = ξ + δ Δv_t, turns the force across e with
+    stiffness μ_p F_n / |t| = k_t |ξ| / |t|: the full k_t only when the slip over the substep is small
+    against the elastic range |ξ|. ``pair_geometry`` set k_t; here both ``stiff_t`` and ``stiff_e`` of a
+    sliding contact are multiplied by |ξ| / |t| (at most 1), with t from the slip of the velocities ``x``
+    (the warm start of the solve: the last solution, extrapolated) over ``dt``.
+    """
+    for p in range(n_pairs):
+        if stiff_e[p] == 0.0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        nx = normal[p, 0]
+        ny = normal[p, 1]
+        nz = normal[p, 2]
+        along = xi[p, 0] * nx + xi[p, 1] * ny + xi[p, 2] * nz
+        tx = xi[p, 0] - along * nx
+        ty = xi[p, 1] - along * ny
+        tz = xi[p, 2] - along * nz
+        elastic = math.sqrt(tx * tx + ty * ty + tz * tz)
+        sx, sy, sz = lab_slip(x, i, j, radius[i], radius[j], nx, ny, nz, distance[p], shear_rate)
+        s_n = sx * nx + sy * ny + sz * nz
+        tx += dt * (sx - s_n * nx)
+        ty += dt * (sy - s_n * ny)
+        tz += dt * (sz - s_n * nz)
+        trial = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if trial > elastic:
+            ratio = elastic / trial
+            stiff_t[p] *= ratio
+            stiff_e[p] *= ratio
+
+
+@njit(cache=True)
 def pair_coefficients(n_pairs, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide):
     """Pair resistance of the solve: ζ + dt · k (dt = 0: the lubrication alone), and dt · stiff_e,
     the part of coef_t missing along a sliding contact's direction e, into ``slide[:, 3]``."""

@@ -14,13 +14,15 @@ the step (linearly implicit Euler): a contact with normal stiffness k_n and (sti
 stiffness k_t exerts at the end of a step of length δ the force k_n (h + δ Δv·n) n + k_t (ξ + δ Δv_t),
 so its stiffness enters R as extra pair resistance (δ k_n, δ k_t) of the same form as lubrication
 (and the repulsion's δ f_r/λ e^(−h/λ) in the normal part). A sliding contact keeps its Coulomb
-force explicit along its sliding direction e = ξ/|ξ| and is linearised across it: the consistent
-tangent of the return to the cap, k_t (I − ee), since the cap μ_p F_n along e does not change with
-the slip while a slip across e turns the force with stiffness μ_p F_n/|ξ| = k_t (``pair_geometry``;
-pair resistance ζ_t + δ k_t in the tangent plane less δ k_t ee). Before, sliding contacts were
-explicit in the whole tangent plane: a slip across e then came out up to 7 times too large, the contact
-was judged to reverse and re-stuck, and 93 % of the substeps solved twice, with 5 times the CG
-iterations (docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction").
+force explicit in the whole tangent plane (the default). With ``sliding_tangent=True`` it is explicit
+only along its sliding direction e = ξ/|ξ| and linearised across it with the consistent tangent of
+the return to the cap, stiffness μ_p F_n/|t| = k_t |ξ|/|t| for the trial t = ξ + δ Δv_t
+(``pair_geometry``, ``return_stiffness``; pair resistance ζ_t + δ k' in the tangent plane less δ k' ee).
+Explicit in the whole plane, a slip across e comes out up to 7 times larger than the spring allows,
+the contact is judged to reverse and re-stuck, and 93 % of the substeps solve twice with 5 times the
+CG iterations; linearised, that chatter is gone and a run costs 2.8-4.6 times less, but its long-run
+eta_r at sigma* = inf is about 30 % higher than the inertial integrator's
+(:data:`SLIDING_TANGENT`; docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction").
 A sliding contact whose solved slip turns back against its friction force is made sticking
 again and the system solved again (:func:`restick`); without that, explicit
 Coulomb forces chatter between ± the cap once δ k_t exceeds the pair's tangential resistance, which
@@ -64,7 +66,7 @@ from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, Integrator, grow_
 from simulator.integrators.overdamped.cg import solve_resistance
 from simulator.integrators.overdamped.preconditioners import coefficients_changed, prepare_preconditioner
 from simulator.integrators.overdamped.resistance import (background_forces, lab_slip, pair_coefficients, pair_frame,
-                                                         pair_geometry, slip_force)
+                                                         pair_geometry, return_stiffness, slip_force)
 from simulator.neighbours import needs_rebuild
 from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at, wrap_counting_images
 
@@ -73,9 +75,12 @@ TOLERANCE = 1e-4
 At phi = 0.56 the window means of eta_r and n_fc do not change between 1e-3 and 1e-6 (docs/benchmarks/integrators.md)."""
 
 MAX_DISPLACEMENT = 5e-4
-"""Default largest relative displacement of a near pair per substep, in units of a. At phi = 0.56,
-sigma* ~ 7 (docs/benchmarks/integrators.md) it is both the cheapest and within 1.5 % of the converged eta_r:
-larger substeps need disproportionately more CG iterations (the contact stiffness δ k grows)."""
+"""Default largest relative displacement of a near pair per substep, in units of a. With sliding
+contacts linearised across their direction (2026-12-24), 1e-3 and 2e-3 cost 1.3-2.1 times less CPU
+at phi = 0.56 and shift the mean eta_r of a 0.02-strain window by up to 0.5 % and 1.0 % (sigma* =
+inf; docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction"); the
+default stays 5e-4 (0.03-0.24 %) until long runs resolve the larger steps' bias
+(docs/benchmarks/time_to_accuracy.md)."""
 
 REFRESH_EVERY = 32
 """The preconditioner's blocks are set up again after at most this many CG solves (setting them up
@@ -106,10 +111,14 @@ W_RESTICKS = 4
 W_REFRESHES = 5
 N_WORK = 6
 
-RESTICK_TOLERANCE = 0.0
-"""Default of :func:`restick`'s tolerance: every sliding contact whose slip turns back is re-stuck and
-solved again (0); a contact whose slip back over the substep is at most this fraction of its elastic
-range |ξ| is left to stick from the next substep instead."""
+SLIDING_TANGENT = False
+"""Default of ``OverdampedImplicit(sliding_tangent=...)``: sliding contacts explicit in the whole
+tangent plane (False), the scheme whose eta_r agrees with the inertial integrator (452 ± 14 against
+437 ± 29 at N = 1000, sigma* = inf over 2 strain). Linearising them across their direction (True) is
+2.8-4.6 times cheaper, but over the same 2 strain from the same packing it gave 578 ± 38, with more
+contacts (n_fc 3.13 against 3.09), and a first version 616-642 over 8-10 strain: a bias of about
++30 % at sigma* = inf that windows of 0.02 strain do not show (docs/benchmarks/time_to_accuracy.md).
+It stays an option until that is understood."""
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
@@ -149,8 +158,7 @@ def lubrication_stress(x, radius, pair_i, pair_j, n_pairs, normal, distance, zet
 
 
 @njit(cache=True)
-def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, stiff_t, stiff_e, k_t, shear_rate,
-            dt=0.0, tolerance=0.0):
+def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, stiff_t, stiff_e, k_t, shear_rate):
     """Give back the tangential stiffness along e to sliding contacts whose solved slip reverses.
 
     A sliding contact keeps its Coulomb force k_t ξ (at the cap) explicit along its direction
@@ -159,11 +167,6 @@ def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, s
     would slide back by δ |Δv_t|, overshoot its elastic range |ξ| = μ_p |F_n| / k_t whenever δ k_t
     exceeds the pair's tangential resistance, and chatter between ± the cap. Returns the number of
     contacts switched (``stiff_t`` = k_t and ``stiff_e`` = 0: sticking; the caller then solves again).
-
-    With ``tolerance`` ε > 0, a contact whose slip back over the substep ``dt`` is at most ε |ξ| is
-    left sliding: it stays inside its elastic range, ``forces.pair_forces`` finds it below the cap
-    after the move and it sticks from the next substep on; for this substep the solve applied at
-    most ε too much friction to it.
     """
     changed = 0
     for p in range(n_pairs):
@@ -180,9 +183,8 @@ def restick(x, radius, pair_i, pair_j, n_pairs, normal, distance, xi, sliding, s
         ny = normal[p, 1]
         nz = normal[p, 2]
         sx, sy, sz = lab_slip(x, i, j, a_i, a_j, nx, ny, nz, d, shear_rate)
-        # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ; back by dt (−Δv·ξ)/|ξ| > ε |ξ|
-        along = sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2]
-        if along < 0.0 and -dt * along >= tolerance * (xi[p, 0] * xi[p, 0] + xi[p, 1] * xi[p, 1] + xi[p, 2] * xi[p, 2]):
+        # ξ is tangential (re-projected by pair_forces), so Δv · ξ = Δv_t · ξ
+        if sx * xi[p, 0] + sy * xi[p, 1] + sz * xi[p, 2] < 0.0:
             stiff_t[p] = k_t
             stiff_e[p] = 0.0
             changed += 1
@@ -260,7 +262,6 @@ class SolverSettings(NamedTuple):
     refresh_change: float
     strong: float
     sliding_tangent: bool
-    restick_tolerance: float
 
 
 @njit(cache=True)
@@ -272,7 +273,7 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
     (x, previous, b, r, z, p, q, factor, start, order, tmp, normal, distance, zeta_n, zeta_t, stiff_n,
      stiff_t, stiff_e, slide, coef_n, coef_t, refresh_n, refresh_t, refresh_e, sub_params, explicit_flags,
      scratch_stress, work) = scratch
-    tolerance, max_iterations, max_displacement, refresh_change, strong, sliding_tangent, restick_tolerance = settings
+    tolerance, max_iterations, max_displacement, refresh_change, strong, sliding_tangent = settings
     n = pos.shape[0]
     big_dt = params[0].dt
     shear_rate = params[0].shear_rate
@@ -326,7 +327,6 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
             dt = remaining / pieces
             if pieces == 1:
                 dt = remaining
-            pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
             # warm start: the last solution, linearly extrapolated from the one before within an outer step
             # (the outer step starts from the stored velocities alone, so runs do not depend on chunking)
             if have_previous:
@@ -341,6 +341,10 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                         previous[i, c] = x[i, c]
             have_previous = True
             previous_dt = dt
+            if sliding_tangent:
+                return_stiffness(x, radius, pair_i, pair_j, n_pair, normal, distance, xi, stiff_t, stiff_e, dt,
+                                 shear_rate)
+            pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
             work[W_SUBSTEPS] += 1
             for attempt in range(RESTICK_ROUNDS + 1):
                 # right-hand side: explicit pair forces, activity, and the background flow
@@ -379,7 +383,7 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                     break
                 # sliding contacts whose slip turned back against the friction stick again (see restick)
                 if restick(x, radius, pair_i, pair_j, n_pair, normal, distance, xi, sliding, stiff_t, stiff_e, k_t,
-                           shear_rate, dt, restick_tolerance) == 0:
+                           shear_rate) == 0:
                     break
                 work[W_RESTICKS] += 1
                 pair_coefficients(n_pair, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
@@ -455,13 +459,10 @@ class OverdampedImplicit(Integrator):
         The DILU sweeps couple the pairs with max(ζ_n + δ k_n, ζ_t + δ k_t) at least ``strong``
         times 6π η_f a' (0: all pairs); the others enter only through the diagonal blocks.
     sliding_tangent : bool
-        Solve a sliding contact with the tangential stiffness across its sliding direction (the
-        consistent tangent; module docstring). False: no tangential stiffness for sliding contacts,
-        the scheme before 2026-12-24 (2.5 times dearer at phi = 0.56; kept for side-by-side
-        benchmarks).
-    restick_tolerance : float
-        Re-stick and solve again only the sliding contacts whose slip back over the substep exceeds
-        this fraction of their elastic range (:func:`restick`; 0, the default: every reversal).
+        True: solve a sliding contact with the tangential stiffness across its sliding direction
+        (the consistent tangent of the return to the cap; module docstring), 2.8-4.6 times cheaper
+        at phi = 0.56 but biased by about +30 % in eta_r at sigma* = inf, N = 1000 over 2-10 strain
+        (:data:`SLIDING_TANGENT`). False (the default): no tangential stiffness for sliding contacts.
 
     Attributes
     ----------
@@ -475,7 +476,7 @@ class OverdampedImplicit(Integrator):
 
     def __init__(self, tolerance: float = TOLERANCE, max_displacement: float = MAX_DISPLACEMENT,
                  max_iterations: int = MAX_ITERATIONS, refresh_change: float = REFRESH_CHANGE, strong: float = STRONG,
-                 sliding_tangent: bool = True, restick_tolerance: float = RESTICK_TOLERANCE):
+                 sliding_tangent: bool = SLIDING_TANGENT):
         if not (tolerance > 0 and max_displacement > 0 and max_iterations >= 1):
             raise ValueError(
                 f"OverdampedImplicit: tolerance = {tolerance}, max_displacement = {max_displacement}, "
@@ -487,9 +488,6 @@ class OverdampedImplicit(Integrator):
             raise ValueError(f"OverdampedImplicit: strong = {strong}; must be >= 0")
         self.strong = float(strong)
         self.sliding_tangent = bool(sliding_tangent)
-        if not 0 <= restick_tolerance < 1:
-            raise ValueError(f"OverdampedImplicit: restick_tolerance = {restick_tolerance}; must be in [0, 1)")
-        self.restick_tolerance = float(restick_tolerance)
         self.tolerance = float(tolerance)
         self.max_displacement = float(max_displacement)
         self.max_iterations = int(max_iterations)
@@ -549,6 +547,6 @@ class OverdampedImplicit(Integrator):
         s = self._arrays(system)
         scratch = SolverScratch(**{name: s[name] for name in SolverScratch._fields if name != "work"}, work=self.work)
         settings = SolverSettings(self.tolerance, self.max_iterations, self.max_displacement, self.refresh_change,
-                                  self.strong, self.sliding_tangent, self.restick_tolerance)
+                                  self.strong, self.sliding_tangent)
         return _advance_overdamped(particles_of(system), list_arrays(nl), run_arrays(system), scratch, settings,
                                    n_steps, overlap_abort)
