@@ -55,19 +55,19 @@ def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, xi, sliding, params, fla
         h > 0) and of the tangential spring (k_t for every frictional contact, else 0), in
         code_force per a.
     stiff_e : (capacity,) float array, out
-        For a sliding contact, k_t: the tangential spring does not act along its sliding direction
-        e (the Coulomb force there is explicit, at the cap); else 0.
+        With ``sliding_tangent``, k_t for a sliding contact: the tangential spring does not act along
+        its sliding direction e (the Coulomb force there is explicit, at the cap); else 0.
     slide : (capacity, 4) float array, out
-        Columns 0–2: e = ξ/|ξ| of a sliding contact (0 otherwise); column 3 is left to
-        :func:`pair_coefficients`.
-
-    A sliding contact's friction is the cap μ_p F_n along ξ. Moving by δ Δv_t within a step turns
-    k_t (ξ + δ Δv_t) onto the cap again: to first order the force along e stays μ_p F_n while the
-    part of the slip across e rotates it with the full stiffness k_t (the consistent tangent of the
-    return to the cap, μ_p F_n / |ξ| = k_t). So a sliding contact is solved with k_t across e and
-    none along it, C = ζ_n nn + (ζ_t + δ k_t)(I − nn) − δ k_t ee. With ``sliding_tangent`` False a
-    sliding contact has no tangential stiffness at all (the scheme before 2026-12-24, kept for
-    side-by-side benchmarks).
+        Columns 0–2: e = ξ/|ξ| of a sliding contact with ``sliding_tangent`` (0 otherwise); column 3
+        is left to :func:`pair_coefficients`.
+    sliding_tangent : bool
+        False (the integrator's default): a sliding contact has no tangential stiffness; its
+        Coulomb force is explicit in the whole tangent plane. True: a sliding contact's friction is
+        the cap μ_p F_n along ξ, and moving by δ Δv_t within a step turns k_t (ξ + δ Δv_t) onto the
+        cap again, so the force along e stays μ_p F_n while a slip across e turns it with stiffness
+        μ_p F_n / |t| for the trial t (the consistent tangent of the return to the cap). Here it gets
+        k_t across e and none along it, C = ζ_n nn + (ζ_t + δ k_t)(I − nn) − δ k_t ee, and
+        :func:`return_stiffness` scales k_t to k_t |ξ| / |t|.
 
     """
     box_length = params[0].box_length

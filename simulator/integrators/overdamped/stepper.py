@@ -21,7 +21,7 @@ the return to the cap, stiffness μ_p F_n/|t| = k_t |ξ|/|t| for the trial t = �
 Explicit in the whole plane, a slip across e comes out up to 7 times larger than the spring allows,
 the contact is judged to reverse and re-stuck, and 93 % of the substeps solve twice with 5 times the
 CG iterations; linearised, that chatter is gone and a run costs 2.8-4.6 times less, but its long-run
-eta_r at sigma* = inf is about 30 % higher than the inertial integrator's
+eta_r at sigma* = inf came out about 30 % higher than the inertial integrator's
 (:data:`SLIDING_TANGENT`; docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction").
 A sliding contact whose solved slip turns back against its friction force is made sticking
 again and the system solved again (:func:`restick`); without that, explicit
@@ -114,11 +114,11 @@ N_WORK = 6
 SLIDING_TANGENT = False
 """Default of ``OverdampedImplicit(sliding_tangent=...)``: sliding contacts explicit in the whole
 tangent plane (False), the scheme whose eta_r agrees with the inertial integrator (452 ± 14 against
-437 ± 29 at N = 1000, sigma* = inf over 2 strain). Linearising them across their direction (True) is
-2.8-4.6 times cheaper, but over the same 2 strain from the same packing it gave 578 ± 38, with more
-contacts (n_fc 3.13 against 3.09), and a first version 616-642 over 8-10 strain: a bias of about
-+30 % at sigma* = inf that windows of 0.02 strain do not show (docs/benchmarks/time_to_accuracy.md).
-It stays an option until that is understood."""
+437 ± 29 at N = 1000, sigma* = inf over 2 strain). Linearising them across their direction (True)
+costs 2.8-5.6 times less CPU per strain there, but from the same packing it gave 578-642 over 2-8
+strain (607 with max_displacement 1e-4), with more contacts (n_fc 3.12-3.16 against 3.06-3.09): about
+30 % higher, a difference that 0.02-strain windows do not show and a smaller step does not remove
+(docs/benchmarks/time_to_accuracy.md, 2026-12-24). It stays an option until that is understood."""
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
@@ -461,8 +461,9 @@ class OverdampedImplicit(Integrator):
     sliding_tangent : bool
         True: solve a sliding contact with the tangential stiffness across its sliding direction
         (the consistent tangent of the return to the cap; module docstring), 2.8-4.6 times cheaper
-        at phi = 0.56 but biased by about +30 % in eta_r at sigma* = inf, N = 1000 over 2-10 strain
-        (:data:`SLIDING_TANGENT`). False (the default): no tangential stiffness for sliding contacts.
+        at phi = 0.56, but its eta_r at sigma* = inf, N = 1000 came out about 30 % higher over 2-8
+        strain (:data:`SLIDING_TANGENT`). False (the default): no tangential stiffness for sliding
+        contacts.
 
     Attributes
     ----------
