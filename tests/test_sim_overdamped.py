@@ -536,7 +536,7 @@ def test_sliding_contacts_solved_across_their_direction_neither_chatter_nor_move
     (the default), a sideways slip comes out several times too large, is taken for a reversal, and
     many substeps solve twice with many more CG iterations; both schemes follow the small-step
     trajectory over a short window. (Over long runs at sigma* = inf the linearised scheme's eta_r is
-    about 30 % higher: docs/benchmarks/time_to_accuracy.md.)"""
+    20-40 % higher: docs/benchmarks/time_to_accuracy.md.)"""
     from simulator.integrators.overdamped.stepper import W_ITERATIONS, W_RESTICKS, W_SUBSTEPS
 
     config = SimulationConfig(phi=0.56, N=60, f_r=2.0, mu_p=1.0, seed=3, sample_every=0.002, stokes_number=0.0,

@@ -21,7 +21,7 @@ the return to the cap, stiffness μ_p F_n/|t| = k_t |ξ|/|t| for the trial t = �
 Explicit in the whole plane, a slip across e comes out up to 7 times larger than the spring allows,
 the contact is judged to reverse and re-stuck, and 93 % of the substeps solve twice with 5 times the
 CG iterations; linearised, that chatter is gone and a run costs 2.8-4.6 times less, but its long-run
-eta_r at sigma* = inf came out about 30 % higher than the inertial integrator's
+eta_r at sigma* = inf came out 20-40 % higher than the default scheme's
 (:data:`SLIDING_TANGENT`; docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction").
 A sliding contact whose solved slip turns back against its friction force is made sticking
 again and the system solved again (:func:`restick`); without that, explicit
@@ -75,12 +75,11 @@ TOLERANCE = 1e-4
 At phi = 0.56 the window means of eta_r and n_fc do not change between 1e-3 and 1e-6 (docs/benchmarks/integrators.md)."""
 
 MAX_DISPLACEMENT = 5e-4
-"""Default largest relative displacement of a near pair per substep, in units of a. With sliding
-contacts linearised across their direction (2026-12-24), 1e-3 and 2e-3 cost 1.3-2.1 times less CPU
-at phi = 0.56 and shift the mean eta_r of a 0.02-strain window by up to 0.5 % and 1.0 % (sigma* =
-inf; docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction"); the
-default stays 5e-4 (0.03-0.24 %) until long runs resolve the larger steps' bias
-(docs/benchmarks/time_to_accuracy.md)."""
+"""Default largest relative displacement of a near pair per substep, in units of a. With the default
+(explicit) sliding contacts, larger substeps need disproportionately more CG iterations. With the
+option ``sliding_tangent=True``, 1e-3 and 2e-3 cost 1.3-2.1 times less CPU than 5e-4 at phi = 0.56
+and shift the mean eta_r of a 0.02-strain window by up to 0.5 % and 1.0 % (sigma* = inf;
+docs/benchmarks/integrators.md, "Sliding contacts linearised across their direction")."""
 
 REFRESH_EVERY = 32
 """The preconditioner's blocks are set up again after at most this many CG solves (setting them up
@@ -116,8 +115,9 @@ SLIDING_TANGENT = False
 tangent plane (False), the scheme whose eta_r agrees with the inertial integrator (452 ± 14 against
 437 ± 29 at N = 1000, sigma* = inf over 2 strain). Linearising them across their direction (True)
 costs 2.8-5.6 times less CPU per strain there, but from the same packing it gave 578-642 over 2-8
-strain (607 with max_displacement 1e-4), with more contacts (n_fc 3.12-3.16 against 3.06-3.09): about
-30 % higher, a difference that 0.02-strain windows do not show and a smaller step does not remove
+strain (607 with max_displacement 1e-4) against 452-511 over 2-5.5 strain for the default, with more
+contacts (n_fc 3.12-3.16 against 3.06-3.10): 20-40 % higher, about 2 sigma over the longest runs, a
+difference that 0.02-strain windows do not show and a smaller step does not remove
 (docs/benchmarks/time_to_accuracy.md, 2026-12-24). It stays an option until that is understood."""
 
 RESTICK_ROUNDS = 3
@@ -461,7 +461,7 @@ class OverdampedImplicit(Integrator):
     sliding_tangent : bool
         True: solve a sliding contact with the tangential stiffness across its sliding direction
         (the consistent tangent of the return to the cap; module docstring), 2.8-4.6 times cheaper
-        at phi = 0.56, but its eta_r at sigma* = inf, N = 1000 came out about 30 % higher over 2-8
+        at phi = 0.56, but its eta_r at sigma* = inf, N = 1000 came out 20-40 % higher over 2-8
         strain (:data:`SLIDING_TANGENT`). False (the default): no tangential stiffness for sliding
         contacts.
 
