@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import resource
 import sys
@@ -125,15 +126,10 @@ def _warm_up(settings) -> None:
 def _integrator_options(options: dict):
     """While active, ``simulate`` builds its integrator with these options (e.g. max_displacement)."""
     import simulator.run as run_module
-    from simulator.integrators import integrator_class
 
     plain = run_module.integrator_for
     if options:
-        def with_options(name, threads=1):
-            integrator = integrator_class(name)(**options)
-            integrator.threads = threads
-            return integrator
-        run_module.integrator_for = with_options
+        run_module.integrator_for = functools.partial(plain, **options)
     try:
         yield
     finally:

@@ -67,8 +67,9 @@ def _coefficients(pos, radius, nl, m, params, flags, dt):
     slide = np.zeros((cap, 4))
     arrays = [np.zeros(cap) for _ in range(8)]
     distance, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, coef_n, coef_t = arrays
+    # sliding_tangent: sliding contacts with their direction e, the general form of R (without it e is absent)
     pair_geometry(pos, radius, nl.pair_i, nl.pair_j, m, nl.xi, nl.sliding, params, flags, normal, distance,
-                  zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, slide)
+                  zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, slide, True)
     pair_coefficients(m, zeta_n, zeta_t, stiff_n, stiff_t, stiff_e, dt, coef_n, coef_t, slide)
     return normal, distance, zeta_n, zeta_t, coef_n, coef_t, slide
 

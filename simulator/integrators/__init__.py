@@ -40,13 +40,14 @@ def integrator_class(name: str):
     return getattr(importlib.import_module(module), cls)
 
 
-def integrator_for(name: str, threads: int = 1):
-    """An integrator instance by name, with ``threads`` numba threads.
+def integrator_for(name: str, threads: int = 1, **options):
+    """An integrator instance by name, with ``threads`` numba threads and the class's ``options``
+    (numerical knobs such as the overdamped ``max_displacement``; benchmarks vary them).
 
     An integrator whose kernels are serial (the overdamped one) runs on one thread whatever ``threads`` says.
     """
     from simulator.threads import check_threads
 
-    integrator = integrator_class(name)()
+    integrator = integrator_class(name)(**options)
     integrator.threads = check_threads(threads)
     return integrator

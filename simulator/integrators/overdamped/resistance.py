@@ -35,7 +35,7 @@ from simulator.box import minimum_image
 
 @njit(cache=True)
 def pair_geometry(pos, radius, pair_i, pair_j, n_pairs, xi, sliding, params, flags, normal, distance, zeta_n, zeta_t,
-                  stiff_n, stiff_t, stiff_e, slide, sliding_tangent=True):
+                  stiff_n, stiff_t, stiff_e, slide, sliding_tangent):
     """Unit vectors, distances, lubrication coefficients and linearised stiffnesses of the listed pairs.
 
     Pairs beyond the interaction range (h >= reach · a') get all coefficients zero.
