@@ -11,7 +11,11 @@ Run (from the repository root)::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_calibration.py --n 200 --jobs 2
 
-``--no-screening`` switches the multistart's screening search off (for a side-by-side run).
+``--no-screening`` switches the multistart's screening search off, ``--no-polish`` the solving-on of
+the profile points at the interval ends (for side-by-side runs). ``--rise-at-truth`` reads the
+records under ``--out`` and refits each determined onset, perturbation, phi0 and F0 with it held at
+its truth: it prints how often an exact profile would cover (the rise at the truth below the level)
+next to how often the stated intervals did, and the quantiles of the statistic against F(1, n - p).
 ``--calibrate K`` fits with ``fit_collapse(..., calibrate=K)``: the determined shared parameters get
 levels calibrated by K parametric-bootstrap replicates of their profile statistic (about K x 0.5 s
 more CPU per set); the levels used are recorded per parameter.
@@ -64,20 +68,9 @@ def draw_truth(rng: np.random.Generator):
     return model, p, {"n_phi": n_phi, "perturbed": perturbed, "x_top": x_top}
 
 
-def one(seed: int, calibrate: int = 0, screening: bool = True) -> dict:
-    """Draw, make, fit and score one set (with ``calibrate`` replicates of the calibrated levels).
-
-    ``screening=False`` switches off the screening search of the multistart (``SCREEN_STARTS = 0``),
-    for a side-by-side run. Each record also holds the chi-square of a fit started at the truth
-    (``identify=False``): a default fit that ends above it has missed the truth's valley.
-    """
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    import scalingrheo.collapse as collapse
-    from scalingrheo.collapse import CollapseFitError, fit_collapse
+def make_set(seed: int):
+    """Set ``seed`` of the design: (flow-curve dataset, truth, design)."""
     from scalingrheo.synthetic import make_flow_curves, ragged_stress_grid
-
-    if not screening:
-        collapse.SCREEN_STARTS = 0
 
     rng = np.random.default_rng(seed)
     model, p, design = draw_truth(rng)
@@ -85,6 +78,29 @@ def one(seed: int, calibrate: int = 0, screening: bool = True) -> dict:
     flow = make_flow_curves(p, model, phis=phis, sigma_star=ragged_stress_grid(phis, int(rng.integers(9, 15)), 1e-2, 1e2,
                                                                               seed=seed),
                             sigma_a_star=SCAN if design["perturbed"] else None, noise=0.04, seed=seed)
+    return flow, p, design
+
+
+def one(seed: int, calibrate: int = 0, screening: bool = True, polish: bool = True) -> dict:
+    """Draw, make, fit and score one set (with ``calibrate`` replicates of the calibrated levels).
+
+    ``screening=False`` switches off the screening search of the multistart (``SCREEN_STARTS = 0``),
+    ``polish=False`` the solving-on of the profile points at the interval ends
+    (``identifiability.PROFILE_POLISH``), for side-by-side runs. Each record also holds the chi-square of a fit started at the truth
+    (``identify=False``): a default fit that ends above it has missed the truth's valley.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import scalingrheo.collapse as collapse
+    from scalingrheo.collapse import CollapseFitError, fit_collapse
+
+    if not screening:
+        collapse.SCREEN_STARTS = 0
+    if not polish:
+        import scalingrheo.identifiability as identifiability
+
+        identifiability.PROFILE_POLISH = False
+
+    flow, p, design = make_set(seed)
     t = time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -123,6 +139,64 @@ def one(seed: int, calibrate: int = 0, screening: bool = True) -> dict:
                                     "interval_68": c["interval_68"], "interval_95": c["interval_95"],
                                     "in68": cover(c["interval_68"]), "in95": cover(c["interval_95"])}
     return out
+
+
+POOLED = ("sigma0", "beta", "sigma_a0", "alpha", "phi0", "F0")
+
+
+def rise_at_truth(record: dict) -> list[dict]:
+    """The profile statistic at the truth of each determined pooled parameter of one record.
+
+    The parameter is held at its truth and everything else refitted (``fit_collapse(..., fixed=...)``),
+    once started from the truth and once from the record's best fit; the lower chi-square counts.
+    The rise over the best fit is what an exact profile would compare with the level: below it, the
+    interval should contain the truth.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from scalingrheo.collapse import fit_collapse
+
+    flow, p, _ = make_set(record["seed"])
+    best = {k: v["value"] for k, v in record["params"].items() if k != "C_scale"}
+    out = []
+    for n in POOLED:
+        q = record["params"].get(n)
+        if not q or q["verdict"] != "determined":
+            continue
+        chi2 = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for start in (p, best):
+                init = {k: v for k, v in start.items() if k in best and k != n}
+                chi2.append(float(fit_collapse(flow, seed=record["seed"], initial=init, fixed={n: p[n]}, identify=False).chisqr))
+        out.append({"seed": record["seed"], "name": n, "rise": min(chi2) - record["chisqr"], "scale": record["scale"],
+                    "dof": record["n_points"] - record["n_varys"], "minima": record["minima"], "levels": record["levels"],
+                    "in68": q["in68"], "in95": q["in95"]})
+    return out
+
+
+def rise_table(rises: list[dict]) -> str:
+    """Stated coverage against the coverage an exact profile would give, and the statistic's quantiles."""
+    from scipy import stats
+
+    rows = ["| entries | | 68 % | 95 % |", "|---|---|---|---|"]
+    for label, sel in (("all", lambda e: True), ("one minimum", lambda e: e["minima"] == 1),
+                       ("several minima", lambda e: e["minima"] > 1)):
+        es = [e for e in rises if sel(e)]
+        if not es:
+            continue
+        stated = [np.mean([e[k] for e in es]) for k in ("in68", "in95")]
+        exact = [np.mean([e["rise"] < e["levels"][k] for e in es]) for k in ("68", "95")]
+        rows.append(f"| {label} ({len(es)}) | stated intervals | {stated[0]:.3f} | {stated[1]:.3f} |")
+        rows.append(f"| | rise at the truth below the level | {exact[0]:.3f} | {exact[1]:.3f} |")
+    t = np.array([e["rise"] / e["scale"] for e in rises])
+    dof = np.median([e["dof"] for e in rises])
+    q = np.quantile(t, [0.6827, 0.95])
+    f = stats.f.ppf([0.6827, 0.95], 1, dof)
+    rows.append("")
+    rows.append(f"rise / scale at the truth: 68.27 % and 95 % quantiles {q[0]:.2f} and {q[1]:.2f}, against "
+                f"{f[0]:.2f} and {f[1]:.2f} for F(1, {dof:.0f}) (the median n - p); rises below -0.01 (the fit above "
+                f"the truth's valley): {sum(e['rise'] < -0.01 for e in rises)} entries")
+    return "\n".join(rows)
 
 
 def table(records: list[dict]) -> str:
@@ -188,6 +262,11 @@ def main() -> None:
     parser.add_argument("--out", default="scratch/calibration", help="directory of the raw records")
     parser.add_argument("--no-screening", action="store_true",
                         help="switch off the screening search of the multistart (for a side-by-side run)")
+    parser.add_argument("--no-polish", action="store_true",
+                        help="switch off the solving-on of the profile points at the interval ends (side by side)")
+    parser.add_argument("--rise-at-truth", action="store_true",
+                        help="for the records under --out: refit each determined onset, perturbation, phi0 and F0 with "
+                             "it held at the truth and compare the rise with the level (rise_at_truth.json, resumed)")
     parser.add_argument("--calibrate", type=int, default=0, metavar="K",
                         help="calibrate the profile levels with K parametric-bootstrap replicates per set (default 0: off)")
     args = parser.parse_args()
@@ -195,10 +274,25 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "records.json"
     records = {r["seed"]: r for r in json.loads(path.read_text())} if path.exists() else {}
+    if args.rise_at_truth:
+        rpath = out / "rise_at_truth.json"
+        rises = {r["seed"]: r for r in json.loads(rpath.read_text())} if rpath.exists() else {}
+        todo = [records[s] for s in range(args.first_seed, args.first_seed + args.n)
+                if s in records and s not in rises and "params" in records[s]]
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            for rec, entries in zip(todo, pool.map(rise_at_truth, todo)):
+                rises[rec["seed"]] = {"seed": rec["seed"], "entries": entries}
+                tmp = rpath.with_suffix(".tmp")
+                tmp.write_text(json.dumps(list(rises.values()), default=float))
+                tmp.replace(rpath)
+        print(rise_table([e for s in range(args.first_seed, args.first_seed + args.n) if s in rises
+                          for e in rises[s]["entries"]]))
+        return
     todo = [s for s in range(args.first_seed, args.first_seed + args.n) if s not in records]
     t = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for rec in pool.map(functools.partial(one, calibrate=args.calibrate, screening=not args.no_screening), todo):
+        for rec in pool.map(functools.partial(one, calibrate=args.calibrate, screening=not args.no_screening,
+                                              polish=not args.no_polish), todo):
             records[rec["seed"]] = rec
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(list(records.values()), default=float))

@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 
 from data_schema import atomic_write_bytes
 import scalingrheo.collapse as collapse
+import scalingrheo.identifiability as identifiability
 from scalingrheo.collapse import fit_collapse
 from scalingrheo.synthetic import make_flow_curves, paper_truth, ragged_stress_grid
 
@@ -69,6 +70,12 @@ def timing(args) -> None:
             fit_n, walls_n, cpus_n = _timed(lambda: fit_collapse(ds), args.repeat)
         finally:
             collapse.SCREEN_STARTS = keep
+        # and without the polish of the profile points that set the interval ends
+        keep, identifiability.PROFILE_POLISH = identifiability.PROFILE_POLISH, False
+        try:
+            fit_p, walls_p, cpus_p = _timed(lambda: fit_collapse(ds), args.repeat)
+        finally:
+            identifiability.PROFILE_POLISH = keep
         t_boot = t_mcmc = float("nan")
         fit_b = fit_m = None
         if args.bootstrap:
@@ -85,6 +92,9 @@ def timing(args) -> None:
         "fit_identify_s_median": float(np.median(walls_i)), "fit_identify_cpu_s_median": float(np.median(cpus_i)),
         "fit_identify_no_screening_s_median": float(np.median(walls_n)),
         "fit_identify_no_screening_cpu_s_median": float(np.median(cpus_n)),
+        "fit_identify_no_polish_s_median": float(np.median(walls_p)),
+        "fit_identify_no_polish_cpu_s_median": float(np.median(cpus_p)),
+        "intervals_95": fit_i.identifiability.interval_95, "intervals_95_no_polish": fit_p.identifiability.interval_95,
         "chisqr_identify": fit_i.chisqr, "chisqr_identify_no_screening": fit_n.chisqr,
         "minima": len(fit_i.identifiability.minima), "verdicts": fit_i.identifiability.verdicts,
         "load_average": load, "nfev_final_pass": fit.nfev, "redchi": fit.redchi, "success": fit.success,
@@ -107,6 +117,13 @@ def timing(args) -> None:
     print(f"without the screening search: {rows['fit_identify_no_screening_s_median']:.2f} s wall, "
           f"{rows['fit_identify_no_screening_cpu_s_median']:.2f} s CPU (chi-square {fit_n.chisqr:.6g}, "
           f"with it {fit_i.chisqr:.6g}); CPU ratio {rows['fit_identify_cpu_s_median'] / rows['fit_identify_no_screening_cpu_s_median']:.2f}")
+    print(f"without the profile polish: {rows['fit_identify_no_polish_s_median']:.2f} s wall, "
+          f"{rows['fit_identify_no_polish_cpu_s_median']:.2f} s CPU; CPU ratio "
+          f"{rows['fit_identify_cpu_s_median'] / rows['fit_identify_no_polish_cpu_s_median']:.2f}")
+    for n in SHARED:
+        a, b = fit_i.identifiability.interval_95.get(n), fit_p.identifiability.interval_95.get(n)
+        if a != b:
+            print(f"  {n}: 95 % interval {a} (polished) against {b}")
     print("\n| parameter | covariance | bootstrap | MCMC |\n|---|---|---|---|")
     for n, (a, b, c) in rows["stderr"].items():
         print(f"| {n} | {a:.3g} | {b:.3g} | {c:.3g} |")

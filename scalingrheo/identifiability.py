@@ -39,7 +39,7 @@ LEVEL_PROBABILITY = {"68": 0.6826894921370859, "95": 0.95}
 #: How often the stated intervals covered the truth in the calibration benchmark
 #: (docs/benchmarks/calibration.md; pooled over the onset, perturbation, phi0 and F0 where `determined`).
 MEASURED_COVERAGE = {
-    "standard": {"sets": 200, "95": 0.883, "68": 0.61, "measured": "2026-12-24"},
+    "standard": {"sets": 200, "95": 0.900, "68": 0.63, "measured": "2026-12-25"},
     "calibrated": {"sets": 166, "95": 0.901, "68": 0.65, "K": 40, "measured": "2026-12-24"},
 }
 #: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
@@ -52,6 +52,20 @@ PHI0_SPAN = 0.05
 PROFILE_MAX_NFEV = 40
 #: Relative tolerances of a profile point (a chi-square change of 1e-4 of its value is far below the 1 that matters).
 PROFILE_TOL = 1e-4
+#: The points that bracket a side's first crossing of each level are solved on to these evaluations
+#: and tolerances before the interval end is read from them: in a sloppy valley the fast solve stops
+#: where its steps become small, not at the minimum, and a rise left too high puts the end inside
+#: values the data allow. Then secant steps in sqrt(rise) place points at the crossing until the
+#: bracket spans at most PROFILE_CROSSING_SPREAD x sqrt(level) in sqrt(rise) (at most
+#: PROFILE_CROSSING_STEPS, bisecting after two steps that moved the same end): a profile that is
+#: flat and then steep is not parabolic, and an end interpolated across a wide bracket lands far
+#: inside (docs/benchmarks/calibration.md, 2026-12-25).
+#: PROFILE_POLISH = False: the fast solves and the interpolation only (as before), for side-by-side runs.
+PROFILE_POLISH = True
+PROFILE_POLISH_NFEV = 200
+PROFILE_POLISH_TOL = 1e-7
+PROFILE_CROSSING_STEPS = 4
+PROFILE_CROSSING_SPREAD = 0.25
 #: Other minima within the margin whose own profiles are merged into the intervals (at most).
 MAX_BRANCHES = 2
 #: Eigenvalues of J^T J below this fraction of the largest count as zero (singular directions).
@@ -304,7 +318,9 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
     Each side walks the grid ``steps`` x ``step`` until the rise passes 1.2 x the 95 % level, then on
     with :data:`WALK_ON_STEPS` coarse points out to the span or the bound: a second valley that dips
     below a level there becomes a region of its own (``Profile.regions``; its outer end refined by
-    :data:`WALK_ON_BISECTIONS` bisections), and the interval is the hull of the regions.
+    :data:`WALK_ON_BISECTIONS` bisections), and the interval is the hull of the regions. The grid
+    points are solved fast; the bracket of each side's first crossing of each level is then solved
+    to its minimum and tightened (:func:`_refine_crossing`, :data:`PROFILE_POLISH`).
     """
     lo, hi = problem.lower[j], problem.upper[j]
     best = theta[j]
@@ -317,8 +333,11 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
     levels = dict(levels) if levels is not None else rise_levels(scale, problem.dof)
     stop = 1.2 * levels["95"]
 
-    def point(off, sign, start, max_nfev=PROFILE_MAX_NFEV):
-        """The constrained fit at offset ``off`` on side ``sign``: (value, rise, theta, at the bound)."""
+    def point(off, sign, start, max_nfev=PROFILE_MAX_NFEV, polish=False):
+        """The constrained fit at offset ``off`` on side ``sign``: (value, rise, theta, at the bound).
+
+        ``polish``: solved to :data:`PROFILE_POLISH_TOL` (the points an interval end is read from).
+        """
         u, hit = u0 + sign * off, False
         bound = lo if sign < 0 else hi
         ub = (np.log(bound) if bound > 0 else -np.inf) if log_coord else bound
@@ -327,7 +346,10 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
         v = float(to(u))
         t = start.copy()
         t[j] = v
-        t, c, _ = problem.solve(t, free, max_nfev=max_nfev, tol=PROFILE_TOL)
+        if polish:
+            t, c, _ = problem.solve(t, free, max_nfev=PROFILE_POLISH_NFEV, tol=PROFILE_POLISH_TOL)
+        else:
+            t, c, _ = problem.solve(t, free, max_nfev=max_nfev, tol=PROFILE_TOL)
         return v, c - chi2_best, t, hit
 
     sides = {}
@@ -359,6 +381,10 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
                         if hit:
                             break
                 break
+        if PROFILE_POLISH:
+            polished = {0.0}
+            for thr in sorted(levels.values()):
+                _refine_crossing(point, sign, xs, dchi, thetas, offs, thr, polished)
         _refine_far_valley(point, sign, xs, dchi, thetas, offs, levels["95"])
         sides[sign] = (np.array(xs), np.array(dchi), thetas, hit)
     xl, dl, tl, hl = sides[-1.0]
@@ -372,6 +398,51 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
     return Profile(problem.names[j], float(best), values, chis, thetas, ints["68"], ints["95"], verdict,
                    (float(xl[-1]), float(xr[-1])), (hl, hr), float(dl[0]), float(scale), levels, regions,
                    (_walked_end(xl, dl, stop), _walked_end(xr, dr, stop)))
+
+
+def _refine_crossing(point, sign, xs, dchi, thetas, offs, threshold, polished):
+    """Solve the bracket of a side's first crossing of ``threshold`` to its minimum and tighten it.
+
+    The two points around the first crossing are solved on (``point(..., polish=True)``, from their
+    own optimum) until both are polished, the crossing moving outwards where a polished rise falls
+    below the threshold; then secant steps in sqrt(rise) (exact for a parabolic profile), each clipped
+    to the middle 70 % of the bracket (a bisection after two steps that moved the same end) and
+    started from its inner end, at most :data:`PROFILE_CROSSING_STEPS`, until the bracket spans at
+    most :data:`PROFILE_CROSSING_SPREAD` x sqrt(threshold). The lists (walk order, offsets ascending) are changed in place; ``polished``
+    holds the offsets already solved on.
+    """
+    target, steps, moved = np.sqrt(threshold), 0, []
+    for _ in range(len(offs) + PROFILE_CROSSING_STEPS + 1):
+        d = np.asarray(dchi)
+        if not d[0] < threshold:
+            return                               # a side branch that starts above: no crossing to place
+        above = np.flatnonzero(np.isfinite(d) & (d >= threshold))
+        if above.size == 0:
+            return                               # open side
+        k = int(above[0])
+        inner = max(i for i in range(k) if np.isfinite(d[i]))
+        rough = [i for i in (inner, k) if offs[i] not in polished]
+        for i in rough:
+            xs[i], dchi[i], thetas[i], _ = point(offs[i], sign, thetas[i], polish=True)
+            polished.add(offs[i])
+        if rough:
+            continue
+        ra, rb = np.sqrt(max(d[inner], 0.0)), np.sqrt(d[k])
+        if rb - ra <= PROFILE_CROSSING_SPREAD * target or steps == PROFILE_CROSSING_STEPS:
+            return
+        a, b = offs[inner], offs[k]
+        # a secant step; a bisection after two that moved the same end (regula falsi stalls on one side)
+        frac = 0.5 if len(moved) >= 2 and moved[-1] == moved[-2] else float(np.clip((target - ra) / (rb - ra), 0.15, 0.85))
+        off = a + frac * (b - a)
+        v, dc, t, _ = point(off, sign, thetas[inner], polish=True)
+        moved.append(dc < threshold)
+        steps += 1
+        polished.add(off)
+        at = int(np.searchsorted(np.asarray(offs), off))
+        offs.insert(at, off)
+        xs.insert(at, v)
+        dchi.insert(at, dc)
+        thetas.insert(at, t)
 
 
 def _refine_far_valley(point, sign, xs, dchi, thetas, offs, level95):

@@ -86,6 +86,37 @@ def test_profile_with_an_estimated_scale_gives_the_t_interval():
     assert rise_levels(1.0, 10**7)["95"] == pytest.approx(DELTA_CHI2["95"], rel=1e-4)   # F(1, inf) = chi-square(1)
 
 
+class _FlatSteep:
+    """Residuals (a, 3 a^3, b - a/2): the profile of a (b follows a/2) is a^2 + 9 a^6, flat and then steep."""
+
+    names = ["a", "b"]
+
+    def residual(self, theta, d):
+        a, b = theta
+        return np.array([a, 3.0 * a ** 3, b - 0.5 * a])
+
+    def residual_jacobian(self, theta, d):
+        a, _ = theta
+        return np.array([[1.0, 0.0], [9.0 * a ** 2, 0.0], [-0.5, 1.0]])
+
+
+def test_an_interval_end_of_a_profile_that_is_not_parabolic_is_placed_at_the_crossing(monkeypatch):
+    """The covariance step (1) lands at a rise of 10; read across that bracket in sqrt(rise) the end would be
+    at 0.62 instead of the root 0.839 of a^2 + 9 a^6 = 3.84."""
+    import scalingrheo.identifiability as identifiability
+    from scipy.optimize import brentq
+
+    problem = Problem(_FlatSteep(), None, np.array([-np.inf, -np.inf]), np.array([np.inf, np.inf]), np.array([True, True]))
+    theta = np.zeros(2)
+    root = {k: brentq(lambda a: a * a + 9 * a ** 6 - DELTA_CHI2[k], 0.0, 2.0) for k in ("68", "95")}
+    pr = profile_parameters(problem, theta, 0.0, scale=1.0)["a"]
+    for k, interval in (("68", pr.interval_68), ("95", pr.interval_95)):
+        assert interval[0] == pytest.approx(-root[k], rel=0.02) and interval[1] == pytest.approx(root[k], rel=0.02), k
+    monkeypatch.setattr(identifiability, "PROFILE_POLISH", False)
+    fast = profile_parameters(problem, theta, 0.0, scale=1.0)["a"]
+    assert fast.interval_95[1] < 0.85 * root["95"]          # the interpolation alone: the failure this guards against
+
+
 # -- the shipped synthetic set ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def shipped():
@@ -318,6 +349,37 @@ def test_the_fit_leaves_a_wrong_valley_that_every_local_start_shares():
             # a 95 % interval misses 1 time in 20; at twice its half-width, about once in 15000
             half = 0.5 * (hi - lo)
             assert lo - half <= v <= hi + half, n
+
+
+#: Set 3 of the calibration benchmark (benchmarks/bench_calibration.py): six phi, an activity scan, the
+#: data stopping at x = 0.76 x_c. Its sigma0 profile, solved only to the fast tolerance, rose through the
+#: 95 % level at 0.131 where the constrained minimum is 0.7 above the best fit (the level is 4.9): the
+#: stated interval [0.073, 0.131] missed the truth 0.1331 though the data allow it.
+SLOPPY_PHIS = (0.50, 0.51, 0.515, 0.56, 0.565, 0.575)
+SLOPPY_TRUTH = {"sigma0": 0.133138, "beta": 1.28766, "phi0": 0.624547, "F0": 0.480492, "delta": 1.92344, "w": 1.20288,
+                "A": 0.247099, "sigma_a0": 157.291, "alpha": 3.91253, "C_0": 0.0292998, "C_1": 0.0304101,
+                "C_2": 0.0309652, "C_3": 0.0359614, "C_4": 0.0365166, "C_5": 0.0376268}
+
+
+def test_an_interval_end_is_where_the_solved_profile_reaches_the_level():
+    """The profile points that set an interval end are solved to their minimum, not where the steps get small."""
+    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=SLOPPY_PHIS)
+    flow = make_flow_curves(SLOPPY_TRUTH, model, phis=SLOPPY_PHIS,
+                            sigma_star=ragged_stress_grid(SLOPPY_PHIS, 12, 1e-2, 1e2, seed=3),
+                            sigma_a_star=[0.0, 25.0, 50.0, 100.0, 150.0, 200.0], noise=0.04, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        fit = fit_collapse(flow, seed=3)
+        ident = fit.identifiability
+        lo, hi = ident.interval_95["sigma0"]
+        level = ident.levels["95"]
+        start = {k: v for k, v in fit.params.items() if k != "sigma0"}
+        rise = {v: fit_collapse(flow, initial=start, fixed={"sigma0": v}, identify=False).chisqr - fit.chisqr
+                for v in (SLOPPY_TRUTH["sigma0"], hi)}
+    assert ident.verdicts["sigma0"] == "determined"
+    assert rise[SLOPPY_TRUTH["sigma0"]] < 0.5 * level      # the data allow the truth ...
+    assert lo < SLOPPY_TRUTH["sigma0"] < hi                 # ... and the interval says so
+    assert rise[hi] > 0.8 * level                           # its end is where the minimised rise reaches the level
 
 
 def test_no_thickening_and_one_stress_are_refused(passive, tmp_path):
