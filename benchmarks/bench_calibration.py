@@ -86,8 +86,9 @@ def one(seed: int, calibrate: int = 0, screening: bool = True, polish: bool = Tr
 
     ``screening=False`` switches off the screening search of the multistart (``SCREEN_STARTS = 0``),
     ``polish=False`` the solving-on of the profile points at the interval ends
-    (``identifiability.PROFILE_POLISH``), for side-by-side runs. Each record also holds the chi-square of a fit started at the truth
-    (``identify=False``): a default fit that ends above it has missed the truth's valley.
+    (``identifiability.PROFILE_POLISH``), for side-by-side runs. Each record also holds the
+    chi-square of a fit started at the truth (``identify=False``): a default fit that ends above it
+    has missed the truth's valley.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import scalingrheo.collapse as collapse
