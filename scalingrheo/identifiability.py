@@ -400,6 +400,15 @@ def profile_one(problem: Problem, theta: np.ndarray, chi2_best: float, j: int, s
                    (_walked_end(xl, dl, stop), _walked_end(xr, dr, stop)))
 
 
+def _insert_point(xs, dchi, thetas, offs, off, v, dc, t):
+    """Insert a profile point at offset ``off`` into a side's lists, keeping the offsets ascending (walk order)."""
+    at = int(np.searchsorted(np.asarray(offs), off))
+    offs.insert(at, off)
+    xs.insert(at, v)
+    dchi.insert(at, dc)
+    thetas.insert(at, t)
+
+
 def _refine_crossing(point, sign, xs, dchi, thetas, offs, threshold, polished):
     """Solve the bracket of a side's first crossing of ``threshold`` to its minimum and tighten it.
 
@@ -438,11 +447,7 @@ def _refine_crossing(point, sign, xs, dchi, thetas, offs, threshold, polished):
         moved.append(dc < threshold)
         steps += 1
         polished.add(off)
-        at = int(np.searchsorted(np.asarray(offs), off))
-        offs.insert(at, off)
-        xs.insert(at, v)
-        dchi.insert(at, dc)
-        thetas.insert(at, t)
+        _insert_point(xs, dchi, thetas, offs, off, v, dc, t)
 
 
 def _refine_far_valley(point, sign, xs, dchi, thetas, offs, level95):
@@ -470,11 +475,7 @@ def _refine_far_valley(point, sign, xs, dchi, thetas, offs, level95):
         else:
             b = mid
     for mid, v, dc, t in extra:
-        k = int(np.searchsorted(np.asarray(offs), mid))
-        offs.insert(k, mid)
-        xs.insert(k, v)
-        dchi.insert(k, dc)
-        thetas.insert(k, t)
+        _insert_point(xs, dchi, thetas, offs, mid, v, dc, t)
 
 
 def _verdict(best: float, lo: float, hi: float, interval_95: tuple) -> str:
