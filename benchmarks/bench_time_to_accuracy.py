@@ -1,7 +1,8 @@
 """CPU time to an eta_r with a 5 % standard error, per numerical setting, against LAMMPS (run on demand).
 
     python benchmarks/bench_time_to_accuracy.py run [--N 1000] [--strain 2.5] [--scenes inf high low]
-                                                    [--settings st0.1 st0.01 st0.03] [--out scratch/tta]
+                                                    [--settings st0.1 st0.01 st0.03] [--seeds 1 2 3]
+                                                    [--out scratch/tta]
     python -m benchmarks.bench_time_to_accuracy lammps [--N 1000] [--strain 0.01] [--out scratch/tta]
                                                        [--settings st0.01] [--also od od2e-3]
     python benchmarks/bench_time_to_accuracy.py report [--out scratch/tta] [--target 0.05] [--reference st0.01]
@@ -30,6 +31,13 @@ sweep does; ``scalingrheo.steady``) and derives
 * the CPU time to that error bar;
 * the bias of each setting against St = 0.01 on the same scene, with its combined standard error.
 
+``run --seeds`` shears each (scene, setting) from several packings (``seed`` of the configuration;
+files ``{scene}_{setting}_N{N}s{seed}``, seed 1 without the suffix). ``report`` then also averages
+eta_r over the packings, with the standard error from their scatter, which needs no blocking: near
+phi_J^mu one run's blocked error is too small when its slow jamming excursions are longer than a
+block (the column "scatter / blocked error" says by how much), and a bias between two settings is
+only measured when it stands out of the scatter between packings.
+
 ``lammps`` times LAMMPS (``lmp`` from the Debian package, one core) on the sigma* = inf scene for a
 short window at the dt of each setting, and our inertial integrator on the same window, one after the
 other in one process: the cost per strain side by side at equal settings; ``--also`` times our
@@ -44,6 +52,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import itertools
 import json
 import resource
 import sys
@@ -139,30 +148,40 @@ def _integrator_options(options: dict):
 def run(args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     _warm_up(args.settings)
-    for scene in args.scenes:
-        for setting in args.settings:
-            name = f"{scene}_{setting}_N{args.N}"
-            done, ckpt, log = args.out / f"{name}.nc", args.out / f"{name}.ckpt.npz", args.out / f"{name}.cpu.jsonl"
-            if done.exists():
-                print(f"{name}: done already", flush=True)
-                continue
-            config = config_for(scene, setting, args.N, args.strain)
-            start_strain = 0.0
-            if ckpt.exists():
-                _, series = load_checkpoint(ckpt, config)
-                start_strain = len(series["strain"]) * config.sample_every
-            print(f"{name}: dt = {config.time_step:.3g}, k_n = {config.normal_stiffness:.3g}, "
-                  f"from strain {start_strain:g} to {args.strain:g}", flush=True)
-            cpu0, wall0 = time.process_time(), time.perf_counter()
-            with _integrator_options(INTEGRATOR_OPTIONS.get(setting, {})):
-                ds = simulate(config, checkpoint_path=ckpt, progress=not args.no_progress)
-            record = {"strain_from": start_strain, "strain_to": args.strain, "cpu": time.process_time() - cpu0,
-                      "wall": time.perf_counter() - wall0}
-            with log.open("a") as fh:
-                fh.write(json.dumps(record) + "\n")
-            ds.to_netcdf(done)
-            ckpt.unlink(missing_ok=True)
-            print(f"{name}: {record['cpu'] / (args.strain - start_strain):.1f} CPU s per strain", flush=True)
+    for scene, seed, setting in itertools.product(args.scenes, args.seeds, args.settings):
+        name = run_name(scene, setting, args.N, seed)
+        done, ckpt, log = args.out / f"{name}.nc", args.out / f"{name}.ckpt.npz", args.out / f"{name}.cpu.jsonl"
+        if done.exists():
+            print(f"{name}: done already", flush=True)
+            continue
+        config = config_for(scene, setting, args.N, args.strain, seed=seed)
+        start_strain = 0.0
+        if ckpt.exists():
+            _, series = load_checkpoint(ckpt, config)
+            start_strain = len(series["strain"]) * config.sample_every
+        print(f"{name}: dt = {config.time_step:.3g}, k_n = {config.normal_stiffness:.3g}, "
+              f"from strain {start_strain:g} to {args.strain:g}", flush=True)
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        with _integrator_options(INTEGRATOR_OPTIONS.get(setting, {})):
+            ds = simulate(config, checkpoint_path=ckpt, progress=not args.no_progress)
+        record = {"strain_from": start_strain, "strain_to": args.strain, "cpu": time.process_time() - cpu0,
+                  "wall": time.perf_counter() - wall0}
+        with log.open("a") as fh:
+            fh.write(json.dumps(record) + "\n")
+        ds.to_netcdf(done)
+        ckpt.unlink(missing_ok=True)
+        print(f"{name}: {record['cpu'] / (args.strain - start_strain):.1f} CPU s per strain", flush=True)
+
+
+def run_name(scene: str, setting: str, N: int, seed: int = 1) -> str:
+    """File stem of a run: ``{scene}_{setting}_N{N}``, with ``s{seed}`` after it for a packing other than seed 1."""
+    return f"{scene}_{setting}_N{N}" + ("" if seed == 1 else f"s{seed}")
+
+
+def _parse_name(name: str) -> tuple[str, str, int, int]:
+    scene, setting, label = name.split("_")
+    n_label, _, seed = label[1:].partition("s")
+    return scene, setting, int(n_label), int(seed) if seed else 1
 
 
 def _cpu_per_strain(log: Path) -> float:
@@ -175,23 +194,23 @@ def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> l
     rows = []
     for path in sorted(out.glob("*_N*.nc")):
         name = path.name[:-len(".nc")]
-        scene, setting, n_label = name.split("_")
+        scene, setting, N, seed = _parse_name(name)
         ds = xr.load_dataset(path)
         steady = steady_state_of_run(ds, ("eta_r", "n_fc", "sigma_star"), warn=False)
         eta = steady["eta_r"]
         window = float(ds.strain.values[-1]) - eta.discard_strain
         strain_needed = eta.discard_strain + window * (eta.stderr / (target * eta.mean)) ** 2
         cpu = _cpu_per_strain(out / f"{name}.cpu.jsonl")
-        rows.append({"scene": scene, "setting": setting, "N": int(n_label[1:]), "St": SETTINGS[setting]["stokes_number"],
+        rows.append({"scene": scene, "setting": setting, "N": N, "seed": seed, "St": SETTINGS[setting]["stokes_number"],
                      "dt": float(ds.attrs["dt"]) if ds.attrs.get("integrator") == "inertial" else np.nan, "k_n": float(ds.attrs.get("k_n", np.nan)),
                      "strain": float(ds.strain.values[-1]), "discard": eta.discard_strain, "eta_r": eta.mean,
                      "eta_r_err": eta.stderr, "n_blocks": eta.n_blocks, "n_fc": steady["n_fc"].mean,
                      "n_fc_err": steady["n_fc"].stderr, "sigma_star": steady["sigma_star"].mean,
                      "cpu_per_strain": cpu, "strain_needed": strain_needed, "cpu_needed": cpu * strain_needed,
                      "max_overlap": float(np.nanmax(ds["max_overlap"].values)) if "max_overlap" in ds else np.nan})
-    reference = {(r["scene"], r["N"]): r for r in rows if r["setting"] == reference_setting}
+    reference = {(r["scene"], r["N"], r["seed"]): r for r in rows if r["setting"] == reference_setting}
     for r in rows:
-        ref = reference.get((r["scene"], r["N"]))
+        ref = reference.get((r["scene"], r["N"], r["seed"]))
         if ref is None:
             r["bias"] = r["bias_err"] = np.nan
             continue
@@ -207,10 +226,11 @@ def report(args) -> None:
     print(f"| scene | setting | N | dt | k_n | strain | sigma* | eta_r | n_fc | max overlap | bias vs {args.reference} | "
           f"CPU s / strain | strain to {args.target:.0%} | CPU s to {args.target:.0%} |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in sorted(rows, key=lambda r: (r["scene"], r["N"], r["St"], r["setting"])):
+    for r in sorted(rows, key=lambda r: (r["scene"], r["N"], r["St"], r["setting"], r["seed"])):
+        label = r["setting"] if r["seed"] == 1 else f"{r['setting']} (seed {r['seed']})"
         bias = "reference" if r["setting"] == args.reference else (
             "n/a" if np.isnan(r["bias"]) else f"{r['bias']:+.1%} ± {r['bias_err']:.1%}")
-        print(f"| {r['scene']} | {r['setting']} | {r['N']} | {r['dt']:.3g} | {r['k_n']:.3g} | {r['strain']:g} "
+        print(f"| {r['scene']} | {label} | {r['N']} | {r['dt']:.3g} | {r['k_n']:.3g} | {r['strain']:g} "
               f"(transient {r['discard']:.2f}) | {r['sigma_star']:.3g} | {r['eta_r']:.4g} ± {r['eta_r_err']:.2g} "
               f"({r['n_blocks']} blocks) | {r['n_fc']:.3g} ± {r['n_fc_err']:.2g} | {r['max_overlap']:.3g} | {bias} | "
               f"{r['cpu_per_strain']:.1f} | {r['strain_needed']:.3g} | {r['cpu_needed']:.3g} |")
@@ -223,15 +243,61 @@ def report(args) -> None:
               f"{entry['lammps_cpu_per_strain']:.1f} CPU s per strain; ours (inertial, same window) "
               f"{entry['ours_cpu_per_strain']:.1f}: ratio {entry['lammps_cpu_per_strain'] / entry['ours_cpu_per_strain']:.2f}")
     best_ratios(rows, lammps, args.target)
+    across_seeds(rows, args.reference)
+
+
+def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[dict]:
+    """Per (scene, setting, N) run from two packings or more: the mean eta_r over the packings, with the
+    standard error from their scatter (independent runs: no blocking needed), and that against the
+    mean of the runs' own blocked errors (a ratio above 1 says the blocked errors are too small);
+    the bias against the reference setting from these means. Printed and returned."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scene"], r["setting"], r["N"]), []).append(r)
+    out = []
+    for (scene, setting, N), runs in sorted(groups.items()):
+        if len(runs) < 2:
+            continue
+        etas = np.array([r["eta_r"] for r in runs])
+        stderr = float(etas.std(ddof=1) / np.sqrt(len(etas)))
+        blocked = float(np.sqrt(np.mean([r["eta_r_err"] ** 2 for r in runs])) / np.sqrt(len(etas)))
+        out.append({"scene": scene, "setting": setting, "N": N, "seeds": sorted(r["seed"] for r in runs),
+                    "eta_r": float(etas.mean()), "eta_r_err": stderr, "blocked_err": blocked,
+                    "n_fc": float(np.mean([r["n_fc"] for r in runs])),
+                    "n_fc_err": float(np.std([r["n_fc"] for r in runs], ddof=1) / np.sqrt(len(runs))),
+                    "per_seed": {r["seed"]: round(r["eta_r"], 1) for r in runs}})
+    if not out:
+        return out
+    reference = {(g["scene"], g["N"]): g for g in out if g["setting"] == reference_setting}
+    print(f"\nAcross packings (mean of the runs of each seed, standard error from their scatter; "
+          f"bias against {reference_setting}):")
+    print("| scene | setting | N | seeds | eta_r per seed | mean eta_r | scatter / blocked error | n_fc | bias |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for g in out:
+        ref = reference.get((g["scene"], g["N"]))
+        if ref is None or ref is g:
+            g["bias"] = g["bias_err"] = np.nan
+            bias = "reference" if ref is g else "n/a"
+        else:
+            g["bias"] = g["eta_r"] / ref["eta_r"] - 1.0
+            g["bias_err"] = float(np.hypot(g["eta_r_err"], ref["eta_r_err"] * g["eta_r"] / ref["eta_r"]) / ref["eta_r"])
+            bias = f"{g['bias']:+.1%} ± {g['bias_err']:.1%}"
+        per_seed = ", ".join(f"{v:g}" for _, v in sorted(g["per_seed"].items()))
+        print(f"| {g['scene']} | {g['setting']} | {g['N']} | {', '.join(map(str, g['seeds']))} | {per_seed} | "
+              f"{g['eta_r']:.4g} ± {g['eta_r_err']:.2g} | {g['eta_r_err'] / g['blocked_err']:.2f} | "
+              f"{g['n_fc']:.3f} ± {g['n_fc_err']:.2g} | {bias} |")
+    return out
 
 
 def best_ratios(rows: list[dict], lammps: list[dict], target: float) -> None:
-    """Per scene: the cheapest setting whose bias is below the target error bar, against LAMMPS at St = 0.01.
+    """Per scene: the cheapest setting whose bias is below the target error bar, against LAMMPS at St = 0.01
+    (the runs from the packing of seed 1).
 
     LAMMPS's CPU per strain is our St = 0.01 run's (long, steady) times the LAMMPS / ours ratio of
     the side-by-side window at St = 0.01: the window is short and shares the machine with other runs,
     so its ratio is the measurement, not its absolute seconds.
     """
+    rows = [r for r in rows if r["seed"] == 1]
     ratio = {e["N"]: e["lammps_cpu_per_strain"] / e["ours_cpu_per_strain"] for e in lammps
              if e.get("setting", REFERENCE) == REFERENCE and "window_of" not in e}
     print(f"\nPer scene, the cheapest setting whose |bias| + its standard error stays below {target:.0%}, and the "
@@ -312,6 +378,8 @@ def main(argv=None) -> int:
     sub.choices["run"].add_argument("--strain", type=float, default=2.5)
     sub.choices["run"].add_argument("--scenes", nargs="+", default=["inf", "high", "low"], choices=list(SCENES))
     sub.choices["run"].add_argument("--no-progress", action="store_true")
+    sub.choices["run"].add_argument("--seeds", nargs="+", type=int, default=[1],
+                                    help="packing seeds: independent runs of each (scene, setting); default 1")
     sub.choices["lammps"].add_argument("--strain", type=float, default=0.01)
     sub.choices["lammps"].add_argument("--also", nargs="*", default=[], choices=[k for k, v in SETTINGS.items()
                                                                               if v.get("integrator") == "overdamped"],

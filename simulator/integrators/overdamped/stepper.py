@@ -116,9 +116,11 @@ tangent plane (False), the scheme whose eta_r agrees with the inertial integrato
 437 ± 29 at N = 1000, sigma* = inf over 2 strain). Linearising them across their direction (True)
 costs 2.8-5.6 times less CPU per strain there, but from the same packing it gave 578-642 over 2-8
 strain (607 with max_displacement 1e-4) against 452-511 over 2-5.5 strain for the default, with more
-contacts (n_fc 3.12-3.16 against 3.06-3.10): 20-40 % higher, about 2 sigma over the longest runs, a
-difference that 0.02-strain windows do not show and a smaller step does not remove
-(docs/benchmarks/time_to_accuracy.md, 2026-12-24). It stays an option until that is understood."""
+contacts (n_fc 3.12-3.16 against 3.06-3.10), a difference that 0.02-strain windows do not show and a
+smaller step does not remove (docs/benchmarks/time_to_accuracy.md, 2026-12-24). From four packings
+(2026-12-25) it is +22 ± 11 % in eta_r against the inertial default, with the standard error from the
+scatter between packings, and +0.082 ± 0.015 in n_fc: about 40 more sticking contacts of 1540. It stays
+an option until that is understood."""
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
