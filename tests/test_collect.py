@@ -11,8 +11,8 @@ import pytest
 
 from data_schema import FLOW_CURVES, read_dataset, write_dataset
 from scalingrheo.cli import main
-from scalingrheo.importers.collect import (IncompleteSweepWarning, collect_run, collect_runs, find_runs,
-                                          merge_replica_points)
+from scalingrheo.importers.collect import (DuplicateRunWarning, IncompleteSweepWarning, collect_run, collect_runs,
+                                          find_runs, merge_replica_points)
 from simulator.config import SimulationConfig
 from simulator.sweep import Sweep, run_sweep
 from test_sweep_runners import ar1_runner, toy_steady
@@ -120,6 +120,26 @@ def test_jammed_and_broken_runs_are_flagged_not_dropped(tmp_path):
     # 1e15 can never be a valid flow-curve point: a larger threshold is refused, not applied
     with pytest.raises(ValueError, match=r"eta_r_max = 1e\+20: expected a threshold in \(0, 1e\+12\]"):
         collect_runs(paths, eta_r_max=1e20)
+
+
+def test_a_run_given_twice_is_counted_once_and_said(sweep_dir, tmp_path):
+    # a kept copy of a finished run beside its sweep directory is one run, not two replicas
+    out, sweep, ds = sweep_dir
+    first = out / ds["source"].values[0].removeprefix(f"{out.name}/")
+    copy = tmp_path / "kept" / "00_copy.nc"
+    copy.parent.mkdir()
+    copy.write_bytes(first.read_bytes())
+    with pytest.warns(DuplicateRunWarning, match=r"1 run\(s\) given twice, each counted once: .*00_copy.nc \(the same run as"):
+        both = collect_runs([out, copy])
+    assert both.sizes["point"] == ds.sizes["point"]
+    np.testing.assert_array_equal(both["eta_r"].values, ds["eta_r"].values)
+    assert len(json.loads(both.attrs["provenance"])["duplicate_runs"]) == 1
+    # the same state point and seed with another trajectory is a second run (kept, numbered as a replica)
+    a = _variant(tmp_path, "a.nc", 1.0, seed=3)
+    b = _variant(tmp_path, "b.nc", 1.01, seed=3)
+    assert collect_runs([a, b]).sizes["point"] == 2
+    with pytest.warns(DuplicateRunWarning):
+        assert collect_runs([a, a]).sizes["point"] == 1
 
 
 def test_replicas_without_attribute_are_numbered_by_seed(tmp_path):

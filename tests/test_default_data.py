@@ -73,7 +73,9 @@ def test_osp_scans_join_the_passive_points_and_replace_their_twins(tmp_path):
     stage1 = Sweep(phi=(0.50, 0.56), f_r=(300.0, 30.0, 0.0), N=(20,), strain=(1.0,),
                    settings={"sample_every": 0.01, "checkpoint_every": 0.5}, base_seed=1, name="stage1")
     assert run_sweep(stage1, tmp_path / "flow", runner=ar1_runner, progress=False).ok
-    stage2 = Sweep(phi=(0.56,), f_r=(30.0,), sigma_a_star=(0.0, 100.0), N=(20,), strain=(1.0,),
+    # stage 2 at an f_r of its own, as the shipped one (f_r for sigma* = 7.29): at a stage-1 f_r its
+    # sigma_a* = 0 run would be stage 1's run again (same seed), which collect counts once
+    stage2 = Sweep(phi=(0.56,), f_r=(22.0,), sigma_a_star=(0.0, 100.0), N=(20,), strain=(1.0,),
                    settings={"sample_every": 0.01, "checkpoint_every": 0.5}, base_seed=1, name="stage2")
     assert run_sweep(stage2, tmp_path / "activity", runner=ar1_runner, progress=False).ok
     activity = build_activity_flow_curves([tmp_path / "flow", tmp_path / "activity"])

@@ -26,6 +26,7 @@ run yet, and runs changed since they were written, are left out with one
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -105,6 +106,24 @@ class CollectedRun:
 
 class IncompleteSweepWarning(UserWarning):
     """Points of a sweep directory were left out: not run yet, or their run.nc changed since it was written."""
+
+
+class DuplicateRunWarning(UserWarning):
+    """The same run was given twice (a copy of a run file and its sweep directory, say): it is counted once."""
+
+
+def run_fingerprint(ds: xr.Dataset) -> str:
+    """What makes two run datasets the same run: the state point, the seed and the eta_r series, bit for bit.
+
+    Replicas of a state point differ in their seed (or, with the same seed, in their trajectory); a copy
+    of one run does not, and counting it twice would halve its error bar's weight in a fit without
+    adding data.
+    """
+    digest = hashlib.sha256()
+    digest.update(json.dumps([_plain(ds.attrs.get(name)) for name in (*STATE_ATTRS, "seed", "dt")]).encode())
+    if "eta_r" in ds:
+        digest.update(np.ascontiguousarray(ds["eta_r"].values, dtype=float).tobytes())
+    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -345,7 +364,9 @@ def collect_runs(
     Parameters
     ----------
     inputs : path-like or iterable of path-like
-        Sweep directories (their finished points, in index order) and/or run files.
+        Sweep directories (their finished points, in index order) and/or run files. A run given twice
+        (the same state point, seed and eta_r series, :func:`run_fingerprint`: a kept copy of a run
+        file and its sweep directory, say) is counted once, with a :class:`DuplicateRunWarning`.
     discard : "auto", float or None
         Start-up transient: MSER-5 detection, a strain below which to drop samples, or none.
     merge_replicas : bool
@@ -379,9 +400,19 @@ def collect_runs(
     for points in sweeps:
         if points.warning():
             warnings.warn(points.warning(), IncompleteSweepWarning, stacklevel=2)
-    runs = []
+    runs, seen, duplicates = [], {}, []
     for path, source in tqdm(found, desc="collect", unit="run", disable=not progress):
-        runs.append(collect_run(_read_run(path), source, discard=discard, eta_r_max=eta_r_max))
+        ds = _read_run(path)
+        fingerprint = run_fingerprint(ds)
+        if fingerprint in seen:
+            duplicates.append(f"{source} (the same run as {seen[fingerprint]})")
+            continue
+        seen[fingerprint] = source
+        runs.append(collect_run(ds, source, discard=discard, eta_r_max=eta_r_max))
+    if duplicates:
+        warnings.warn(f"{len(duplicates)} run(s) given twice, each counted once: {duplicates[0]}"
+                      + (f" and {len(duplicates) - 1} more (see the provenance attribute)" if len(duplicates) > 1 else ""),
+                      DuplicateRunWarning, stacklevel=2)
     short = sorted({f"{r.source}: {w}" for r in runs for s in r.steady.values() for w in s.warnings})
     if short:
         warnings.warn(f"{len(short)} steady-state warning(s), e.g. {short[0]}; see the provenance attribute", ShortRunWarning, stacklevel=2)
@@ -425,6 +456,7 @@ def collect_runs(
         "short_runs": short,
         "points_without_run": [f"{p.directory}/{point}" for p in sweeps for point in p.missing],
         "points_changed": [f"{p.directory}/{point}" for p in sweeps for point in p.changed],
+        "duplicate_runs": duplicates,
     }
     attrs = {
         "origin": "scalingrheo simulator " + ", ".join(versions) if versions else "runs collected by scalingrheo",
