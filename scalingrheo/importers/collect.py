@@ -116,8 +116,8 @@ def run_fingerprint(ds: xr.Dataset) -> str:
     """What makes two run datasets the same run: the state point, the seed and the eta_r series, bit for bit.
 
     Replicas of a state point differ in their seed (or, with the same seed, in their trajectory); a copy
-    of one run does not, and counting it twice would halve its error bar's weight in a fit without
-    adding data.
+    of one run does not, and counting it twice would double its weight in a fit (and in a replica
+    mean) without adding data.
     """
     digest = hashlib.sha256()
     digest.update(json.dumps([_plain(ds.attrs.get(name)) for name in (*STATE_ATTRS, "seed", "dt")]).encode())
