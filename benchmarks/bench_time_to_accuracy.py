@@ -190,6 +190,12 @@ def _cpu_per_strain(log: Path) -> float:
     return sum(r["cpu"] for r in records) / sum(r["strain_to"] - r["strain_from"] for r in records)
 
 
+def _bias(row: dict, ref: dict) -> tuple[float, float]:
+    """eta_r of ``row`` over that of ``ref``, minus 1, and its standard error from both errors."""
+    return (row["eta_r"] / ref["eta_r"] - 1.0,
+            float(np.hypot(row["eta_r_err"], ref["eta_r_err"] * row["eta_r"] / ref["eta_r"]) / ref["eta_r"]))
+
+
 def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> list[dict]:
     rows = []
     for path in sorted(out.glob("*_N*.nc")):
@@ -214,8 +220,7 @@ def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> l
         if ref is None:
             r["bias"] = r["bias_err"] = np.nan
             continue
-        r["bias"] = r["eta_r"] / ref["eta_r"] - 1.0
-        r["bias_err"] = float(np.hypot(r["eta_r_err"], ref["eta_r_err"] * r["eta_r"] / ref["eta_r"]) / ref["eta_r"])
+        r["bias"], r["bias_err"] = _bias(r, ref)
     return rows
 
 
@@ -279,8 +284,7 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
             g["bias"] = g["bias_err"] = np.nan
             bias = "reference" if ref is g else "n/a"
         else:
-            g["bias"] = g["eta_r"] / ref["eta_r"] - 1.0
-            g["bias_err"] = float(np.hypot(g["eta_r_err"], ref["eta_r_err"] * g["eta_r"] / ref["eta_r"]) / ref["eta_r"])
+            g["bias"], g["bias_err"] = _bias(g, ref)
             bias = f"{g['bias']:+.1%} ± {g['bias_err']:.1%}"
         per_seed = ", ".join(f"{v:g}" for _, v in sorted(g["per_seed"].items()))
         print(f"| {g['scene']} | {g['setting']} | {g['N']} | {', '.join(map(str, g['seeds']))} | {per_seed} | "
