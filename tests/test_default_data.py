@@ -12,8 +12,8 @@ import pytest
 
 from data_schema import FLOW_CURVES, read_dataset
 from scalingrheo.data.make_default_data import (
-    COMMANDS, OSP_COMMANDS, build_activity_flow_curves, build_osp_flow_curves, f_r_for_sigma_star, osp_note,
-    plan_activity,
+    COMMANDS, OSP_COMMANDS, build_activity_flow_curves, build_osp_flow_curves, build_passive_flow_curves,
+    f_r_for_sigma_star, main, osp_note, plan_activity,
 )
 from scalingrheo.data import ACTIVITY_DATA, DEFAULT_DATA
 from simulator.sweep import Sweep, run_sweep
@@ -166,6 +166,76 @@ def test_an_earlier_default_set_keeps_the_osp_points_a_new_sweep_did_not_rerun(t
     assert np.char.startswith(again["source"].values.astype(str), "osp/").sum() == 2 + 1
     with pytest.raises(ValueError, match="no run with orthogonal superposition"):
         build_osp_flow_curves([tmp_path / "three" / "osp"], passive=passive)
+
+
+def test_the_scans_of_an_earlier_set_join_passive_curves_kept_as_run_files(tmp_path, capsys):
+    # the passive curves remade at a larger N in sittings whose sweep directories are gone (their runs
+    # kept as files), joined to the OSP scans of the default set without rerunning them
+    settings = {"sample_every": 0.01, "checkpoint_every": 0.5}
+    stage1 = Sweep(phi=(0.56,), f_r=(30.0, 0.0), N=(20,), strain=(1.0,), settings=settings, base_seed=1, name="stage1")
+    assert run_sweep(stage1, tmp_path / "flow", runner=ar1_runner, progress=False).ok
+    activity = tmp_path / "activity.nc"
+    build_activity_flow_curves([tmp_path / "flow"]).to_netcdf(activity)
+    osp = Sweep(phi=(0.56,), f_r=(0.0,), osp_rate=(0.0, 3.0), N=(40,), strain=(1.0,),
+                settings={**settings, "sample_every": 0.005, "osp_frequency": 100.0}, base_seed=1, name="osp")
+    assert run_sweep(osp, tmp_path / "osp", runner=ar1_runner, progress=False).ok
+    earlier = build_osp_flow_curves([tmp_path / "osp"], passive=activity)
+    earlier_path = tmp_path / "default_1.nc"
+    earlier.to_netcdf(earlier_path)
+
+    big = Sweep(phi=(0.50, 0.56), f_r=(30.0, 0.0), N=(80,), strain=(1.0,), settings=settings, base_seed=1, name="big")
+    assert run_sweep(big, tmp_path / "big", runner=ar1_runner, progress=False).ok
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    times = {}
+    for k, status in enumerate(sorted((tmp_path / "big" / "points").glob("*/status.json"))):
+        name = f"{k:02d}.nc"
+        (kept / name).write_bytes((status.parent / "run.nc").read_bytes())
+        times[name] = {"elapsed_s": 10.0 + k, "resumed": k == 1}
+    (kept / "wall_times.json").write_text(json.dumps(times))
+    (tmp_path / "big.toml").write_text(big.to_toml())
+    passive = build_passive_flow_curves(sorted(kept.glob("*.nc")), commands=("make it",), sweep_file=tmp_path / "big.toml",
+                                        wall_times=kept / "wall_times.json")
+    FLOW_CURVES.validate(passive)
+    prov = json.loads(passive.attrs["provenance"])
+    assert prov["N"] == [80] and prov["commands"] == ["make it"] and "N = 80" in passive.attrs["origin"]
+    assert prov["cost"] == {"points": 4, "wall_s_total": 46.0, "wall_s_median": 11.5, "resumed": ["01.nc"]}
+    assert list(prov["sweep_files"]) == ["big"] and "phi" in prov["sweep_files"]["big"]
+    passive_path = tmp_path / "passive_80.nc"
+    passive.to_netcdf(passive_path)
+
+    flow = build_osp_flow_curves([], passive=passive_path, previous=earlier_path)
+    FLOW_CURVES.validate(flow)
+    source = flow["source"].values.astype(str)
+    earlier_source = earlier["source"].values.astype(str)
+    scans = np.char.startswith(source, "osp/")
+    # the scans come over unchanged, every one of them
+    assert sorted(source[scans]) == sorted(earlier_source[np.char.startswith(earlier_source, "osp/")])
+    for k in np.flatnonzero(scans):
+        j = int(np.flatnonzero(earlier_source == source[k])[0])
+        assert flow["eta_r"].values[k] == earlier["eta_r"].values[j]
+    # the passive points are the N = 80 runs, but the one the scans ran at Gamma_dot = 0 (phi 0.56, f_r 0)
+    assert (~scans).sum() == 4 - 1 and all(x.startswith(str(kept)) for x in source[~scans])
+    assert not any(x.startswith("flow/") for x in source)
+    prov = json.loads(flow.attrs["provenance"])
+    assert prov["N_by_stage"] == {"passive flow curves": [80], "osp scans": [40]} and prov["N"] == [40, 80]
+    assert "The OSP scans are at N = 40, the passive flow curves at N = 80;" in flow.attrs["perturbation_note"]
+    (twin,) = prov["replaced"]
+    assert twin["removed"].startswith(str(kept)) and twin["kept"].startswith("osp/points/")
+    assert prov["rebuilt_from"]["file"] == "default_1.nc" and prov["rebuilt_from"]["passive_from"] == "activity.nc"
+    assert prov["passive_from"]["file"] == "passive_80.nc"
+
+    with pytest.raises(ValueError, match="not a passive run"):
+        build_passive_flow_curves([tmp_path / "osp"])
+    with pytest.raises(ValueError, match="no scans to build from"):
+        build_osp_flow_curves([], passive=passive_path)
+    with pytest.raises(ValueError, match="not a default set made by build-osp"):
+        build_osp_flow_curves([], passive=passive_path, previous=passive_path)
+    # the command line: one sentence and exit code 2
+    capsys.readouterr()
+    assert main(["build-osp", "--passive", str(passive_path), "-o", str(tmp_path / "x.nc")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no scans to build from" in err and not (tmp_path / "x.nc").exists()
 
 
 def test_shipped_activity_set_is_simulator_output_small_and_complete():

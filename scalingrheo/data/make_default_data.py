@@ -36,6 +36,15 @@ runs from the repository root):
 
        python -m scalingrheo.data.make_default_data build-osp NEW_SWEEP_DIR --previous scalingrheo/data/flow_curves_default.nc
 
+The passive flow curves at N = 1000 (``sweeps/passive_N1000.toml``, stage 1 at the paper's N) run
+over several sittings; their runs are kept as files (``docs/benchmarks/data/passive_N1000/``, with
+the wall times of the sweep's status files). They make a passive set, and the scans of the default
+set join it without being run again (``build-osp`` without sweep directories)::
+
+       scalingrheo sweep scalingrheo/data/sweeps/passive_N1000.toml -o scratch/passive_N1000 --workers 2
+       python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc --sweep-file scalingrheo/data/sweeps/passive_N1000.toml --wall-times docs/benchmarks/data/passive_N1000/wall_times.json -o scratch/passive_N1000.nc
+       python -m scalingrheo.data.make_default_data build-osp --previous scalingrheo/data/flow_curves_default.nc --passive scratch/passive_N1000.nc
+
 Deterministic: the simulator reproduces every run from its seed, so the commands remake the files
 (apart from their ``created`` attribute) on any machine with the same code.
 """
@@ -45,6 +54,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+import time
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -56,6 +67,7 @@ from data_schema import FLOW_CURVES, RUN, read_dataset, write_dataset
 from scalingrheo.importers.collect import collect_run, collect_runs, find_runs
 
 __all__ = ["ACTIVE_SIGMA_STAR", "SIGMA_A_STAR", "build_activity_flow_curves", "build_osp_flow_curves",
+           "build_passive_flow_curves",
            "f_r_for_sigma_star", "osp_note", "plan_activity"]
 
 HERE = Path(__file__).parent
@@ -78,6 +90,19 @@ OSP_COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/default_osp.toml -o scratch/default_sweep/osp --workers 2",
     "python -m scalingrheo.data.make_default_data build-osp scratch/default_sweep/osp",
 )
+#: The N = 1000 passive flow curves (stage 1 at the paper's N): the sweep, the runs kept in the
+#: repository, and the set made from them, which replaces the passive points of the default set.
+PASSIVE_N1000_SWEEP = SWEEPS / "passive_N1000.toml"
+PASSIVE_N1000_COMMANDS = (
+    "scalingrheo sweep scalingrheo/data/sweeps/passive_N1000.toml -o scratch/passive_N1000 --workers 2",
+    "python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc "
+    "--sweep-file scalingrheo/data/sweeps/passive_N1000.toml --wall-times docs/benchmarks/data/passive_N1000/wall_times.json "
+    "-o scratch/passive_N1000.nc",
+    "python -m scalingrheo.data.make_default_data build-osp --previous scalingrheo/data/flow_curves_default.nc "
+    "--passive scratch/passive_N1000.nc",
+)
+
+
 def osp_note(provenance: dict) -> str:
     """Why the default set's perturbation is orthogonal superposition, and at which N each stage ran.
 
@@ -235,12 +260,60 @@ def build_activity_flow_curves(sweep_dirs) -> xr.Dataset:
     strains, the steady-state settings and the wall time of the sweeps.
     """
     flow, provenance = _collect_sweeps(sweep_dirs, COMMANDS)
+    return _simulated_set(flow, provenance, "inertial DEM")
+
+
+def _simulated_set(flow: xr.Dataset, provenance: dict, what: str) -> xr.Dataset:
+    """The collected runs as a FLOW_CURVES set, its origin (``what``, N, strains) and provenance attached."""
     attrs = {k: v for k, v in flow.attrs.items() if k not in ("schema", "schema_version")}
-    attrs["origin"] = (f"scalingrheo simulator (inertial DEM, N = {', '.join(map(str, provenance['N']))}, "
+    attrs["origin"] = (f"scalingrheo simulator ({what}, N = {', '.join(map(str, provenance['N']))}, "
                        f"{', '.join(f'{s:g}' for s in provenance['strain'])} strain units per point)")
     attrs["provenance"] = json.dumps(provenance)
     data = {name: flow[name].values for name in flow.data_vars}
     return FLOW_CURVES.build(data, attrs)
+
+
+def build_passive_flow_curves(runs, commands=PASSIVE_N1000_COMMANDS, sweep_file=None, wall_times=None) -> xr.Dataset:
+    """A passive flow-curve set (sigma_a* = 0, no orthogonal superposition) from runs or sweep directories.
+
+    The set that ``build-osp --passive`` joins to the OSP scans, when the passive flow curves ran
+    apart from stages 1 and 2 (the N = 1000 curves, whose runs are kept in the repository as run
+    files: their sweep directories did not outlive the sittings).
+
+    Parameters
+    ----------
+    runs : sequence of path-like
+        Run files and/or sweep directories.
+    commands : sequence of str
+        The commands that made the set, for its provenance.
+    sweep_file : path-like, optional
+        The sweep file the runs came from (kept run files have none beside them), for the provenance.
+    wall_times : path-like, optional
+        JSON ``{run file name: {"elapsed_s": seconds, "resumed": bool}}`` (the sweep's status files,
+        copied when the runs were kept), for the provenance's cost.
+
+    Raises
+    ------
+    ValueError
+        If a run has activity or orthogonal superposition.
+    """
+    flow, provenance = _collect_sweeps(runs, commands)
+    for name in ("sigma_a_star", "perturbation"):
+        value = np.asarray(flow[name].values, float) if name in flow else np.zeros(0)
+        if np.any(value != 0):
+            k = int(np.flatnonzero(value != 0)[0])
+            raise ValueError(f"{flow['source'].values[k]}: not a passive run ({name} = {value[k]:g})")
+    if sweep_file is not None:
+        provenance["sweep_files"] = {Path(sweep_file).stem: Path(sweep_file).read_text()}
+    if wall_times is not None:
+        times = json.loads(Path(wall_times).read_text())
+        names = {Path(str(x)).name for x in np.asarray(flow["source"].values, str)}
+        seconds = [float(v["elapsed_s"]) for k, v in times.items() if k in names]
+        if seconds:
+            provenance["cost"] = {"points": len(seconds), "wall_s_total": round(sum(seconds), 1),
+                                  "wall_s_median": round(float(np.median(seconds)), 1),
+                                  "resumed": sorted(k for k, v in times.items() if k in names and v.get("resumed"))}
+    return _simulated_set(flow, provenance, f"passive flow curves, {', '.join(provenance['integrator'])} DEM")
 
 
 def _collect_sweeps(sweep_dirs, commands) -> tuple[xr.Dataset, dict]:
@@ -273,6 +346,46 @@ def _collect_sweeps(sweep_dirs, commands) -> tuple[xr.Dataset, dict]:
     return flow, provenance
 
 
+def _previous_scans(previous) -> tuple[Path, xr.Dataset, dict, np.ndarray]:
+    """An earlier default set, its provenance, and the indices of its OSP-sweep points.
+
+    Those are the points whose source lies under a sweep directory that the set, or a set it grew
+    from, collected (its passive points came from the set given as ``passive``).
+    """
+    path = Path(previous)
+    prev = read_dataset(path, kind=FLOW_CURVES.name)
+    prev_prov = json.loads(prev.attrs.get("provenance", "{}"))
+    if prev.attrs.get("perturbation_name") != "osp_rate" or "collect" not in prev_prov:
+        raise ValueError(f"{path}: not a default set made by build-osp (no OSP perturbation or no provenance of its sweeps)")
+    inputs, earlier_build = [], prev_prov
+    while earlier_build:              # the sweep directories of that set and of the sets it grew from
+        inputs += earlier_build.get("collect", {}).get("inputs", [])
+        earlier_build = earlier_build.get("previous")
+    prefixes = tuple(sorted({Path(i).name + "/" for i in inputs}))
+    source = np.asarray(prev["source"].values, dtype=str)
+    scans = np.flatnonzero([s.startswith(prefixes) for s in source]) if prefixes else np.array([], int)
+    return path, prev, prev_prov, scans
+
+
+def _scans_of_previous(previous) -> tuple[xr.Dataset, dict]:
+    """The OSP-sweep points of an earlier default set alone, with the provenance of their sweeps.
+
+    To join the same scans to another passive set (``build-osp --previous SET --passive OTHER`` without
+    sweep directories). The provenance is the earlier set's, less what belonged to its passive points,
+    and names the set (``rebuilt_from``).
+    """
+    path, prev, prev_prov, scans = _previous_scans(previous)
+    if scans.size == 0:
+        raise ValueError(f"{path}: no point from an OSP sweep")
+    flow_osp = prev.isel(point=scans)
+    flow_osp.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    provenance = {k: v for k, v in prev_prov.items() if k not in ("passive_from", "replaced", "N_by_stage")}
+    provenance["N"] = prev_prov.get("N_by_stage", {}).get("osp scans", prev_prov.get("N", []))
+    provenance["rebuilt_from"] = {"file": path.name, "created": prev.attrs.get("created", ""),
+                                  "passive_from": prev_prov.get("passive_from", {}).get("file", "")}
+    return flow_osp, provenance
+
+
 def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr.Dataset, dict]:
     """Add the OSP-sweep points of an earlier default set that the new sweeps did not run again.
 
@@ -283,11 +396,7 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
     the earlier set (``previous``: file, created, the points kept from it) and joins its N, strains,
     settings and costs to the new ones.
     """
-    path = Path(previous)
-    prev = read_dataset(path, kind=FLOW_CURVES.name)
-    prev_prov = json.loads(prev.attrs.get("provenance", "{}"))
-    if prev.attrs.get("perturbation_name") != "osp_rate" or "collect" not in prev_prov:
-        raise ValueError(f"{path}: not a default set made by build-osp (no OSP perturbation or no provenance of its sweeps)")
+    path, prev, prev_prov, scans = _previous_scans(previous)
     if "perturbation" not in flow_osp:
         # the new sweeps ran only Gamma_dot = 0 points: collect names their (zero) perturbation sigma_a_star
         active = np.asarray(flow_osp["sigma_a_star"].values, float) if "sigma_a_star" in flow_osp else np.zeros(0)
@@ -296,14 +405,9 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
         flow_osp = flow_osp.drop_vars("sigma_a_star", errors="ignore")
         flow_osp["perturbation"] = ("point", np.zeros(flow_osp.sizes["point"]), dict(prev["perturbation"].attrs))
         flow_osp.attrs["perturbation_name"] = "osp_rate"
-    inputs, earlier_build = [], prev_prov
-    while earlier_build:              # the sweep directories of that set and of the sets it grew from
-        inputs += earlier_build.get("collect", {}).get("inputs", [])
-        earlier_build = earlier_build.get("previous")
-    prefixes = tuple(sorted({Path(i).name + "/" for i in inputs}))
     source = np.asarray(prev["source"].values, dtype=str)
     new = set(np.asarray(flow_osp["source"].values, dtype=str))
-    take = np.flatnonzero([s.startswith(prefixes) and s not in new for s in source]) if prefixes else np.array([], int)
+    take = np.array([k for k in scans if source[k] not in new], int)
     if take.size:
         names = list(flow_osp.data_vars)
         missing = [n for n in names if n not in prev]
@@ -346,17 +450,25 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     previous : path-like, optional
         An earlier default set made by this function: its OSP-sweep points that the sweeps given
         here did not run again are kept (:func:`_join_previous`), so that a sweep run over several
-        sittings, whose directories were not kept, can grow the set.
+        sittings, whose directories were not kept, can grow the set. Without ``osp_dirs`` its
+        OSP points alone make the scans, joined to the passive points of ``passive``
+        (:func:`_scans_of_previous`): the same scans with other passive flow curves.
 
     Raises
     ------
     ValueError
-        If the OSP sweeps hold no run with a non-zero Gamma_dot.
+        If the OSP sweeps hold no run with a non-zero Gamma_dot, or there are neither sweeps nor
+        an earlier set.
     """
     osp_dirs = list(osp_dirs)
-    flow_osp, provenance = _collect_sweeps(osp_dirs, COMMANDS + OSP_COMMANDS)
-    if previous is not None:
-        flow_osp, provenance = _join_previous(flow_osp, provenance, previous)
+    if osp_dirs:
+        flow_osp, provenance = _collect_sweeps(osp_dirs, COMMANDS + OSP_COMMANDS)
+        if previous is not None:
+            flow_osp, provenance = _join_previous(flow_osp, provenance, previous)
+    elif previous is not None:
+        flow_osp, provenance = _scans_of_previous(previous)
+    else:
+        raise ValueError("no OSP sweep directory and no earlier default set (--previous): no scans to build from")
     if flow_osp.attrs.get("perturbation_name") != "osp_rate":
         raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
@@ -417,8 +529,16 @@ def main(argv: list[str] | None = None) -> int:
     build.add_argument("sweeps", nargs="+", help="sweep directories (stage 1 and stage 2)")
     build.add_argument("-o", "--output", default=str(HERE / ACTIVITY_FILENAME),
                        help=f"where to write (default scalingrheo/data/{ACTIVITY_FILENAME})")
+    passive = sub.add_parser("build-passive", help="a passive flow-curve set from run files or sweep directories "
+                                                   "(the N = 1000 curves, for build-osp --passive)")
+    passive.add_argument("runs", nargs="+", help="run files and/or sweep directories, all passive")
+    passive.add_argument("--sweep-file", default=None, help="the sweep file the runs came from (for the provenance)")
+    passive.add_argument("--wall-times", default=None,
+                         help="JSON {run file name: {elapsed_s, resumed}} of the runs (for the provenance's cost)")
+    passive.add_argument("-o", "--output", required=True, help="where to write")
     osp = sub.add_parser("build-osp", help="the shipped default set: the activity set's passive points and the OSP scans")
-    osp.add_argument("sweeps", nargs="+", help="stage-3 sweep directories (orthogonal superposition)")
+    osp.add_argument("sweeps", nargs="*", help="stage-3 sweep directories (orthogonal superposition); none: the scans "
+                                               "of --previous alone, joined to the passive points of --passive")
     osp.add_argument("--passive", default=str(HERE / ACTIVITY_FILENAME),
                      help=f"the set whose passive points join the scans (default scalingrheo/data/{ACTIVITY_FILENAME})")
     osp.add_argument("--previous", default=None,
@@ -426,6 +546,14 @@ def main(argv: list[str] | None = None) -> int:
                           "(to grow the set from a sweep run over several sittings)")
     osp.add_argument("-o", "--output", default=str(HERE / FILENAME), help=f"where to write (default scalingrheo/data/{FILENAME})")
     args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"make_default_data {args.step}: {error}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
     if args.step == "plan-activity":
         print(plan_activity(args.stage1, args.output, only_phi=args.phi))
         print(f"wrote {args.output}")
@@ -436,6 +564,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"phi = {r['phi']:g}, gamma_dot* = {r['gamma_dot_star']:g}: the OSP sweep's run ({r['kept']}, eta_r = "
                   f"{r['eta_r_kept']:.4g} +- {r['eta_r_err_kept']:.2g}) replaces {r['removed']} (eta_r = "
                   f"{r['eta_r_removed']:.4g} +- {r['eta_r_err_removed']:.2g})")
+    elif args.step == "build-passive":
+        flow = build_passive_flow_curves(args.runs, sweep_file=args.sweep_file, wall_times=args.wall_times)
     else:
         flow = build_activity_flow_curves(args.sweeps)
     path = write_dataset(flow, args.output)
