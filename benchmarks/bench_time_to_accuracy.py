@@ -202,7 +202,7 @@ def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> l
         name = path.name[:-len(".nc")]
         scene, setting, N, seed = _parse_name(name)
         ds = xr.load_dataset(path)
-        steady = steady_state_of_run(ds, ("eta_r", "n_fc", "sigma_star"), warn=False)
+        steady = steady_state_of_run(ds, ("eta_r", "n_fc", "sigma_star", "sigma_xy", "pressure"), warn=False)
         eta = steady["eta_r"]
         window = float(ds.strain.values[-1]) - eta.discard_strain
         strain_needed = eta.discard_strain + window * (eta.stderr / (target * eta.mean)) ** 2
@@ -212,6 +212,7 @@ def summarise(out: Path, target: float, reference_setting: str = REFERENCE) -> l
                      "strain": float(ds.strain.values[-1]), "discard": eta.discard_strain, "eta_r": eta.mean,
                      "eta_r_err": eta.stderr, "n_blocks": eta.n_blocks, "n_fc": steady["n_fc"].mean,
                      "n_fc_err": steady["n_fc"].stderr, "sigma_star": steady["sigma_star"].mean,
+                     "stress_ratio": steady["sigma_xy"].mean / steady["pressure"].mean,
                      "cpu_per_strain": cpu, "strain_needed": strain_needed, "cpu_needed": cpu * strain_needed,
                      "max_overlap": float(np.nanmax(ds["max_overlap"].values)) if "max_overlap" in ds else np.nan})
     reference = {(r["scene"], r["N"], r["seed"]): r for r in rows if r["setting"] == reference_setting}
@@ -255,7 +256,9 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
     """Per (scene, setting, N) run from two packings or more: the mean eta_r over the packings, with the
     standard error from their scatter (independent runs: no blocking needed), and that against the
     mean of the runs' own blocked errors (a ratio above 1 says the blocked errors are too small);
-    the bias against the reference setting from these means. Printed and returned."""
+    the mean n_fc and stress ratio sigma_xy / P (the macroscopic friction coefficient: whether a
+    setting mobilises friction differently or only sits nearer jamming); the bias against the
+    reference setting from these means. Printed and returned."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["scene"], r["setting"], r["N"]), []).append(r)
@@ -270,14 +273,17 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
                     "eta_r": float(etas.mean()), "eta_r_err": stderr, "blocked_err": blocked,
                     "n_fc": float(np.mean([r["n_fc"] for r in runs])),
                     "n_fc_err": float(np.std([r["n_fc"] for r in runs], ddof=1) / np.sqrt(len(runs))),
+                    "stress_ratio": float(np.mean([r["stress_ratio"] for r in runs])),
+                    "stress_ratio_err": float(np.std([r["stress_ratio"] for r in runs], ddof=1) / np.sqrt(len(runs))),
                     "per_seed": {r["seed"]: round(r["eta_r"], 1) for r in runs}})
     if not out:
         return out
     reference = {(g["scene"], g["N"]): g for g in out if g["setting"] == reference_setting}
     print(f"\nAcross packings (mean of the runs of each seed, standard error from their scatter; "
           f"bias against {reference_setting}):")
-    print("| scene | setting | N | seeds | eta_r per seed | mean eta_r | scatter / blocked error | n_fc | bias |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| scene | setting | N | seeds | eta_r per seed | mean eta_r | scatter / blocked error | n_fc | "
+          "sigma_xy / P | bias |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for g in out:
         ref = reference.get((g["scene"], g["N"]))
         if ref is None or ref is g:
@@ -289,7 +295,7 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
         per_seed = ", ".join(f"{v:g}" for _, v in sorted(g["per_seed"].items()))
         print(f"| {g['scene']} | {g['setting']} | {g['N']} | {', '.join(map(str, g['seeds']))} | {per_seed} | "
               f"{g['eta_r']:.4g} ± {g['eta_r_err']:.2g} | {g['eta_r_err'] / g['blocked_err']:.2f} | "
-              f"{g['n_fc']:.3f} ± {g['n_fc_err']:.2g} | {bias} |")
+              f"{g['n_fc']:.3f} ± {g['n_fc_err']:.2g} | {g['stress_ratio']:.3f} ± {g['stress_ratio_err']:.1g} | {bias} |")
     return out
 
 
