@@ -119,8 +119,10 @@ strain (607 with max_displacement 1e-4) against 452-511 over 2-5.5 strain for th
 contacts (n_fc 3.12-3.16 against 3.06-3.10), a difference that 0.02-strain windows do not show and a
 smaller step does not remove (docs/benchmarks/time_to_accuracy.md, 2026-12-24). From four packings
 (2026-12-25) it is +22 ± 11 % in eta_r against the inertial default, with the standard error from the
-scatter between packings, and +0.082 ± 0.015 in n_fc: about 40 more sticking contacts of 1540. It stays
-an option until that is understood."""
+scatter between packings, and +0.082 ± 0.015 in n_fc: about 40 more sticking contacts of 1540. At
+sigma* ~ 5 it is +16-28 % (one packing, 1.3-2 standard errors) and, with its larger fluctuations, slower
+to a 5 % error bar than the inertial default; at sigma* ~ 0.05 it agrees. It stays an option until
+that is understood."""
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
