@@ -252,6 +252,12 @@ def report(args) -> None:
     across_seeds(rows, args.reference)
 
 
+def _over_packings(runs: list[dict], key: str) -> dict:
+    """``{key: mean, key_err: standard error from the scatter}`` of one quantity over runs from independent packings."""
+    values = np.array([r[key] for r in runs])
+    return {key: float(values.mean()), f"{key}_err": float(values.std(ddof=1) / np.sqrt(len(values)))}
+
+
 def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[dict]:
     """Per (scene, setting, N) run from two packings or more: the mean eta_r over the packings, with the
     standard error from their scatter (independent runs: no blocking needed), and that against the
@@ -271,10 +277,7 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
         blocked = float(np.sqrt(np.mean([r["eta_r_err"] ** 2 for r in runs])) / np.sqrt(len(etas)))
         out.append({"scene": scene, "setting": setting, "N": N, "seeds": sorted(r["seed"] for r in runs),
                     "eta_r": float(etas.mean()), "eta_r_err": stderr, "blocked_err": blocked,
-                    "n_fc": float(np.mean([r["n_fc"] for r in runs])),
-                    "n_fc_err": float(np.std([r["n_fc"] for r in runs], ddof=1) / np.sqrt(len(runs))),
-                    "stress_ratio": float(np.mean([r["stress_ratio"] for r in runs])),
-                    "stress_ratio_err": float(np.std([r["stress_ratio"] for r in runs], ddof=1) / np.sqrt(len(runs))),
+                    **_over_packings(runs, "n_fc"), **_over_packings(runs, "stress_ratio"),
                     "per_seed": {r["seed"]: round(r["eta_r"], 1) for r in runs}})
     if not out:
         return out

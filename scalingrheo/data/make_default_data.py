@@ -90,9 +90,8 @@ OSP_COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/default_osp.toml -o scratch/default_sweep/osp --workers 2",
     "python -m scalingrheo.data.make_default_data build-osp scratch/default_sweep/osp",
 )
-#: The N = 1000 passive flow curves (stage 1 at the paper's N): the sweep, the runs kept in the
-#: repository, and the set made from them, which replaces the passive points of the default set.
-PASSIVE_N1000_SWEEP = SWEEPS / "passive_N1000.toml"
+#: The commands of the N = 1000 passive flow curves (stage 1 at the paper's N): the sweep, the set made
+#: from the runs kept in the repository, and the default set with that set's passive points.
 PASSIVE_N1000_COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/passive_N1000.toml -o scratch/passive_N1000 --workers 2",
     "python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc "
