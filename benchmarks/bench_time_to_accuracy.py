@@ -272,11 +272,9 @@ def across_seeds(rows: list[dict], reference_setting: str = REFERENCE) -> list[d
     for (scene, setting, N), runs in sorted(groups.items()):
         if len(runs) < 2:
             continue
-        etas = np.array([r["eta_r"] for r in runs])
-        stderr = float(etas.std(ddof=1) / np.sqrt(len(etas)))
-        blocked = float(np.sqrt(np.mean([r["eta_r_err"] ** 2 for r in runs])) / np.sqrt(len(etas)))
+        blocked = float(np.sqrt(np.mean([r["eta_r_err"] ** 2 for r in runs])) / np.sqrt(len(runs)))
         out.append({"scene": scene, "setting": setting, "N": N, "seeds": sorted(r["seed"] for r in runs),
-                    "eta_r": float(etas.mean()), "eta_r_err": stderr, "blocked_err": blocked,
+                    **_over_packings(runs, "eta_r"), "blocked_err": blocked,
                     **_over_packings(runs, "n_fc"), **_over_packings(runs, "stress_ratio"),
                     "per_seed": {r["seed"]: round(r["eta_r"], 1) for r in runs}})
     if not out:
