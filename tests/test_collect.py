@@ -193,3 +193,16 @@ def test_collect_cli_writes_a_flow_curve_set(sweep_dir, tmp_path, capsys):
     assert json.loads(ds.attrs["provenance"])["discard"] == 1.0
     assert main(["collect", str(out), "-o", str(target), "--discard", "soon"]) == 2
     assert "--discard: 'soon'" in capsys.readouterr().err
+
+
+def test_runs_of_two_sweeps_at_one_state_point_get_distinct_replica_indices(tmp_path):
+    # more packings run later in a sweep of their own: each sweep numbers its runs from replica 0, so
+    # the seeds' rank tells the runs of one state point apart (and the attribute is used where it does)
+    def run(name, seed, replica):
+        ds = ar1_runner(SimulationConfig(phi=0.52, N=20, strain=6.0, seed=seed)).assign_attrs(replica=replica)
+        return write_dataset(ds, tmp_path / name)
+
+    first, later = run("seed1.nc", 1, 0), [run("seed3.nc", 3, 0), run("seed2.nc", 2, 0)]
+    assert list(collect_runs([first, *later])["replica"].values) == [0, 2, 1]
+    # runs whose own indices differ keep them
+    assert list(collect_runs([first, run("own.nc", 7, 4)])["replica"].values) == [0, 4]

@@ -194,13 +194,24 @@ def test_the_scans_of_an_earlier_set_join_passive_curves_kept_as_run_files(tmp_p
         times[name] = {"elapsed_s": 10.0 + k, "resumed": k == 1}
     (kept / "wall_times.json").write_text(json.dumps(times))
     (tmp_path / "big.toml").write_text(big.to_toml())
-    passive = build_passive_flow_curves(sorted(kept.glob("*.nc")), commands=("make it",), sweep_file=tmp_path / "big.toml",
-                                        wall_times=kept / "wall_times.json")
+    # a second packing of one point, from a sweep of its own (its replica attribute is 0 as well)
+    more = Sweep(phi=(0.56,), f_r=(30.0,), N=(80,), strain=(1.0,), settings=settings, seeds=(2,), name="more")
+    assert run_sweep(more, tmp_path / "more", runner=ar1_runner, progress=False).ok
+    (tmp_path / "more.toml").write_text(more.to_toml())
+    (kept / "more").mkdir()
+    (kept / "more" / "m0.nc").write_bytes(next((tmp_path / "more" / "points").glob("*/run.nc")).read_bytes())
+    (kept / "more" / "wall_times.json").write_text(json.dumps({"m0.nc": {"elapsed_s": 4.0, "resumed": False}}))
+    runs = sorted(kept.glob("*.nc")) + [kept / "more" / "m0.nc"]
+    passive = build_passive_flow_curves(runs, commands=("make it",), sweep_file=[tmp_path / "big.toml", tmp_path / "more.toml"],
+                                        wall_times=[kept / "wall_times.json", kept / "more" / "wall_times.json"])
     FLOW_CURVES.validate(passive)
     prov = json.loads(passive.attrs["provenance"])
     assert prov["N"] == [80] and prov["commands"] == ["make it"] and "N = 80" in passive.attrs["origin"]
-    assert prov["cost"] == {"points": 4, "wall_s_total": 46.0, "wall_s_median": 11.5, "resumed": ["01.nc"]}
-    assert list(prov["sweep_files"]) == ["big"] and "phi" in prov["sweep_files"]["big"]
+    assert prov["cost"] == {"points": 5, "wall_s_total": 50.0, "wall_s_median": 11.0, "resumed": ["01.nc"]}
+    assert list(prov["sweep_files"]) == ["big", "more"] and "phi" in prov["sweep_files"]["big"]
+    # the two packings of (0.56, f_r 30) are two points, replicas 0 and 1
+    pair = (passive["phi"].values == 0.56) & np.isclose(passive["gamma_dot_star"].values, 6 * math.pi / 30)
+    assert sorted(passive["replica"].values[pair].tolist()) == [0, 1]
     passive_path = tmp_path / "passive_80.nc"
     passive.to_netcdf(passive_path)
 
@@ -214,14 +225,19 @@ def test_the_scans_of_an_earlier_set_join_passive_curves_kept_as_run_files(tmp_p
     for k in np.flatnonzero(scans):
         j = int(np.flatnonzero(earlier_source == source[k])[0])
         assert flow["eta_r"].values[k] == earlier["eta_r"].values[j]
-    # the passive points are the N = 80 runs, but the one the scans ran at Gamma_dot = 0 (phi 0.56, f_r 0)
-    assert (~scans).sum() == 4 - 1 and all(x.startswith(str(kept)) for x in source[~scans])
+    # the passive points are all five N = 80 runs: the one the scans also ran at Gamma_dot = 0 (phi 0.56,
+    # f_r 0) stays beside the scan's run, because it ran at the larger N (the N = 20 twin was replaced)
+    assert (~scans).sum() == 5 and all(x.startswith(str(kept)) for x in source[~scans])
     assert not any(x.startswith("flow/") for x in source)
     prov = json.loads(flow.attrs["provenance"])
     assert prov["N_by_stage"] == {"passive flow curves": [80], "osp scans": [40]} and prov["N"] == [40, 80]
-    assert "The OSP scans are at N = 40, the passive flow curves at N = 80;" in flow.attrs["perturbation_note"]
-    (twin,) = prov["replaced"]
-    assert twin["removed"].startswith(str(kept)) and twin["kept"].startswith("osp/points/")
+    note = flow.attrs["perturbation_note"]
+    assert "The OSP scans are at N = 40, the passive flow curves at N = 80;" in note and "both runs are kept" in note
+    assert prov["replaced"] == []
+    (twin,) = prov["twins_kept"]
+    assert twin["phi"] == 0.56 and math.isinf(twin["gamma_dot_star"])
+    assert twin["passive"].startswith(str(kept)) and twin["scan"].startswith("osp/points/")
+    assert twin["passive"] in source and twin["scan"] in source
     assert prov["rebuilt_from"]["file"] == "default_1.nc" and prov["rebuilt_from"]["passive_from"] == "activity.nc"
     assert prov["passive_from"]["file"] == "passive_80.nc"
 

@@ -118,12 +118,17 @@ def osp_note(provenance: dict) -> str:
     str
     """
     n = {stage: ", ".join(map(str, values)) for stage, values in provenance["N_by_stage"].items()}
+    if provenance.get("twins_kept"):
+        twins = ("both runs are kept (the OSP run is the Gamma_dot = 0 point of its scan; the provenance "
+                 "attribute lists both)")
+    else:
+        twins = f"the N = {n['osp scans']} run is kept (the provenance attribute lists both)"
     return ("the perturbation of these data is orthogonal superposition (OSP), Gamma_dot = gamma_osp omega_osp / "
             "shear_rate, not activity: in our simulations of the model activity thickens (eta_r and n_fc rise with "
             "sigma_a* under every variant we tried; docs/validation.md section 4.5 and the activity set "
             f"flow_curves_activity.nc), while OSP dethickens (section 6), so g is fitted to OSP scans. The OSP scans "
             f"are at N = {n['osp scans']}, the passive flow curves at N = {n['passive flow curves']}; where both N ran "
-            f"the same state point the N = {n['osp scans']} run is kept (the provenance attribute lists both)")
+            f"the same state point {twins}")
 
 
 def f_r_for_sigma_star(sigma_star, eta_r, target: float, force_unit: float = 1.0) -> float:
@@ -285,11 +290,14 @@ def build_passive_flow_curves(runs, commands=PASSIVE_N1000_COMMANDS, sweep_file=
         Run files and/or sweep directories.
     commands : sequence of str
         The commands that made the set, for its provenance.
-    sweep_file : path-like, optional
-        The sweep file the runs came from (kept run files have none beside them), for the provenance.
-    wall_times : path-like, optional
-        JSON ``{run file name: {"elapsed_s": seconds, "resumed": bool}}`` (the sweep's status files,
-        copied when the runs were kept), for the provenance's cost.
+    sweep_file : path-like or sequence of path-like, optional
+        The sweep file(s) the runs came from (kept run files have none beside them), for the provenance.
+    wall_times : path-like or sequence of path-like, optional
+        JSON ``{run file name: {"elapsed_s": seconds, "resumed": bool}}`` (the sweeps' status files,
+        copied when the runs were kept), for the provenance's cost; several files are joined.
+
+    Replicas of a state point (more packings run later, with other seeds) stay separate points,
+    with distinct replica indices, as in every simulated set of the package.
 
     Raises
     ------
@@ -303,9 +311,11 @@ def build_passive_flow_curves(runs, commands=PASSIVE_N1000_COMMANDS, sweep_file=
             k = int(np.flatnonzero(value != 0)[0])
             raise ValueError(f"{flow['source'].values[k]}: not a passive run ({name} = {value[k]:g})")
     if sweep_file is not None:
-        provenance["sweep_files"] = {Path(sweep_file).stem: Path(sweep_file).read_text()}
+        provenance["sweep_files"] = {Path(f).stem: Path(f).read_text() for f in _paths(sweep_file)}
     if wall_times is not None:
-        times = json.loads(Path(wall_times).read_text())
+        times = {}
+        for f in _paths(wall_times):
+            times.update(json.loads(Path(f).read_text()))
         names = {Path(str(x)).name for x in np.asarray(flow["source"].values, str)}
         seconds = [float(v["elapsed_s"]) for k, v in times.items() if k in names]
         if seconds:
@@ -313,6 +323,11 @@ def build_passive_flow_curves(runs, commands=PASSIVE_N1000_COMMANDS, sweep_file=
                                   "wall_s_median": round(float(np.median(seconds)), 1),
                                   "resumed": sorted(k for k, v in times.items() if k in names and v.get("resumed"))}
     return _simulated_set(flow, provenance, f"passive flow curves, {', '.join(provenance['integrator'])} DEM")
+
+
+def _paths(one_or_more) -> list:
+    """A path, or a sequence of them, as a list."""
+    return [one_or_more] if isinstance(one_or_more, (str, Path)) else list(one_or_more)
 
 
 def _collect_sweeps(sweep_dirs, commands) -> tuple[xr.Dataset, dict]:
@@ -436,9 +451,12 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     """The default flow-curve set: the passive points of the activity set and the OSP scans (stage 3).
 
     The perturbation of the set is the OSP rate Gamma_dot (0 at the passive points). Where the OSP
-    sweep ran a passive state point (the same phi and f_r at Gamma_dot = 0) that the activity set
-    also has, the OSP sweep's run (larger N) replaces the other; both are listed in the provenance
-    (``replaced``) with their eta_r, so the finite-size difference is on record.
+    sweep ran a passive state point (the same phi and f_r at Gamma_dot = 0) that the passive set
+    also has (twins), the rule follows N. If the OSP sweep ran at the larger N, its run replaces
+    the other (``replaced`` in the provenance). If the passive curves ran at the larger N, both
+    stay: the OSP run is its scan's Gamma_dot = 0 point, and the passive point is the better
+    measurement (``twins_kept``). Either list gives both eta_r, so the finite-size difference is
+    on record.
 
     Parameters
     ----------
@@ -472,18 +490,28 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
         raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
     base = read_dataset(passive_path, kind=FLOW_CURVES.name)
-    base = base.isel(point=np.flatnonzero(np.asarray(base["sigma_a_star"].values, float) == 0))
+    if "sigma_a_star" in base:
+        base = base.isel(point=np.flatnonzero(np.asarray(base["sigma_a_star"].values, float) == 0))
+    base_provenance = json.loads(base.attrs["provenance"])
+    keep_both = min(base_provenance["N"]) > max(provenance["N"])     # the passive curves ran at the larger N
 
     def state(ds, k) -> tuple[float, float]:     # (phi, gamma_dot_star): the control parameters of a point
         return round(float(ds["phi"].values[k]), 6), float(f"{float(ds['gamma_dot_star'].values[k]):.6g}")
 
     unperturbed = {state(flow_osp, k): k for k in range(flow_osp.sizes["point"])
                    if float(flow_osp["perturbation"].values[k]) == 0}
-    keep, replaced = [], []
+    keep, replaced, twins_kept = [], [], []
     for k in range(base.sizes["point"]):
         twin = unperturbed.get(state(base, k))
         if twin is None:
             keep.append(k)
+        elif keep_both:
+            keep.append(k)
+            twins_kept.append({"phi": state(base, k)[0], "gamma_dot_star": state(base, k)[1],
+                               "passive": str(base["source"].values[k]), "scan": str(flow_osp["source"].values[twin]),
+                               "eta_r_passive": float(base["eta_r"].values[k]), "eta_r_scan": float(flow_osp["eta_r"].values[twin]),
+                               "eta_r_err_passive": float(base["eta_r_err"].values[k]),
+                               "eta_r_err_scan": float(flow_osp["eta_r_err"].values[twin])})
         else:
             replaced.append({"phi": state(base, k)[0], "gamma_dot_star": state(base, k)[1],
                              "removed": str(base["source"].values[k]), "kept": str(flow_osp["source"].values[twin]),
@@ -495,13 +523,13 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     data = {n: np.concatenate([np.asarray(base[n].values, dtype=object if flow_osp[n].dtype == object else None),
                                np.asarray(flow_osp[n].values)]) for n in names}
     data["perturbation"] = np.concatenate([np.zeros(base.sizes["point"]), flow_osp["perturbation"].values])
-    base_provenance = json.loads(base.attrs["provenance"])
     provenance.update({
         "N": sorted(set(provenance["N"]) | set(base_provenance["N"])),
         "N_by_stage": {"passive flow curves": base_provenance["N"], "osp scans": provenance["N"]},
         "strain": sorted(set(provenance["strain"]) | set(base_provenance["strain"])),
         "passive_from": {"file": passive_path.name, "provenance": base_provenance},
         "replaced": replaced,
+        "twins_kept": twins_kept,
     })
     attrs = {
         "origin": (f"scalingrheo simulator (inertial DEM; passive flow curves at N = {', '.join(map(str, base_provenance['N']))}, "
@@ -531,9 +559,9 @@ def main(argv: list[str] | None = None) -> int:
     passive = sub.add_parser("build-passive", help="a passive flow-curve set from run files or sweep directories "
                                                    "(the N = 1000 curves, for build-osp --passive)")
     passive.add_argument("runs", nargs="+", help="run files and/or sweep directories, all passive")
-    passive.add_argument("--sweep-file", default=None, help="the sweep file the runs came from (for the provenance)")
-    passive.add_argument("--wall-times", default=None,
-                         help="JSON {run file name: {elapsed_s, resumed}} of the runs (for the provenance's cost)")
+    passive.add_argument("--sweep-file", nargs="+", default=None, help="the sweep file(s) the runs came from (for the provenance)")
+    passive.add_argument("--wall-times", nargs="+", default=None,
+                         help="JSON file(s) {run file name: {elapsed_s, resumed}} of the runs (for the provenance's cost)")
     passive.add_argument("-o", "--output", required=True, help="where to write")
     osp = sub.add_parser("build-osp", help="the shipped default set: the activity set's passive points and the OSP scans")
     osp.add_argument("sweeps", nargs="*", help="stage-3 sweep directories (orthogonal superposition); none: the scans "
@@ -559,10 +587,15 @@ def _run(args) -> int:
         return 0
     if args.step == "build-osp":
         flow = build_osp_flow_curves(args.sweeps, args.passive, args.previous)
-        for r in json.loads(flow.attrs["provenance"])["replaced"]:
+        provenance = json.loads(flow.attrs["provenance"])
+        for r in provenance["replaced"]:
             print(f"phi = {r['phi']:g}, gamma_dot* = {r['gamma_dot_star']:g}: the OSP sweep's run ({r['kept']}, eta_r = "
                   f"{r['eta_r_kept']:.4g} +- {r['eta_r_err_kept']:.2g}) replaces {r['removed']} (eta_r = "
                   f"{r['eta_r_removed']:.4g} +- {r['eta_r_err_removed']:.2g})")
+        for r in provenance["twins_kept"]:
+            print(f"phi = {r['phi']:g}, gamma_dot* = {r['gamma_dot_star']:g}: both kept, the passive point {r['passive']} "
+                  f"(eta_r = {r['eta_r_passive']:.4g} +- {r['eta_r_err_passive']:.2g}, larger N) and the scan's "
+                  f"Gamma_dot = 0 run {r['scan']} (eta_r = {r['eta_r_scan']:.4g} +- {r['eta_r_err_scan']:.2g})")
     elif args.step == "build-passive":
         flow = build_passive_flow_curves(args.runs, sweep_file=args.sweep_file, wall_times=args.wall_times)
     else:

@@ -302,11 +302,20 @@ def _plain(value: Any) -> Any:
 
 
 def _replica_indices(runs: Sequence[CollectedRun]) -> list[int]:
-    """The run's own replica attribute, or its seed's rank among runs of the same state point."""
-    seeds: dict[tuple, list[int]] = {}
+    """The run's own replica attribute, or its seed's rank among runs of the same state point.
+
+    The seed's rank also where the attribute does not tell the runs of one state point apart: runs
+    of two sweeps (more packings run later, with other seeds) can both be replica 0 of their sweep.
+    """
+    members: dict[tuple, list[CollectedRun]] = {}
     for r in runs:
-        seeds.setdefault(r.key, []).append(r.seed)
-    return [r.replica if r.replica is not None else sorted(set(seeds[r.key])).index(r.seed) for r in runs]
+        members.setdefault(r.key, []).append(r)
+    by_seed = set()
+    for key, group in members.items():
+        own = [r.replica for r in group]
+        if None in own or len(set(own)) < len(own):
+            by_seed.add(key)
+    return [sorted({m.seed for m in members[r.key]}).index(r.seed) if r.key in by_seed else r.replica for r in runs]
 
 
 def _weighted(means: np.ndarray, errs: np.ndarray) -> tuple[float, float]:
