@@ -15,7 +15,7 @@ from scalingrheo.data.make_default_data import (
     COMMANDS, OSP_COMMANDS, build_activity_flow_curves, build_osp_flow_curves, build_passive_flow_curves,
     f_r_for_sigma_star, main, osp_note, plan_activity,
 )
-from scalingrheo.data import ACTIVITY_DATA, DEFAULT_DATA
+from scalingrheo.data import ACTIVITY_DATA, DEFAULT_DATA, PASSIVE_N1000_DATA, SHIPPED
 from simulator.sweep import Sweep, run_sweep
 from test_sweep_runners import ar1_runner, toy_steady
 
@@ -151,7 +151,8 @@ def test_an_earlier_default_set_keeps_the_osp_points_a_new_sweep_did_not_rerun(t
     assert flow["eta_r"].values[k] == earlier["eta_r"].values[j]  # its numbers come over unchanged
     assert prov["previous"]["file"] == "default_1.nc"
     assert prov["N_by_stage"]["osp scans"] == [40] and flow.attrs["perturbation_note"] == osp_note(prov)
-    assert prov["cost"]["points"] == 2 + 4
+    assert prov["cost_by_stage"]["osp scans"]["points"] == 2 + 4       # the scans of both sittings, counted once
+    assert prov["cost"]["points"] == 2 + 4 + 2                          # and the two passive runs
     # the twin rule still holds: the f_r = 0 passive point of the activity set was replaced in the first build,
     # and is replaced again by the kept Gamma_dot = 0 run
     assert len(prov["replaced"]) == 1 and prov["replaced"][0]["kept"] == kept
@@ -239,6 +240,9 @@ def test_the_scans_of_an_earlier_set_join_passive_curves_kept_as_run_files(tmp_p
     assert twin["passive"].startswith(str(kept)) and twin["scan"].startswith("osp/points/")
     assert twin["passive"] in source and twin["scan"] in source
     assert prov["rebuilt_from"]["file"] == "default_1.nc" and prov["rebuilt_from"]["passive_from"] == "activity.nc"
+    # the commands and costs of both stages: the scans' sweep (2 runs) and the 5 passive runs
+    assert prov["commands"] == list(COMMANDS + OSP_COMMANDS) + ["make it"]
+    assert prov["cost"]["points"] == 2 + 5
     assert prov["passive_from"]["file"] == "passive_80.nc"
 
     with pytest.raises(ValueError, match="not a passive run"):
@@ -281,18 +285,23 @@ def test_shipped_default_set_has_osp_scans_that_dethicken():
     with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)) as real:
         assert real.stat().st_size < 5e6
         flow = read_dataset(real, "flow_curves")
-    with resources.as_file(resources.files("scalingrheo.data").joinpath(ACTIVITY_DATA)) as real:
-        activity = read_dataset(real, "flow_curves")
     prov = json.loads(flow.attrs["provenance"])
     assert prov["simulated"] is True and flow.attrs["perturbation_name"] == "osp_rate"
     assert flow.attrs["perturbation_note"] == osp_note(prov) and prov["N_by_stage"]["osp scans"] == [500]
     assert "sigma_a_star" not in flow
-    # every passive point of the activity set is here, or replaced by an OSP-sweep run of the same state
+    # the passive points come from a set shipped beside it; every one of them is here, or replaced by an
+    # OSP-sweep run of the same state point (only where that run has the larger N)
+    assert prov["passive_from"]["file"] in SHIPPED.values()
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(prov["passive_from"]["file"])) as real:
+        passive_set = read_dataset(real, "flow_curves")
     source = flow["source"].values.astype(str)
-    passive = activity["source"].values.astype(str)[activity["sigma_a_star"].values == 0]
+    passive = passive_set["source"].values.astype(str)
+    if "sigma_a_star" in passive_set:
+        passive = passive[passive_set["sigma_a_star"].values == 0]
     replaced = {r["removed"]: r["kept"] for r in prov["replaced"]}
     assert all((s in source) != (s in replaced) for s in passive)
     assert all(k in source for k in replaced.values())
+    assert all(t["passive"] in source and t["scan"] in source for t in prov["twins_kept"])
     # the OSP scans dethicken: at each (phi, gamma_dot*) with a scan, the viscosity and the frictional
     # contacts at the largest Gamma_dot lie below their Gamma_dot = 0 values by more than 2 combined
     # standard errors; at least two volume fractions have a scan of three or more levels
@@ -314,6 +323,38 @@ def test_shipped_default_set_has_osp_scans_that_dethicken():
     assert long_scans >= 2
 
 
+def test_shipped_passive_curves_at_n1000_are_the_default_sets_passive_points():
+    """The N = 1000 passive flow curves (sweeps passive_N1000.toml and passive_N1000_packings.toml, runs kept in
+    docs/benchmarks/data/): every state point of stage 1, more packings at the frictional end, and the passive
+    points of the default set."""
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(PASSIVE_N1000_DATA)) as real:
+        assert real.stat().st_size < 1e6
+        flow = read_dataset(real, "flow_curves")
+    prov = json.loads(flow.attrs["provenance"])
+    assert prov["simulated"] is True and prov["N"] == [1000] and prov["integrator"] == ["inertial"]
+    assert set(prov["sweep_files"]) == {"passive_N1000", "passive_N1000_packings"}
+    phi, s = (np.asarray(flow[n].values, float) for n in ("phi", "sigma_star"))
+    gds, replica = np.asarray(flow["gamma_dot_star"].values, float), np.asarray(flow["replica"].values, int)
+    assert np.all(flow["valid"].values) and "perturbation" not in flow and np.all(flow["sigma_a_star"].values == 0)
+    # stage 1's 5 phi x 7 f_r with packing 0, each curve from sigma* < 0.02 to inf
+    first = replica == 0
+    assert first.sum() == 35 and np.unique(phi[first]).tolist() == pytest.approx([0.50, 0.54, 0.55, 0.56, 0.565])
+    for p in np.unique(phi):
+        curve = first & (phi == p)
+        assert np.isinf(s[curve]).sum() == 1 and s[curve][np.isfinite(s[curve])].min() < 0.02
+    # the later packings (replicas 1, 2, ...) only at the packing sweep's state points, numbered without gaps
+    later = [(round(float(a), 6), float(f"{b:.6g}")) for a, b in zip(phi[~first], gds[~first])]
+    planned = {(a, float(f"{6 * math.pi / f if f else math.inf:.6g}")) for a in (0.55, 0.56, 0.565) for f in (30, 10, 0)}
+    assert later and set(later) <= planned
+    for a, b in set(later):
+        here = np.isclose(phi, a) & (np.isclose(gds, b, rtol=1e-5) | (np.isinf(gds) & math.isinf(b)))
+        assert sorted(replica[here].tolist()) == list(range(here.sum()))
+    # the default set's passive points are these
+    with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)) as real:
+        default = json.loads(read_dataset(real, "flow_curves").attrs["provenance"])
+    assert default["passive_from"]["file"] == PASSIVE_N1000_DATA and default["N_by_stage"]["passive flow curves"] == [1000]
+
+
 def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
     """The scaling form lets OSP act only through f(sigma*) g(Gamma_dot): the g that the rest of the set fixes
     (the passive curves and the sigma* = inf scans) must predict the scans at f_r = 30, which the fit never saw
@@ -333,10 +374,17 @@ def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
     eta, sigma = flow["eta_r"].values[held], flow["sigma_star"].values[held]
     with_g = fit.predict(phi[held], sigma, pert[held])
     without_g = fit.predict(phi[held], sigma, np.zeros(held.sum()))
-    miss_g, miss_1 = np.abs(np.log(eta / with_g)), np.abs(np.log(eta / without_g))
-    # every held-out point lies nearer the prediction with g than the one without, and within a factor 1.5
-    # of it, while OSP has lowered eta_r below the g = 1 prediction by more than a factor 1.5 at the largest level
-    assert np.all(miss_g < miss_1), (eta, with_g, without_g)
+    log_g, log_1 = np.log(eta / with_g), np.log(eta / without_g)
+    miss_g, miss_1 = np.abs(log_g), np.abs(log_1)
+    # at every held-out state point (phi, gamma_dot*, Gamma_dot) the packings lie nearer the prediction with g
+    # than the one without, in their mean (one packing's scatter, up to a factor 1.3 at phi = 0.56, is as large
+    # as g's effect at Gamma_dot = 1), and every held-out point lies within a factor 1.5 of the prediction,
+    # while OSP has lowered eta_r below the g = 1 prediction by more than a factor 1.5 at the largest level
+    states = np.unique(np.stack([phi[held], gds[held], pert[held]]), axis=1).T
+    assert states.shape[0] < held.sum()                              # two packings or more per state point
+    for p, g, level in states:
+        here = (phi[held] == p) & (gds[held] == g) & (pert[held] == level)
+        assert abs(log_g[here].mean()) < abs(log_1[here].mean()), (p, level, eta[here], with_g[here], without_g[here])
     assert np.all(miss_g < np.log(1.5)), (eta, with_g)
     top = pert[held] == pert[held].max()
     assert np.all(miss_1[top] > np.log(1.5)), (eta[top], without_g[top])

@@ -25,8 +25,9 @@ runs from the repository root):
 
        scalingrheo sweep scalingrheo/data/sweeps/default_osp.toml -o scratch/default_sweep/osp --workers 2
 
-   The default set ``flow_curves_default.nc`` is the passive points of the activity set with the
-   OSP scans, whose perturbation is Gamma_dot = gamma_osp omega_osp / shear_rate::
+   The default set ``flow_curves_default.nc`` is passive points with the OSP scans, whose
+   perturbation is Gamma_dot = gamma_osp omega_osp / shear_rate. It was first made with the passive
+   points of the activity set (now those of the N = 1000 curves below)::
 
        python -m scalingrheo.data.make_default_data build-osp scratch/default_sweep/osp
 
@@ -36,14 +37,18 @@ runs from the repository root):
 
        python -m scalingrheo.data.make_default_data build-osp NEW_SWEEP_DIR --previous scalingrheo/data/flow_curves_default.nc
 
-The passive flow curves at N = 1000 (``sweeps/passive_N1000.toml``, stage 1 at the paper's N) run
-over several sittings; their runs are kept as files (``docs/benchmarks/data/passive_N1000/``, with
-the wall times of the sweep's status files). They make a passive set, and the scans of the default
-set join it without being run again (``build-osp`` without sweep directories)::
+The passive flow curves at N = 1000 (``sweeps/passive_N1000.toml``, stage 1 at the paper's N, and
+``sweeps/passive_N1000_packings.toml``, two more packings at the frictional end) ran over several
+sittings; their runs are kept as files (``docs/benchmarks/data/passive_N1000*/``, with the wall
+times of the sweeps' status files). They make the shipped passive set
+``flow_curves_passive_N1000.nc``, and the scans of the default set join it without being run again
+(``build-osp`` without sweep directories; the default set's passive points are these since
+2026-12-25)::
 
        scalingrheo sweep scalingrheo/data/sweeps/passive_N1000.toml -o scratch/passive_N1000 --workers 2
-       python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc --sweep-file scalingrheo/data/sweeps/passive_N1000.toml --wall-times docs/benchmarks/data/passive_N1000/wall_times.json -o scratch/passive_N1000.nc
-       python -m scalingrheo.data.make_default_data build-osp --previous scalingrheo/data/flow_curves_default.nc --passive scratch/passive_N1000.nc
+       scalingrheo sweep scalingrheo/data/sweeps/passive_N1000_packings.toml -o scratch/passive_N1000_packings --workers 2
+       python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc docs/benchmarks/data/passive_N1000_packings/*.nc --sweep-file scalingrheo/data/sweeps/passive_N1000.toml scalingrheo/data/sweeps/passive_N1000_packings.toml --wall-times docs/benchmarks/data/passive_N1000/wall_times.json docs/benchmarks/data/passive_N1000_packings/wall_times.json -o scalingrheo/data/flow_curves_passive_N1000.nc
+       python -m scalingrheo.data.make_default_data build-osp --previous scalingrheo/data/flow_curves_default.nc --passive scalingrheo/data/flow_curves_passive_N1000.nc
 
 Deterministic: the simulator reproduces every run from its seed, so the commands remake the files
 (apart from their ``created`` attribute) on any machine with the same code.
@@ -94,11 +99,14 @@ OSP_COMMANDS = (
 #: from the runs kept in the repository, and the default set with that set's passive points.
 PASSIVE_N1000_COMMANDS = (
     "scalingrheo sweep scalingrheo/data/sweeps/passive_N1000.toml -o scratch/passive_N1000 --workers 2",
+    "scalingrheo sweep scalingrheo/data/sweeps/passive_N1000_packings.toml -o scratch/passive_N1000_packings --workers 2",
     "python -m scalingrheo.data.make_default_data build-passive docs/benchmarks/data/passive_N1000/*.nc "
-    "--sweep-file scalingrheo/data/sweeps/passive_N1000.toml --wall-times docs/benchmarks/data/passive_N1000/wall_times.json "
-    "-o scratch/passive_N1000.nc",
+    "docs/benchmarks/data/passive_N1000_packings/*.nc "
+    "--sweep-file scalingrheo/data/sweeps/passive_N1000.toml scalingrheo/data/sweeps/passive_N1000_packings.toml "
+    "--wall-times docs/benchmarks/data/passive_N1000/wall_times.json docs/benchmarks/data/passive_N1000_packings/wall_times.json "
+    "-o scalingrheo/data/flow_curves_passive_N1000.nc",
     "python -m scalingrheo.data.make_default_data build-osp --previous scalingrheo/data/flow_curves_default.nc "
-    "--passive scratch/passive_N1000.nc",
+    "--passive scalingrheo/data/flow_curves_passive_N1000.nc",
 )
 
 
@@ -381,6 +389,11 @@ def _previous_scans(previous) -> tuple[Path, xr.Dataset, dict, np.ndarray]:
     return path, prev, prev_prov, scans
 
 
+def _scan_cost(provenance: dict) -> dict:
+    """The cost of a default set's OSP scans alone (sets made before ``cost_by_stage`` counted only them)."""
+    return provenance.get("cost_by_stage", {}).get("osp scans", provenance.get("cost", {}))
+
+
 def _scans_of_previous(previous) -> tuple[xr.Dataset, dict]:
     """The OSP-sweep points of an earlier default set alone, with the provenance of their sweeps.
 
@@ -393,8 +406,10 @@ def _scans_of_previous(previous) -> tuple[xr.Dataset, dict]:
         raise ValueError(f"{path}: no point from an OSP sweep")
     flow_osp = prev.isel(point=scans)
     flow_osp.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    provenance = {k: v for k, v in prev_prov.items() if k not in ("passive_from", "replaced", "N_by_stage")}
+    provenance = {k: v for k, v in prev_prov.items()
+                  if k not in ("passive_from", "replaced", "twins_kept", "N_by_stage", "cost_by_stage")}
     provenance["N"] = prev_prov.get("N_by_stage", {}).get("osp scans", prev_prov.get("N", []))
+    provenance["cost"] = _scan_cost(prev_prov)
     provenance["rebuilt_from"] = {"file": path.name, "created": prev.attrs.get("created", ""),
                                   "passive_from": prev_prov.get("passive_from", {}).get("file", "")}
     return flow_osp, provenance
@@ -437,7 +452,7 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
             provenance[key] = sorted(set(provenance[key]) | set(earlier))
     if take.size:
         provenance["sweep_files"] = {**prev_prov.get("sweep_files", {}), **provenance["sweep_files"]}
-        costs = [c for c in (provenance.get("cost"), prev_prov.get("cost")) if c]
+        costs = [c for c in (provenance.get("cost"), _scan_cost(prev_prov)) if c]
         if costs:
             provenance["cost"] = {"points": sum(c["points"] for c in costs),
                                   "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
@@ -448,7 +463,7 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
 
 
 def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
-    """The default flow-curve set: the passive points of the activity set and the OSP scans (stage 3).
+    """The default flow-curve set: the passive points of a passive set and the OSP scans (stage 3).
 
     The perturbation of the set is the OSP rate Gamma_dot (0 at the passive points). Where the OSP
     sweep ran a passive state point (the same phi and f_r at Gamma_dot = 0) that the passive set
@@ -463,7 +478,8 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     osp_dirs : sequence of path-like
         Stage-3 sweep directories (runs with orthogonal superposition, no activity).
     passive : path-like, optional
-        The activity set (default: the shipped ``flow_curves_activity.nc``).
+        The set whose passive points (sigma_a* = 0) join the scans: the activity set (the default,
+        ``flow_curves_activity.nc``) or a passive set from :func:`build_passive_flow_curves`.
     previous : path-like, optional
         An earlier default set made by this function: its OSP-sweep points that the sweeps given
         here did not run again are kept (:func:`_join_previous`), so that a sweep run over several
@@ -490,6 +506,7 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
         raise ValueError(f"{', '.join(map(str, osp_dirs))}: no run with orthogonal superposition (osp_rate > 0)")
     passive_path = Path(passive) if passive is not None else HERE / ACTIVITY_FILENAME
     base = read_dataset(passive_path, kind=FLOW_CURVES.name)
+    whole_base = "sigma_a_star" not in base or bool(np.all(np.asarray(base["sigma_a_star"].values, float) == 0))
     if "sigma_a_star" in base:
         base = base.isel(point=np.flatnonzero(np.asarray(base["sigma_a_star"].values, float) == 0))
     base_provenance = json.loads(base.attrs["provenance"])
@@ -523,6 +540,16 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     data = {n: np.concatenate([np.asarray(base[n].values, dtype=object if flow_osp[n].dtype == object else None),
                                np.asarray(flow_osp[n].values)]) for n in names}
     data["perturbation"] = np.concatenate([np.zeros(base.sizes["point"]), flow_osp["perturbation"].values])
+    # the settings, commands and (where every point of the passive set is used) costs of both stages
+    for key in ("integrator", "stokes_number", "k_n", "mu_p", "code_version"):
+        provenance[key] = sorted(set(provenance.get(key, [])) | set(base_provenance.get(key, [])))
+    provenance["commands"] = list(dict.fromkeys(list(provenance.get("commands", [])) + list(base_provenance.get("commands", []))))
+    scan_cost, passive_cost = provenance.get("cost") or {}, (base_provenance.get("cost") if whole_base else None) or {}
+    provenance["cost_by_stage"] = {"osp scans": scan_cost, "passive flow curves": passive_cost}
+    costs = [c for c in (scan_cost, passive_cost) if c]
+    if costs:
+        provenance["cost"] = {"points": sum(c["points"] for c in costs),
+                              "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
     provenance.update({
         "N": sorted(set(provenance["N"]) | set(base_provenance["N"])),
         "N_by_stage": {"passive flow curves": base_provenance["N"], "osp scans": provenance["N"]},
