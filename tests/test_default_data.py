@@ -367,10 +367,9 @@ def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
     phi, gds, pert = (np.asarray(flow[n].values, float) for n in ("phi", "gamma_dot_star", "perturbation"))
     held = np.char.startswith(source, "osp/") & np.isfinite(gds) & (pert > 0) & flow["valid"].values.astype(bool)
     assert np.unique(phi[held]).size >= 2 and held.sum() >= 6       # two or more phi, a scan of >= 3 levels each
-    # the fit from the default (staged) start; the joint workflow ends in another minimum of nearly the same
-    # chi-square (less than one unit apart once scaled by the reduced chi-square), where phi = 0.56, Gamma_dot = 1
-    # misses by a factor 1.75: this checks the staged fit's prediction, not the product form as such
-    # (docs/validation.md section 6.2)
+    # the fit from the default (staged) start; other starts end in other minima of nearly the same chi-square
+    # (1.6 apart once scaled by the reduced chi-square), where phi = 0.56, Gamma_dot = 1 misses by a factor 1.76
+    # or g is a step: this checks the staged fit's prediction, not the product form as such (docs/validation.md 6.2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fit = fit_collapse(flow.isel(point=np.flatnonzero(~held)))
