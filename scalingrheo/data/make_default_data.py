@@ -394,6 +394,22 @@ def _scan_cost(provenance: dict) -> dict:
     return provenance.get("cost_by_stage", {}).get("osp scans", provenance.get("cost", {}))
 
 
+def _joined_cost(*costs) -> dict:
+    """The points and wall time of several costs (empty or None ones left out) together."""
+    costs = [c for c in costs if c]
+    return {"points": sum(c["points"] for c in costs), "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
+
+
+def _twin_record(state: tuple[float, float], a: xr.Dataset, i: int, a_role: str, b: xr.Dataset, j: int,
+                 b_role: str) -> dict:
+    """Both runs of a twin (point i of ``a``, point j of ``b``) at one state point, named by their roles."""
+    record = {"phi": state[0], "gamma_dot_star": state[1], a_role: str(a["source"].values[i]), b_role: str(b["source"].values[j])}
+    for name in ("eta_r", "eta_r_err"):
+        record[f"{name}_{a_role}"] = float(a[name].values[i])
+        record[f"{name}_{b_role}"] = float(b[name].values[j])
+    return record
+
+
 def _scans_of_previous(previous) -> tuple[xr.Dataset, dict]:
     """The OSP-sweep points of an earlier default set alone, with the provenance of their sweeps.
 
@@ -452,10 +468,8 @@ def _join_previous(flow_osp: xr.Dataset, provenance: dict, previous) -> tuple[xr
             provenance[key] = sorted(set(provenance[key]) | set(earlier))
     if take.size:
         provenance["sweep_files"] = {**prev_prov.get("sweep_files", {}), **provenance["sweep_files"]}
-        costs = [c for c in (provenance.get("cost"), _scan_cost(prev_prov)) if c]
-        if costs:
-            provenance["cost"] = {"points": sum(c["points"] for c in costs),
-                                  "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
+        if provenance.get("cost") or _scan_cost(prev_prov):
+            provenance["cost"] = _joined_cost(provenance.get("cost"), _scan_cost(prev_prov))
     provenance["previous"] = {"file": path.name, "created": prev.attrs.get("created", ""),
                               "kept": [str(s) for s in source[take]], "collect": prev_prov.get("collect", {}),
                               "previous": prev_prov.get("previous")}
@@ -524,17 +538,9 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
             keep.append(k)
         elif keep_both:
             keep.append(k)
-            twins_kept.append({"phi": state(base, k)[0], "gamma_dot_star": state(base, k)[1],
-                               "passive": str(base["source"].values[k]), "scan": str(flow_osp["source"].values[twin]),
-                               "eta_r_passive": float(base["eta_r"].values[k]), "eta_r_scan": float(flow_osp["eta_r"].values[twin]),
-                               "eta_r_err_passive": float(base["eta_r_err"].values[k]),
-                               "eta_r_err_scan": float(flow_osp["eta_r_err"].values[twin])})
+            twins_kept.append(_twin_record(state(base, k), base, k, "passive", flow_osp, twin, "scan"))
         else:
-            replaced.append({"phi": state(base, k)[0], "gamma_dot_star": state(base, k)[1],
-                             "removed": str(base["source"].values[k]), "kept": str(flow_osp["source"].values[twin]),
-                             "eta_r_removed": float(base["eta_r"].values[k]), "eta_r_kept": float(flow_osp["eta_r"].values[twin]),
-                             "eta_r_err_removed": float(base["eta_r_err"].values[k]),
-                             "eta_r_err_kept": float(flow_osp["eta_r_err"].values[twin])})
+            replaced.append(_twin_record(state(base, k), base, k, "removed", flow_osp, twin, "kept"))
     base = base.isel(point=keep)
     names = [n for n in flow_osp.data_vars if n != "perturbation"]
     data = {n: np.concatenate([np.asarray(base[n].values, dtype=object if flow_osp[n].dtype == object else None),
@@ -546,10 +552,8 @@ def build_osp_flow_curves(osp_dirs, passive=None, previous=None) -> xr.Dataset:
     provenance["commands"] = list(dict.fromkeys(list(provenance.get("commands", [])) + list(base_provenance.get("commands", []))))
     scan_cost, passive_cost = provenance.get("cost") or {}, (base_provenance.get("cost") if whole_base else None) or {}
     provenance["cost_by_stage"] = {"osp scans": scan_cost, "passive flow curves": passive_cost}
-    costs = [c for c in (scan_cost, passive_cost) if c]
-    if costs:
-        provenance["cost"] = {"points": sum(c["points"] for c in costs),
-                              "wall_s_total": round(sum(c["wall_s_total"] for c in costs), 1)}
+    if scan_cost or passive_cost:
+        provenance["cost"] = _joined_cost(scan_cost, passive_cost)
     provenance.update({
         "N": sorted(set(provenance["N"]) | set(base_provenance["N"])),
         "N_by_stage": {"passive flow curves": base_provenance["N"], "osp scans": provenance["N"]},
