@@ -14,6 +14,7 @@ It prints a table per held-out point and draws the figure of docs/validation.md 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import warnings
 from pathlib import Path
@@ -31,10 +32,10 @@ ROOT = Path(__file__).resolve().parents[1]
 G_PARAMETERS = ("sigma_a0", "alpha")
 
 
-def _fit(flow, keep: np.ndarray, seed: int, bootstrap: int = 0):
+def _fit(flow, keep: np.ndarray, seed: int, bootstrap: int = 0, initial: dict | None = None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fit_collapse(flow.isel(point=np.flatnonzero(keep)), seed=seed, bootstrap=bootstrap)
+        return fit_collapse(flow.isel(point=np.flatnonzero(keep)), seed=seed, bootstrap=bootstrap, initial=initial)
 
 
 def _interval(fit, name: str) -> str:
@@ -51,6 +52,9 @@ def main() -> None:
     parser.add_argument("--bootstrap", type=int, default=100,
                         help="bootstrap replicates (over whole phi curves) of the fit that predicts: its band")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--other-start", default='{"sigma_a0": 2.0, "alpha": 2.0}',
+                        help="JSON initial values of a second fit without the held-out points (another minimum; "
+                             "'' for none)")
     args = parser.parse_args()
     flow = read_dataset(args.data, kind="flow_curves")
     if flow.attrs.get("perturbation_name") != "osp_rate":
@@ -96,7 +100,23 @@ def main() -> None:
     print(f"\nmedian data/predicted: {np.exp(np.median(np.log(eta[idx] / predicted))):.3g}; "
           f"inside the 95 % band: {int(np.sum((eta[idx] >= lo) & (eta[idx] <= hi)))} of {idx.size}")
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    # what the other minima of the fit without them predict: the minima it lists within its margin, and
+    # the fit from another start
+    listed = without.identifiability.minima or [{"delta_chisqr": 0.0, "params": without.params}]
+    rows = [("the fit" if m["delta_chisqr"] == 0 else f"listed by it, +{m['delta_chisqr']:.3g}",
+             without.chisqr + m["delta_chisqr"], {**without.params, **m["params"]}) for m in listed]
+    if args.other_start:
+        other = _fit(flow, ~held, args.seed, initial=json.loads(args.other_start))
+        rows.append((f"from {args.other_start}", other.chisqr, dict(other.params)))
+    print("\n| minimum of the fit without them | chi-square | sigma_a0 | alpha | delta | w | worst data/predicted |")
+    print("|---|---|---|---|---|---|---|")
+    for label, chisqr, values in rows:
+        here = without.model.eta_r(values, phi[idx], sigma[idx], rate[idx])
+        worst = float(np.exp(np.max(np.abs(np.log(eta[idx] / here)))))
+        shown = " | ".join(f"{values[n]:.3g}" if n in values else "-" for n in ("sigma_a0", "alpha", "delta", "w"))
+        print(f"| {label} | {chisqr:.1f} | {shown} | {worst:.3g} |")
+
+    fig, ax = plt.subplots(figsize=(9.0, 4.4), constrained_layout=True)
     scans = sorted({(phi[k], control[k]) for k in idx})
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(1, len(scans))))
     for (p, g), colour in zip(scans, colours):
@@ -116,7 +136,7 @@ def main() -> None:
     ax.set_xlabel(r"$\dot\Gamma = \gamma_{osp}\,\omega_{osp}/\dot\gamma$  ($\dot\Gamma$ = 0 drawn at 0.3)")
     ax.set_ylabel("η_r")
     ax.set_title(r"OSP at finite $\sigma^*$: held out, predicted by $f(\sigma^*)\,g(\dot\Gamma)$", fontsize=10)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.savefig(args.out, dpi=120)
     print(f"wrote {args.out}")
 

@@ -71,6 +71,9 @@ MAX_NFEV = 1000
 RETRIES = 4
 #: Starting values of delta for the final stage when delta is neither given nor fixed.
 DELTA_STARTS = (1.2, 1.6, 2.5)
+#: Starting values of the crossover width w for the multistart, with the guess's delta and each of
+#: :data:`DELTA_STARTS`, when w is free (its guess, 1, is a convention, not a measurement).
+W_STARTS = (0.1, 10.0)
 
 #: Parameter sets drawn by the screening search of the multistart (:func:`_screened_starts`).
 SCREEN_SAMPLES = 512
@@ -709,10 +712,12 @@ def _least_squares(ev: _Evaluator, d: _Design, params: lmfit.Parameters, loss: s
 
     mini = lmfit.Minimizer(residual, params, scale_covar=scale_covar)
     # a pass that crawls (a start deep in the jammed continuation) is cut short; a typical pass
-    # with the analytic Jacobian needs 30-150 evaluations
-    return mini.minimize(method="least_squares", loss=loss, x_scale=x_scale, max_nfev=max_nfev or MAX_NFEV,
-                         ftol=tol, xtol=tol, gtol=tol,
-                         jac=jacobian if analytic else "2-point")
+    # with the analytic Jacobian needs 30-150 evaluations. lmfit takes square roots of the covariance's
+    # diagonal, negative where it is singular; the fit says that in its own words (no covariance error)
+    with np.errstate(invalid="ignore"):
+        return mini.minimize(method="least_squares", loss=loss, x_scale=x_scale, max_nfev=max_nfev or MAX_NFEV,
+                             ftol=tol, xtol=tol, gtol=tol,
+                             jac=jacobian if analytic else "2-point")
 
 
 # --------------------------------------------------------------------------------------------
@@ -1308,8 +1313,8 @@ def fit_collapse(
         combinations (:mod:`scalingrheo.identifiability`). Its result is ``fit.identifiability``,
         in ``fit.table()`` and in ``to_dataset()``. False: covariance only, verdicts "not assessed".
     starts : int
-        Spread starting points of the multistart, besides the data-derived guesses and the delta
-        starts (default 4). ``starts=0`` also switches the screening search off.
+        Spread starting points of the multistart, besides the data-derived guesses and their
+        variants with other delta and w (:data:`W_STARTS`) (default 4). ``starts=0`` also switches the screening search off.
     profile_all : int
         Profile every parameter, the per-phi C_i too, when there are at most this many free
         parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
@@ -1493,6 +1498,11 @@ def fit_collapse(
         more = [("data-derived guess", vector(guess))]
         if "delta" in names and "delta" not in fixed:
             more += [(f"data-derived guess with delta = {d0:g}", vector(dict(guess, delta=d0))) for d0 in DELTA_STARTS]
+        if "w" in names and "w" not in fixed:
+            deltas = [None] + (list(DELTA_STARTS) if "delta" in names and "delta" not in fixed else [])
+            more += [(f"data-derived guess with w = {w0:g}" + ("" if d0 is None else f", delta = {d0:g}"),
+                      vector(dict(guess, w=w0, **({} if d0 is None else {"delta": d0}))))
+                     for w0 in W_STARTS for d0 in deltas]
         if initial:
             more.append(("data-derived guess without the given initial values",
                          vector({**_initial_guess(d, model, phis, fixed), **fixed})))

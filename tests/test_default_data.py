@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from importlib import resources
 
@@ -355,39 +356,68 @@ def test_shipped_passive_curves_at_n1000_are_the_default_sets_passive_points():
     assert default["passive_from"]["file"] == PASSIVE_N1000_DATA and default["N_by_stage"]["passive flow curves"] == [1000]
 
 
-def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
-    """The scaling form lets OSP act only through f(sigma*) g(Gamma_dot): the g that the rest of the set fixes
-    (the passive curves and the sigma* = inf scans) must predict the scans at f_r = 30, which the fit never saw
-    (benchmarks/probe_osp_product_form.py; docs/validation.md section 6.2)."""
-    from scalingrheo.collapse import fit_collapse
-
+def _finite_stress_osp_scans():
+    """The shipped default set and the mask of its OSP scan points at finite stress (f_r = 30) with Gamma_dot > 0."""
     with resources.as_file(resources.files("scalingrheo.data").joinpath(DEFAULT_DATA)) as real:
         flow = read_dataset(real, "flow_curves")
     source = flow["source"].values.astype(str)
-    phi, gds, pert = (np.asarray(flow[n].values, float) for n in ("phi", "gamma_dot_star", "perturbation"))
+    gds, pert = (np.asarray(flow[n].values, float) for n in ("gamma_dot_star", "perturbation"))
     held = np.char.startswith(source, "osp/") & np.isfinite(gds) & (pert > 0) & flow["valid"].values.astype(bool)
+    return flow, held
+
+
+def test_shipped_osp_scans_at_finite_stress_follow_the_product_form():
+    """The scaling form lets OSP act only through f(sigma*) g(Gamma_dot): one g must describe the scans at
+    sigma* = inf and those at f_r = 30 together with the passive curves (docs/validation.md section 6.2).
+
+    The f_r = 30 scans are in the fit here, but no parameter is theirs alone: C(phi) is fixed by the passive
+    curves, f by the stresses of every curve, g by the scans at sigma* = inf as much as by these. (Held out,
+    they are not predicted by a determined fit: the next test.)"""
+    from scalingrheo.collapse import fit_collapse
+
+    flow, held = _finite_stress_osp_scans()
+    phi, gds, pert = (np.asarray(flow[n].values, float) for n in ("phi", "gamma_dot_star", "perturbation"))
     assert np.unique(phi[held]).size >= 2 and held.sum() >= 6       # two or more phi, a scan of >= 3 levels each
-    # the fit from the default (staged) start; other starts end in other minima of nearly the same chi-square
-    # (1.6 apart once scaled by the reduced chi-square), where phi = 0.56, Gamma_dot = 1 misses by a factor 1.76
-    # or g is a step: this checks the staged fit's prediction, not the product form as such (docs/validation.md 6.2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = fit_collapse(flow.isel(point=np.flatnonzero(~held)))
+        fit = fit_collapse(flow)
     assert fit.model.perturbation is not None
+    assert fit.verdict("sigma_a0") == "determined" and fit.verdict("alpha") == "determined"
     eta, sigma = flow["eta_r"].values[held], flow["sigma_star"].values[held]
     with_g = fit.predict(phi[held], sigma, pert[held])
     without_g = fit.predict(phi[held], sigma, np.zeros(held.sum()))
     log_g, log_1 = np.log(eta / with_g), np.log(eta / without_g)
-    miss_g, miss_1 = np.abs(log_g), np.abs(log_1)
-    # at every held-out state point (phi, gamma_dot*, Gamma_dot) the packings lie nearer the prediction with g
-    # than the one without, in their mean (one packing's scatter, up to a factor 1.3 at phi = 0.56, is as large
-    # as g's effect at Gamma_dot = 1), and every held-out point lies within a factor 1.5 of the prediction,
-    # while OSP has lowered eta_r below the g = 1 prediction by more than a factor 1.5 at the largest level
+    # at every scanned state point (phi, gamma_dot*, Gamma_dot) the packings lie nearer the product form than
+    # g = 1, in their mean (one packing's scatter, up to a factor 1.3 at phi = 0.56, is as large as g's effect at
+    # Gamma_dot = 1), every point lies within a factor 1.5 of it, and OSP has lowered eta_r below g = 1 by more
+    # than a factor 1.5 at the largest level
     states = np.unique(np.stack([phi[held], gds[held], pert[held]]), axis=1).T
     assert states.shape[0] < held.sum()                              # two packings or more per state point
     for p, g, level in states:
         here = (phi[held] == p) & (gds[held] == g) & (pert[held] == level)
         assert abs(log_g[here].mean()) < abs(log_1[here].mean()), (p, level, eta[here], with_g[here], without_g[here])
-    assert np.all(miss_g < np.log(1.5)), (eta, with_g)
+    assert np.all(np.abs(log_g) < np.log(1.5)), (eta, with_g)
     top = pert[held] == pert[held].max()
-    assert np.all(miss_1[top] > np.log(1.5)), (eta[top], without_g[top])
+    assert np.all(np.abs(log_1[top]) > np.log(1.5)), (eta[top], without_g[top])
+
+
+def test_without_the_finite_stress_scans_the_fit_says_it_does_not_determine_the_crossover():
+    """Held out, the f_r = 30 scans would test the product form only if the rest of the set determined the fit's
+    prediction there. It does not: the fit without them has several minima of nearly the same chi-square, whose
+    predictions at phi = 0.56 differ by a factor 1.5 and more (docs/validation.md section 6.2), and the crossover
+    width w is not determined at any of the ones we know (at its bound at chi-square 449.8, open at 439.2 and
+    401.9). So the check is that the fit says so, not which minimum it reports."""
+    from scalingrheo.collapse import fit_collapse
+
+    flow, held = _finite_stress_osp_scans()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_collapse(flow.isel(point=np.flatnonzero(~held)))
+    assert fit.verdict("w") != "determined"
+    # the multistart also starts at w = 0.1 and 10 (collapse.W_STARTS); from the guess w = 1 alone it ended at
+    # 449.8, with delta and w at their bounds and no other minimum listed
+    assert fit.chisqr < 449.0
+    # and says it on the console, naming w
+    said = [str(c.message) for c in caught]
+    assert any(re.search(r"(not determined by these data|at a bound|bounded on one side only).*\bw\b", m, re.I)
+               for m in said), said
