@@ -89,6 +89,7 @@ SETTINGS = {
     "odnew1e-4": {"integrator": "overdamped", "stokes_number": 0.0},
     "odnew1e-3": {"integrator": "overdamped", "stokes_number": 0.0},
     "odnew2e-3": {"integrator": "overdamped", "stokes_number": 0.0},
+    "odnewtol1e-6": {"integrator": "overdamped", "stokes_number": 0.0},
 }
 """The numerical settings (SimulationConfig fields) compared. ``st*``: the inertial integrator at that
 Stokes number. ``st0.03`` and ``st0.1`` have the contacts of the default rule as it was (the free
@@ -97,13 +98,15 @@ contacts, which is what the default rule now does above St = 0.01, so that inert
 be told apart. dt follows the default rule (the smallest explicit limit). ``od``: the overdamped
 integrator (St = 0, the limit the inertial runs approach), with its default k_n (the same contacts
 as St = 0.01) and adaptive substeps; ``odnew`` the same with sliding contacts linearised across
-their direction (``sliding_tangent=True``), and ``odnew1e-4`` ... ``odnew2e-3`` that with substeps of
-at most 1e-4 ... 2e-3 a of relative displacement (:data:`INTEGRATOR_OPTIONS`)."""
+their direction (``sliding_tangent=True``), ``odnew1e-4`` ... ``odnew2e-3`` that with substeps of
+at most 1e-4 ... 2e-3 a of relative displacement, and ``odnewtol1e-6`` that with a CG tolerance 100 times
+tighter (:data:`INTEGRATOR_OPTIONS`)."""
 
 INTEGRATOR_OPTIONS = {"odnew": {"sliding_tangent": True},
                       "odnew1e-4": {"sliding_tangent": True, "max_displacement": 1e-4},
                       "odnew1e-3": {"sliding_tangent": True, "max_displacement": 1e-3},
-                      "odnew2e-3": {"sliding_tangent": True, "max_displacement": 2e-3}}
+                      "odnew2e-3": {"sliding_tangent": True, "max_displacement": 2e-3},
+                      "odnewtol1e-6": {"sliding_tangent": True, "tolerance": 1e-6}}
 """Integrator options of a setting (not configuration fields: ``simulate`` builds its integrator with
 the defaults, so :func:`run` hands these to it while that setting runs)."""
 REFERENCE = "st0.01"

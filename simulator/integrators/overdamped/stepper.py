@@ -121,8 +121,9 @@ smaller step does not remove (docs/benchmarks/time_to_accuracy.md, 2026-12-24). 
 (2026-12-25) it is +22 ± 11 % in eta_r against the inertial default, with the standard error from the
 scatter between packings, and +0.082 ± 0.015 in n_fc: about 40 more sticking contacts of 1540. At
 sigma* ~ 5 it is +16-28 % (one packing, 1.3-2 standard errors) and, with its larger fluctuations, slower
-to a 5 % error bar than the inertial default; at sigma* ~ 0.05 it agrees. It stays an option until
-that is understood."""
+to a 5 % error bar than the inertial default; at sigma* ~ 0.05 it agrees. A CG tolerance of 1e-6 instead
+of 1e-4 leaves it there (644 ± 49, n_fc 3.16, at 2.1 times the CPU). It stays an option until that is
+understood."""
 
 RESTICK_ROUNDS = 3
 """Re-solves per substep at most after sliding contacts re-stick (see :func:`restick`)."""
