@@ -39,7 +39,7 @@ LEVEL_PROBABILITY = {"68": 0.6826894921370859, "95": 0.95}
 #: How often the stated intervals covered the truth in the calibration benchmark
 #: (docs/benchmarks/calibration.md; pooled over the onset, perturbation, phi0 and F0 where `determined`).
 MEASURED_COVERAGE = {
-    "standard": {"sets": 200, "95": 0.900, "68": 0.63, "measured": "2026-12-25"},
+    "standard": {"sets": 200, "95": 0.905, "68": 0.63, "measured": "2026-12-25"},
     "calibrated": {"sets": 200, "95": 0.952, "68": 0.70, "K": 40, "measured": "2026-12-25"},
 }
 #: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
