@@ -76,6 +76,12 @@ def timing(args) -> None:
             fit_p, walls_p, cpus_p = _timed(lambda: fit_collapse(ds), args.repeat)
         finally:
             identifiability.PROFILE_POLISH = keep
+        # and without the multistart's starts at other crossover widths w
+        keep, collapse.W_STARTS = collapse.W_STARTS, ()
+        try:
+            fit_w, walls_w, cpus_w = _timed(lambda: fit_collapse(ds), args.repeat)
+        finally:
+            collapse.W_STARTS = keep
         t_boot = t_mcmc = float("nan")
         fit_b = fit_m = None
         if args.bootstrap:
@@ -94,6 +100,8 @@ def timing(args) -> None:
         "fit_identify_no_screening_cpu_s_median": float(np.median(cpus_n)),
         "fit_identify_no_polish_s_median": float(np.median(walls_p)),
         "fit_identify_no_polish_cpu_s_median": float(np.median(cpus_p)),
+        "fit_identify_no_w_starts_s_median": float(np.median(walls_w)),
+        "fit_identify_no_w_starts_cpu_s_median": float(np.median(cpus_w)), "chisqr_identify_no_w_starts": fit_w.chisqr,
         "intervals_95": fit_i.identifiability.interval_95, "intervals_95_no_polish": fit_p.identifiability.interval_95,
         "chisqr_identify": fit_i.chisqr, "chisqr_identify_no_screening": fit_n.chisqr,
         "minima": len(fit_i.identifiability.minima), "verdicts": fit_i.identifiability.verdicts,
@@ -120,6 +128,9 @@ def timing(args) -> None:
     print(f"without the profile polish: {rows['fit_identify_no_polish_s_median']:.2f} s wall, "
           f"{rows['fit_identify_no_polish_cpu_s_median']:.2f} s CPU; CPU ratio "
           f"{rows['fit_identify_cpu_s_median'] / rows['fit_identify_no_polish_cpu_s_median']:.2f}")
+    print(f"without the w starts: {rows['fit_identify_no_w_starts_s_median']:.2f} s wall, "
+          f"{rows['fit_identify_no_w_starts_cpu_s_median']:.2f} s CPU (chi-square {fit_w.chisqr:.6g}); CPU ratio "
+          f"{rows['fit_identify_cpu_s_median'] / rows['fit_identify_no_w_starts_cpu_s_median']:.2f}")
     for n in SHARED:
         a, b = fit_i.identifiability.interval_95.get(n), fit_p.identifiability.interval_95.get(n)
         if a != b:
