@@ -39,9 +39,13 @@ LEVEL_PROBABILITY = {"68": 0.6826894921370859, "95": 0.95}
 #: How often the stated intervals covered the truth in the calibration benchmark
 #: (docs/benchmarks/calibration.md; pooled over the onset, perturbation, phi0 and F0 where `determined`).
 MEASURED_COVERAGE = {
-    "standard": {"sets": 200, "95": 0.905, "68": 0.63, "measured": "2026-12-25"},
+    "standard": {"sets": 200, "95": 0.911, "68": 0.63, "measured": "2026-12-25"},
     "calibrated": {"sets": 200, "95": 0.952, "68": 0.70, "K": 40, "measured": "2026-12-25"},
 }
+#: Times at most that the fit moves to a lower chi-square found by its profiles (each move redoes them).
+#: In the calibration benchmark two seeds needed 3 and 5 moves to reach the valley of the truth; until
+#: 2026-12-25 the fit stopped after 2 (docs/benchmarks/calibration.md).
+PROFILE_MOVES = 8
 #: Grid of a profile: multiples of the step h (the covariance error, or a default) on each side.
 PROFILE_STEPS = (1.0, 2.0, 3.5, 6.0, 10.0)
 #: How far a profile walks at most: a factor of this in log coordinates (positive parameters).
@@ -1000,7 +1004,8 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
     -------
     (theta, chi2, Identifiability)
         When a start or a profile reaches a lower chi-square than the fit (by more than 1e-3 x
-        ``scale``), the optimum moves there, the profiles are redone once from it and a warning says so.
+        ``scale``), the optimum moves there, the profiles are redone from it and a warning says so; a
+        lower chi-square on the new profiles moves it again, up to :data:`PROFILE_MOVES` times.
     """
     given_margin = margin
     levels = rise_levels(scale, problem.dof)
@@ -1025,7 +1030,7 @@ def assess(problem: Problem, theta: np.ndarray, chi2: float, scale: float, scale
         rescale(chi2)
         minima = [m for m in minima if m.chisqr <= chi2 + margin]
     profiles = profile_parameters(problem, theta, chi2, scale, profile_names)
-    for _ in range(2):
+    for _ in range(PROFILE_MOVES):
         lowest = min(((p.chisqr.min(), p) for p in profiles.values()), key=lambda t: t[0], default=(np.inf, None))
         if not lowest[0] < chi2 - 1e-3 * scale:
             break

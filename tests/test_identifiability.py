@@ -514,3 +514,30 @@ def test_scale_coordinates_jacobian_matches_finite_differences(shipped):
         fd = (coords.residual(z + step, d) - coords.residual(z - step, d)) / (2 * step[j])
         # central differences are accurate to ~h^2 times the third derivative: 1e-5 of the column's size is ample
         assert np.allclose(J[:, j], fd, rtol=1e-4, atol=1e-5 * max(1.0, np.abs(fd).max())), coords.names[j]
+
+
+#: Set 167 of the calibration benchmark (benchmarks/bench_calibration.py): six phi, an activity scan, the data
+#: stopping at x = 0.60 x_c. Its staged fit ends at chi-square 4937; a start at w = 0.1 reaches 3400, and from
+#: there each redone profile finds a lower minimum again (2629, 769, then the truth's valley at 70.8).
+WALKING_PHIS = (0.505, 0.54, 0.555, 0.56, 0.565, 0.57)
+WALKING_TRUTH = {"sigma0": 0.42387927804543024, "beta": 1.43588228630614, "phi0": 0.6322426223114453,
+                 "F0": 0.7038916387694624, "delta": 1.9088815133472328, "w": 1.3727629785882411,
+                 "A": 0.1690446292276181, "sigma_a0": 130.59994512515343, "alpha": 2.512915129140458,
+                 "C_0": 0.026587281311618326, "C_1": 0.032478448851748117, "C_2": 0.035003234940375175,
+                 "C_3": 0.035844830303250856, "C_4": 0.036686425666126524, "C_5": 0.037528021029002205}
+
+
+def test_the_fit_moves_on_while_its_profiles_find_lower_minima():
+    """Each move to a lower minimum that a profile found redoes the profiles, and the fit follows them on until
+    they find none (up to PROFILE_MOVES times): with two moves at most this set ended at 765, not at the 70.8 of
+    the fit started at the truth."""
+    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=WALKING_PHIS)
+    flow = make_flow_curves(WALKING_TRUTH, model, phis=WALKING_PHIS,
+                            sigma_star=ragged_stress_grid(WALKING_PHIS, 14, 1e-2, 1e2, seed=167),
+                            sigma_a_star=[0.0, 25.0, 50.0, 100.0, 150.0, 200.0], noise=0.04, seed=167)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        fit = fit_collapse(flow, seed=167)
+        from_truth = fit_collapse(flow, initial=WALKING_TRUTH, identify=False)
+    assert fit.chisqr < from_truth.chisqr + 1.0
+    assert fit.chisqr < 3.0 * fit.n_data
