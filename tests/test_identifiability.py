@@ -361,12 +361,16 @@ SLOPPY_TRUTH = {"sigma0": 0.133138, "beta": 1.28766, "phi0": 0.624547, "F0": 0.4
                 "C_2": 0.0309652, "C_3": 0.0359614, "C_4": 0.0365166, "C_5": 0.0376268}
 
 
+def _calibration_set(phis, truth, n_stresses, seed):
+    """A set of the calibration benchmark's design with an activity scan (benchmarks/bench_calibration.py)."""
+    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=phis)
+    return make_flow_curves(truth, model, phis=phis, sigma_star=ragged_stress_grid(phis, n_stresses, 1e-2, 1e2, seed=seed),
+                            sigma_a_star=[0.0, 25.0, 50.0, 100.0, 150.0, 200.0], noise=0.04, seed=seed)
+
+
 def test_an_interval_end_is_where_the_solved_profile_reaches_the_level():
     """The profile points that set an interval end are solved to their minimum, not where the steps get small."""
-    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=SLOPPY_PHIS)
-    flow = make_flow_curves(SLOPPY_TRUTH, model, phis=SLOPPY_PHIS,
-                            sigma_star=ragged_stress_grid(SLOPPY_PHIS, 12, 1e-2, 1e2, seed=3),
-                            sigma_a_star=[0.0, 25.0, 50.0, 100.0, 150.0, 200.0], noise=0.04, seed=3)
+    flow = _calibration_set(SLOPPY_PHIS, SLOPPY_TRUTH, 12, seed=3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         fit = fit_collapse(flow, seed=3)
@@ -531,10 +535,7 @@ def test_the_fit_moves_on_while_its_profiles_find_lower_minima():
     """Each move to a lower minimum that a profile found redoes the profiles, and the fit follows them on until
     they find none (up to PROFILE_MOVES times): with two moves at most this set ended at 765, not at the 70.8 of
     the fit started at the truth."""
-    model = ScalingModel("ramaswamy", "per_phi", "stretched_exp", phis=WALKING_PHIS)
-    flow = make_flow_curves(WALKING_TRUTH, model, phis=WALKING_PHIS,
-                            sigma_star=ragged_stress_grid(WALKING_PHIS, 14, 1e-2, 1e2, seed=167),
-                            sigma_a_star=[0.0, 25.0, 50.0, 100.0, 150.0, 200.0], noise=0.04, seed=167)
+    flow = _calibration_set(WALKING_PHIS, WALKING_TRUTH, 14, seed=167)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         fit = fit_collapse(flow, seed=167)
