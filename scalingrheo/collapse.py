@@ -1314,7 +1314,8 @@ def fit_collapse(
         in ``fit.table()`` and in ``to_dataset()``. False: covariance only, verdicts "not assessed".
     starts : int
         Spread starting points of the multistart, besides the data-derived guesses and their
-        variants with other delta and w (:data:`W_STARTS`) (default 4). ``starts=0`` also switches the screening search off.
+        variants with other delta and w (:data:`DELTA_STARTS`, :data:`W_STARTS`); default 4.
+        ``starts=0`` also switches the screening search off.
     profile_all : int
         Profile every parameter, the per-phi C_i too, when there are at most this many free
         parameters (default 0: the C_i get covariance intervals, hulled over the minima within the
