@@ -18,6 +18,7 @@ import os
 import time
 import warnings
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -65,23 +66,14 @@ def timing(args) -> None:
         fit, walls, cpus = _timed(lambda: fit_collapse(ds, identify=False), args.repeat)
         fit_i, walls_i, cpus_i = _timed(lambda: fit_collapse(ds), args.repeat)
         # the same without the multistart's screening search, side by side
-        keep, collapse.SCREEN_STARTS = collapse.SCREEN_STARTS, 0
-        try:
+        with mock.patch.object(collapse, "SCREEN_STARTS", 0):
             fit_n, walls_n, cpus_n = _timed(lambda: fit_collapse(ds), args.repeat)
-        finally:
-            collapse.SCREEN_STARTS = keep
         # and without the polish of the profile points that set the interval ends
-        keep, identifiability.PROFILE_POLISH = identifiability.PROFILE_POLISH, False
-        try:
+        with mock.patch.object(identifiability, "PROFILE_POLISH", False):
             fit_p, walls_p, cpus_p = _timed(lambda: fit_collapse(ds), args.repeat)
-        finally:
-            identifiability.PROFILE_POLISH = keep
         # and without the multistart's starts at other crossover widths w
-        keep, collapse.W_STARTS = collapse.W_STARTS, ()
-        try:
+        with mock.patch.object(collapse, "W_STARTS", ()):
             fit_w, walls_w, cpus_w = _timed(lambda: fit_collapse(ds), args.repeat)
-        finally:
-            collapse.W_STARTS = keep
         t_boot = t_mcmc = float("nan")
         fit_b = fit_m = None
         if args.bootstrap:

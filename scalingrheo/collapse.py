@@ -1497,13 +1497,13 @@ def fit_collapse(
         # the data-derived guesses, every parameter free from there (the joint workflow's start), and the
         # delta starts on the other side of the Wyart-Cates value 2
         more = [("data-derived guess", vector(guess))]
-        if "delta" in names and "delta" not in fixed:
-            more += [(f"data-derived guess with delta = {d0:g}", vector(dict(guess, delta=d0))) for d0 in DELTA_STARTS]
+        delta_starts = list(DELTA_STARTS) if "delta" in names and "delta" not in fixed else []
+        more += [(f"data-derived guess with delta = {d0:g}", vector(dict(guess, delta=d0))) for d0 in delta_starts]
         if "w" in names and "w" not in fixed:
-            deltas = [None] + (list(DELTA_STARTS) if "delta" in names and "delta" not in fixed else [])
-            more += [(f"data-derived guess with w = {w0:g}" + ("" if d0 is None else f", delta = {d0:g}"),
-                      vector(dict(guess, w=w0, **({} if d0 is None else {"delta": d0}))))
-                     for w0 in W_STARTS for d0 in deltas]
+            # each w start with the guess's delta (no delta given) and with each delta start
+            more += [(f"data-derived guess with w = {w0:g}" + (f", delta = {d0:g}" if d0 is not None else ""),
+                      vector(dict(guess, w=w0, **({"delta": d0} if d0 is not None else {}))))
+                     for w0 in W_STARTS for d0 in [None] + delta_starts]
         if initial:
             more.append(("data-derived guess without the given initial values",
                          vector({**_initial_guess(d, model, phis, fixed), **fixed})))
