@@ -73,6 +73,19 @@ def osp_strain(params, strain):
 
 
 @njit(cache=True)
+def in_box(pos, i, box_length):
+    """Whether particle ``i`` is inside the primary box [0, L)³ (then :func:`wrap_counting_images`
+    has nothing to do).
+
+    The stepping loops test this first and call :func:`wrap_counting_images` only for the few
+    particles that left: that helper takes three arrays and eight numbers, which LLVM did not
+    inline, and calling it for every particle cost 60 ns per particle and step
+    (docs/benchmarks/simulator.md, "Helpers that take many arrays").
+    """
+    return 0.0 <= pos[i, 0] < box_length and 0.0 <= pos[i, 1] < box_length and 0.0 <= pos[i, 2] < box_length
+
+
+@njit(cache=True)
 def wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, strain, shift_z=0.0, rate_z=0.0,
                          strain_z=0.0):
     """:func:`~simulator.box.wrap_particle` for particle ``i``, keeping its image counts ``image[i]``.
@@ -91,8 +104,8 @@ def wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, stra
     x0 = pos[i, 0]
     y0 = pos[i, 1]
     z0 = pos[i, 2]
-    if 0.0 <= x0 < box_length and 0.0 <= y0 < box_length and 0.0 <= z0 < box_length:
-        return  # inside the box, the common case: no wrap, no image change
+    if in_box(pos, i, box_length):
+        return  # no wrap, no image change
     wrap_particle(pos, vel, i, box_length, shift, shear_rate, shift_z, rate_z)
     ky = round((pos[i, 1] - y0) / box_length)
     kx = round((pos[i, 0] - x0 - ky * shift) / box_length)

@@ -23,7 +23,7 @@ from simulator import body_forces as bf
 from simulator.integrators.inertial import InertialVerlet, evaluate_forces
 from simulator.neighbours import allocate
 from simulator.packing import make_packing
-from simulator.integrators.pair_sums import (PAIR_CHUNK, allocate_buffers, build_incidence, gather_particle,
+from simulator.integrators.pair_sums import (PAIR_CHUNK, allocate_buffers, build_incidence, gathered_pair_terms,
                                              merge_chunks, pair_chunk, scatter_forces)
 from simulator.state import C_BUILDS, C_STEP, System, make_system
 from simulator.sweep import POINTS_DIR, Sweep, run_sweep, slurm_script
@@ -113,9 +113,13 @@ def _chunked_evaluations(system: System) -> dict:
                 for c in range(n_chunks):
                     pair_chunk(c, s.pos, s.vel, s.omega, s.radius, nl.pair_i, nl.pair_j, n_pair, nl.xi, nl.sliding,
                                s.params, s.flags, stats, b.pair_active, b.pair_terms, b.chunk_stress, b.chunk_stats)
+                use_rotation = bool(s.flags[0].lubrication and s.flags[0].rotation)
                 for i in range(s.n):
-                    gather_particle(i, s.pos, s.vel, s.omega, s.radius, s.orientation, *means, s.params, s.flags,
-                                    b.incidence_start, b.incidence, b.pair_active, b.pair_terms, s.force, s.torque)
+                    terms = gathered_pair_terms(i, s.radius[i], use_rotation, b.incidence_start, b.incidence,
+                                                b.pair_active, b.pair_terms)
+                    s.force[i], s.torque[i] = terms[:3], terms[3:]
+                    bf.add_body_forces(i, s.pos, s.vel, s.omega, s.radius, s.orientation, *means, s.params, s.flags,
+                                       s.force, s.torque)
             merge_chunks(n_chunks, b.chunk_stress, b.chunk_stats, stress, stats)
         s.stress[:] = stress
         s.stats[:] = stats

@@ -41,9 +41,9 @@ from simulator import forces as fk
 from simulator.integrators.base import (OK, OVERFLOW, OVERLAP, UNSTABLE, Integrator, list_arrays, particles_of,
                                         rebuild_list, run_arrays, start_list)
 from simulator.integrators.pair_sums import (PAIR_CHUNK, PairSumBuffers, allocate_buffers, build_incidence,
-                                             gather_particle, merge_chunks, pair_chunk, scatter_forces)
+                                             gathered_pair_terms, merge_chunks, pair_chunk, scatter_forces)
 from simulator.neighbours import needs_rebuild
-from simulator.state import (C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at, osp_at, osp_strain,
+from simulator.state import (C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, in_box, le_shift_at, osp_at, osp_strain,
                              wrap_counting_images)
 from simulator.threads import check_threads, numba_threads, serial_and_threaded
 
@@ -83,13 +83,17 @@ def evaluate_forces(pos, vel, omega, radius, orientation, force, torque, pair_i,
 
 
 @njit(cache=True)
-def _kick(i, vel, omega, force, torque, mass, inertia, half):
-    """Half a step of velocity Verlet's velocity update for particle ``i`` (``half`` = dt/2)."""
-    inv_m = half / mass[i]
-    inv_i = half / inertia[i]
+def _kick(i, rate, load, inertia, half):
+    """Half a step of velocity Verlet's update of particle ``i``'s velocity (or spin):
+    ``rate[i] += load[i] half / inertia[i]`` (force and mass, or torque and moment; ``half`` = dt/2).
+
+    One of the two updates per call, so three arrays: numba passes each array as nine values, and
+    LLVM did not inline a helper with the six arrays of both, whose call then cost 70 ns per
+    particle and step (docs/benchmarks/simulator.md, "Helpers that take many arrays").
+    """
+    inv = half / inertia[i]
     for c in range(3):
-        vel[i, c] += force[i, c] * inv_m
-        omega[i, c] += torque[i, c] * inv_i
+        rate[i, c] += load[i, c] * inv
 
 
 @njit(cache=True)
@@ -139,6 +143,7 @@ def _verlet_steps(particles, lists, run, buffers, monitor, n_steps, overlap_abor
     shift_z = 0.0
     rate_z_new = 0.0
     gather = pair_sum == PAIR_GATHER
+    use_rotation = flags[0].lubrication and flags[0].rotation
     if gather:
         # the list may have been rebuilt or grown since the last call
         build_incidence(pair_i, pair_j, n_pairs[0], incidence_start, incidence, incidence_fill)
@@ -160,13 +165,16 @@ def _verlet_steps(particles, lists, run, buffers, monitor, n_steps, overlap_abor
         for i in prange(n):
             for c in range(3):
                 previous_force[i, c] = force[i, c]
-            _kick(i, vel, omega, force, torque, mass, inertia, half)
+            _kick(i, vel, force, mass, half)
+            _kick(i, omega, torque, inertia, half)
             disp[i, 0] += dt * (vel[i, 0] - shear_rate * pos[i, 1])
             disp[i, 1] += dt * vel[i, 1]
             disp[i, 2] += dt * (vel[i, 2] - rate_z * pos[i, 1])
             for c in range(3):
                 pos[i, c] += dt * vel[i, c]
-            wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, strain, shift_z, rate_z_new, strain_z)
+            if not in_box(pos, i, box_length):
+                wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, strain, shift_z, rate_z_new,
+                                     strain_z)
         counters[C_STEP] = step
         params[0].shift = shift
         if use_osp:
@@ -185,16 +193,26 @@ def _verlet_steps(particles, lists, run, buffers, monitor, n_steps, overlap_abor
                            pair_active, pair_terms, chunk_stress, chunk_stats)
             # the second kick in the same loop: one parallel region fewer per step
             for i in prange(n):
-                gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
-                                incidence_start, incidence, pair_active, pair_terms, force, torque)
-                _kick(i, vel, omega, force, torque, mass, inertia, half)
+                fx, fy, fz, tx, ty, tz = gathered_pair_terms(i, radius[i], use_rotation, incidence_start, incidence,
+                                                             pair_active, pair_terms)
+                force[i, 0] = fx
+                force[i, 1] = fy
+                force[i, 2] = fz
+                torque[i, 0] = tx
+                torque[i, 1] = ty
+                torque[i, 2] = tz
+                bf.add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
+                                   force, torque)
+                _kick(i, vel, force, mass, half)
+                _kick(i, omega, torque, inertia, half)
                 _count_reversal(i, force, previous_force, reversals, reversal_floor)
         else:
             scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, pair_i, pair_j,
                            n_pair, xi, sliding, params, flags, force, torque, stats, pair_active, pair_terms,
                            chunk_stress, chunk_stats)
             for i in prange(n):
-                _kick(i, vel, omega, force, torque, mass, inertia, half)
+                _kick(i, vel, force, mass, half)
+                _kick(i, omega, torque, inertia, half)
                 _count_reversal(i, force, previous_force, reversals, reversal_floor)
         merge_chunks(n_chunks, chunk_stress, chunk_stats, stress, stats)
         counters[C_STRESS_STEPS] += 1

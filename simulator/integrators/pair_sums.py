@@ -12,7 +12,7 @@ the number of threads). Each chunk has its own stress (3, 6) and overlap statist
   its row of a per-pair buffer (:func:`pair_chunk`; a pair's own history ξ_p is per pair anyway);
   (2) the particles at once, each summing its pairs' terms in ascending pair order from the
   incidence list (CSR: for each particle, the pairs it belongs to and which end it is,
-  :func:`build_incidence`), then its drag and active force (:func:`gather_particle`).
+  :func:`build_incidence`; :func:`gathered_pair_terms`), then its drag and active force.
 
 What is summed, and in which order, is fixed by the neighbour list alone. Per particle both ways
 add the same terms in the same order (zero, then its pairs in list order, then drag, then
@@ -174,12 +174,16 @@ def scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_
 
 
 @njit(cache=True)
-def gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags,
-                    incidence_start, incidence, pair_active, pair_terms, force, torque):
-    """Gather pass for particle ``i``: overwrite its force and torque with the sum of its pairs'
-    terms (in list order), then its body forces (:func:`simulator.body_forces.add_body_forces`)."""
-    use_rotation = flags[0].lubrication and flags[0].rotation
-    a = radius[i]
+def gathered_pair_terms(i, a, use_rotation, incidence_start, incidence, pair_active, pair_terms):
+    """Gather pass for particle ``i`` (radius ``a``): the sum of its pairs' terms in list order,
+    returned as its force and torque (fx, fy, fz, tx, ty, tz); the caller stores them and adds the
+    body forces (:func:`simulator.body_forces.add_body_forces`).
+
+    It returns numbers rather than writing the particle's rows so that it takes four arrays: LLVM
+    does not inline a helper that takes many (numba passes each array as nine values), and such a
+    call for every particle and step cost more than the sums themselves
+    (docs/benchmarks/simulator.md, "Helpers that take many arrays").
+    """
     fx = 0.0
     fy = 0.0
     fz = 0.0
@@ -213,13 +217,7 @@ def gather_particle(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mea
                 tx += pair_terms[p, 6]
                 ty += pair_terms[p, 7]
                 tz += pair_terms[p, 8]
-    force[i, 0] = fx
-    force[i, 1] = fy
-    force[i, 2] = fz
-    torque[i, 0] = tx
-    torque[i, 1] = ty
-    torque[i, 2] = tz
-    bf.add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
+    return fx, fy, fz, tx, ty, tz
 
 
 @njit(cache=True)

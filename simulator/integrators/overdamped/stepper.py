@@ -68,7 +68,8 @@ from simulator.integrators.overdamped.preconditioners import coefficients_change
 from simulator.integrators.overdamped.resistance import (background_forces, lab_slip, pair_coefficients, pair_frame,
                                                          pair_geometry, return_stiffness, slip_force)
 from simulator.neighbours import needs_rebuild
-from simulator.state import C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, le_shift_at, wrap_counting_images
+from simulator.state import (C_BUILDS, C_STEP, C_STEP_AT_BUILD, C_STRESS_STEPS, System, in_box, le_shift_at,
+                             wrap_counting_images)
 
 TOLERANCE = 1e-4
 """Default CG stopping rule: |b − R W| <= TOLERANCE |b| (Euclidean norm over the 6N force/torque entries).
@@ -416,7 +417,8 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                 shift = (strain - math.floor(strain)) * box_length
             params[0].shift = shift
             for i in range(n):
-                wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, shear_rate * (t0 + elapsed))
+                if not in_box(pos, i, box_length):
+                    wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, shear_rate * (t0 + elapsed))
             # a list that might miss a pair during the next substep is rebuilt now
             since = (step - counters[C_STEP_AT_BUILD]) * big_dt + elapsed
             if elapsed < big_dt and needs_rebuild(pos, vel, disp, shear_rate, since, dt, max_range, skin):
