@@ -73,16 +73,18 @@ def osp_strain(params, strain):
 
 
 @njit(cache=True)
-def in_box(pos, i, box_length):
-    """Whether particle ``i`` is inside the primary box [0, L)³ (then :func:`wrap_counting_images`
-    has nothing to do).
+def in_box(x, y, z, box_length):
+    """Whether the point (x, y, z) is inside the primary box [0, L)³ (for a particle's position:
+    then :func:`wrap_counting_images` has nothing to do).
 
     The stepping loops test this first and call :func:`wrap_counting_images` only for the few
     particles that left: that helper takes three arrays and eight numbers, which LLVM did not
     inline, and calling it for every particle cost 60 ns per particle and step
-    (docs/benchmarks/simulator.md, "Helpers that take many arrays").
+    (docs/benchmarks/simulator.md, "Helpers that take many arrays"). It takes numbers, not the
+    position array, so that a threaded loop does not update that array's reference count (an
+    atomic operation on memory both threads share) for every particle.
     """
-    return 0.0 <= pos[i, 0] < box_length and 0.0 <= pos[i, 1] < box_length and 0.0 <= pos[i, 2] < box_length
+    return 0.0 <= x < box_length and 0.0 <= y < box_length and 0.0 <= z < box_length
 
 
 @njit(cache=True)
@@ -104,7 +106,7 @@ def wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, stra
     x0 = pos[i, 0]
     y0 = pos[i, 1]
     z0 = pos[i, 2]
-    if in_box(pos, i, box_length):
+    if in_box(x0, y0, z0, box_length):
         return  # no wrap, no image change
     wrap_particle(pos, vel, i, box_length, shift, shear_rate, shift_z, rate_z)
     ky = round((pos[i, 1] - y0) / box_length)

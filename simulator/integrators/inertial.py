@@ -172,7 +172,7 @@ def _verlet_steps(particles, lists, run, buffers, monitor, n_steps, overlap_abor
             disp[i, 2] += dt * (vel[i, 2] - rate_z * pos[i, 1])
             for c in range(3):
                 pos[i, c] += dt * vel[i, c]
-            if not in_box(pos, i, box_length):
+            if not in_box(pos[i, 0], pos[i, 1], pos[i, 2], box_length):
                 wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, strain, shift_z, rate_z_new,
                                      strain_z)
         counters[C_STEP] = step

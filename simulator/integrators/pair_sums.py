@@ -173,15 +173,16 @@ def scatter_forces(n_chunks, pos, vel, omega, radius, orientation, mean_x, mean_
         bf.add_body_forces(i, pos, vel, omega, radius, orientation, mean_x, mean_y, mean_z, params, flags, force, torque)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def gathered_pair_terms(i, a, use_rotation, incidence_start, incidence, pair_active, pair_terms):
     """Gather pass for particle ``i`` (radius ``a``): the sum of its pairs' terms in list order,
     returned as its force and torque (fx, fy, fz, tx, ty, tz); the caller stores them and adds the
     body forces (:func:`simulator.body_forces.add_body_forces`).
 
-    It returns numbers rather than writing the particle's rows so that it takes four arrays: LLVM
-    does not inline a helper that takes many (numba passes each array as nine values), and such a
-    call for every particle and step cost more than the sums themselves
+    It returns numbers rather than writing the particle's rows, and numba inlines it
+    (``inline="always"``): LLVM does not inline a helper that takes many arrays (numba passes each
+    as nine values), and such a call for every particle and step cost more than the sums
+    themselves, and on threads updated the arrays' shared reference counts
     (docs/benchmarks/simulator.md, "Helpers that take many arrays").
     """
     fx = 0.0

@@ -417,7 +417,7 @@ def _advance_overdamped(particles, lists, run, scratch, settings, n_steps, overl
                 shift = (strain - math.floor(strain)) * box_length
             params[0].shift = shift
             for i in range(n):
-                if not in_box(pos, i, box_length):
+                if not in_box(pos[i, 0], pos[i, 1], pos[i, 2], box_length):
                     wrap_counting_images(pos, vel, image, i, box_length, shift, shear_rate, shear_rate * (t0 + elapsed))
             # a list that might miss a pair during the next substep is rebuilt now
             since = (step - counters[C_STEP_AT_BUILD]) * big_dt + elapsed
