@@ -26,8 +26,8 @@ jobs on the machine disturb less than wall time); ``--write FILE`` puts it into
 FILE between the lines ``<!-- bench_parallel: begin -->`` and ``<!-- bench_parallel: end -->``.
 The serial loop of the time before threads (the ``old`` column of the table published in
 docs/benchmarks/parallel.md) is no longer in the simulator; to compare with it, or with any
-earlier revision, time the same scene in both trees with ``benchmarks/bench_before_after.py
---baseline REV``.
+earlier revision, time the same scene in checkouts of both with ``benchmarks/bench_before_after.py
+BEFORE AFTER``.
 """
 
 from __future__ import annotations
