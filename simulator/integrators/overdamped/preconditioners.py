@@ -108,8 +108,8 @@ def _block_apply(m, i, v, k):
     """v[k] = m[i] v[k] in place for a 6 × 6 block m[i] (an inverse from :func:`_invert_spd`).
 
     Inlined by numba (``inline="always"``): LLVM left it a call, made twice per particle in every
-    preconditioner sweep, and inlining it made the overdamped integrator 10-15 % cheaper at
-    N = 1000 (docs/benchmarks/simulator.md, "Helpers that take many arrays")."""
+    preconditioner sweep; inlined, the overdamped integrator took 0.89-0.96 of the CPU per strain
+    at N = 1000 (docs/benchmarks/simulator.md, "Helpers that take many arrays")."""
     v0, v1, v2, v3, v4, v5 = v[k, 0], v[k, 1], v[k, 2], v[k, 3], v[k, 4], v[k, 5]
     for c in range(6):
         v[k, c] = (m[i, c, 0] * v0 + m[i, c, 1] * v1 + m[i, c, 2] * v2 + m[i, c, 3] * v3 + m[i, c, 4] * v4
